@@ -1,0 +1,101 @@
+//! `hjr`: solve reachability problems from config files, plot value functions, benchmark
+//! the kernel. User mistakes exit with status 2 and one message naming the key.
+
+use clap::{Parser, Subcommand};
+use hjr_plugins as _;
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+mod bench;
+mod plot;
+mod progress;
+
+#[derive(Parser)]
+#[command(
+    name = "hjr",
+    version,
+    about = "Hamilton–Jacobi reachability: safe sets, reachable tubes, safety controllers"
+)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Solve a config; writes DIR/report.json and DIR/<name>.npy.
+    Solve {
+        config: PathBuf,
+        #[arg(long)]
+        out: PathBuf,
+        /// Override a config key: --set disturbance.hi=[0.5] (TOML values; repeatable).
+        #[arg(long = "set", value_name = "KEY=VALUE")]
+        set: Vec<String>,
+        /// No progress output.
+        #[arg(long)]
+        quiet: bool,
+    },
+    /// Plot a 2-D slice of a solved value function with its zero level set.
+    Plot {
+        dir: PathBuf,
+        #[arg(long)]
+        name: Option<String>,
+        /// The two axes to plot (indices), default 0,1.
+        #[arg(long, default_value = "0,1")]
+        axes: String,
+        /// Where to slice the other axes: NAME=VALUE[,NAME=VALUE] (state name, x<k> or k).
+        #[arg(long)]
+        at: Option<String>,
+        #[arg(long)]
+        out: PathBuf,
+    },
+    /// Time the Runge–Kutta stage kernel: ns per grid node per stage.
+    Bench(bench::BenchArgs),
+}
+
+fn run(cli: Cli) -> hjr::Result<()> {
+    match cli.command {
+        Command::Solve { config, out, set, quiet } => {
+            let mut observer = progress::Bar::new(!quiet);
+            let report = hjr::run::solve_file(&config, &set, &out, &mut observer)?;
+            observer.finish();
+            if !quiet {
+                for p in &report.problems {
+                    let delta = p.max_delta_band.map_or("-".to_string(), |d| format!("{d:.2e}"));
+                    println!(
+                        "{}: {} {}, horizon {:.3} s, {} steps, safe fraction {:.4}, max |dV| in band {delta}, {:.2} s -> {}",
+                        p.name,
+                        p.mode,
+                        if p.converged { "converged" } else { "not converged" },
+                        p.horizon,
+                        p.steps,
+                        p.safe_fraction,
+                        p.seconds,
+                        out.join(&p.value_file).display()
+                    );
+                }
+            }
+            Ok(())
+        }
+        Command::Plot { dir, name, axes, at, out } => plot::plot(&dir, name.as_deref(), &axes, at.as_deref(), &out),
+        Command::Bench(args) => bench::run(&args),
+    }
+}
+
+fn main() -> ExitCode {
+    let cli = match Cli::try_parse() {
+        Ok(cli) => cli,
+        Err(e) => {
+            let code = if e.use_stderr() { 2 } else { 0 };
+            let _ = e.print();
+            return ExitCode::from(code);
+        }
+    };
+    match run(cli) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("error: {e}");
+            ExitCode::from(e.exit_code() as u8)
+        }
+    }
+}

@@ -1,0 +1,226 @@
+//! `hjr plot`: a 2-D slice of a value function as a heat map with its zero level set.
+
+use hjr::output::Report;
+use hjr::{Error, Grid, Result};
+use plotters::prelude::*;
+use plotters::style::FontStyle;
+use std::path::Path;
+
+static FONT: &[u8] = include_bytes!("../assets/DejaVuSans.ttf");
+
+fn register_font() {
+    // Registering twice is harmless; failing only means an unreadable embedded font.
+    let _ = plotters::style::register_font("sans-serif", FontStyle::Normal, FONT);
+}
+
+/// Resolves an axis given by state name, `x<k>` or `k`.
+fn axis_index(token: &str, names: &[String], ndim: usize, key: &str) -> Result<usize> {
+    let token = token.trim();
+    let found = names
+        .iter()
+        .position(|n| n == token)
+        .or_else(|| token.strip_prefix('x').and_then(|k| k.parse().ok()))
+        .or_else(|| token.parse().ok())
+        .filter(|&k: &usize| k < ndim);
+    found.ok_or_else(|| {
+        Error::input(
+            key,
+            format!("unknown axis `{token}`: expected an index 0..{}, x<k>, or one of {}", ndim - 1, names.join(", ")),
+        )
+    })
+}
+
+fn parse_axes(text: &str, names: &[String], ndim: usize) -> Result<[usize; 2]> {
+    let parts: Vec<&str> = text.split(',').collect();
+    if parts.len() != 2 {
+        return Err(Error::input("--axes", format!("expected two axes like `0,1`, got `{text}`")));
+    }
+    let a = axis_index(parts[0], names, ndim, "--axes")?;
+    let b = axis_index(parts[1], names, ndim, "--axes")?;
+    if a == b {
+        return Err(Error::input("--axes", "expected two different axes"));
+    }
+    Ok([a, b])
+}
+
+/// The slice position of every axis: `--at` values, else the node nearest 0 (or the middle).
+fn slice_point(grid: &Grid, names: &[String], at: Option<&str>) -> Result<Vec<f64>> {
+    let d = grid.ndim();
+    let mut x: Vec<f64> = (0..d)
+        .map(|k| {
+            let (lo, hi) = (grid.lo()[k], grid.hi()[k]);
+            if lo <= 0.0 && 0.0 <= hi {
+                let i = ((0.0 - lo) / grid.spacing()[k]).round() as usize;
+                grid.coordinate(k, i.min(grid.shape()[k] - 1))
+            } else {
+                0.5 * (lo + hi)
+            }
+        })
+        .collect();
+    for item in at.unwrap_or("").split(',').filter(|s| !s.trim().is_empty()) {
+        let (name, value) =
+            item.split_once('=').ok_or_else(|| Error::input("--at", format!("expected NAME=VALUE, got `{item}`")))?;
+        let k = axis_index(name, names, d, "--at")?;
+        let v: f64 = value
+            .trim()
+            .parse()
+            .ok()
+            .filter(|v: &f64| v.is_finite())
+            .ok_or_else(|| Error::input("--at", format!("expected a number for `{name}`, got `{value}`")))?;
+        if !grid.is_periodic(k) && (v < grid.lo()[k] || v > grid.hi()[k]) {
+            return Err(Error::input(
+                "--at",
+                format!("`{name}` = {v} is outside the grid [{}, {}]", grid.lo()[k], grid.hi()[k]),
+            ));
+        }
+        x[k] = v;
+    }
+    Ok(x)
+}
+
+/// Zero-level segments of a node field by marching squares (linear interpolation on edges).
+fn zero_segments(xs: &[f64], ys: &[f64], v: &[Vec<f64>]) -> Vec<[(f64, f64); 2]> {
+    let mut segments = Vec::new();
+    let cross = |p: (f64, f64, f64), q: (f64, f64, f64)| {
+        let t = p.2 / (p.2 - q.2);
+        (p.0 + t * (q.0 - p.0), p.1 + t * (q.1 - p.1))
+    };
+    for i in 0..xs.len() - 1 {
+        for j in 0..ys.len() - 1 {
+            let c = [
+                (xs[i], ys[j], v[i][j]),
+                (xs[i + 1], ys[j], v[i + 1][j]),
+                (xs[i + 1], ys[j + 1], v[i + 1][j + 1]),
+                (xs[i], ys[j + 1], v[i][j + 1]),
+            ];
+            let mut points = Vec::with_capacity(4);
+            for e in 0..4 {
+                let (p, q) = (c[e], c[(e + 1) % 4]);
+                if (p.2 <= 0.0) != (q.2 <= 0.0) {
+                    points.push(cross(p, q));
+                }
+            }
+            for pair in points.chunks_exact(2) {
+                segments.push([pair[0], pair[1]]);
+            }
+        }
+    }
+    segments
+}
+
+fn color(v: f64, scale: f64) -> RGBColor {
+    let t = (v.abs() / scale).clamp(0.0, 1.0).powf(0.6);
+    let fade = |full: u8| (255.0 - t * (255.0 - full as f64)) as u8;
+    if v <= 0.0 {
+        RGBColor(fade(33), fade(102), fade(172))
+    } else {
+        RGBColor(fade(178), fade(24), fade(43))
+    }
+}
+
+pub fn plot(dir: &Path, name: Option<&str>, axes: &str, at: Option<&str>, out: &Path) -> Result<()> {
+    let (entry, grid, values) = Report::load(dir, name)?;
+    if grid.ndim() < 2 {
+        return Err(Error::input("--axes", "plots need a value function of at least 2 dimensions"));
+    }
+    let names = if entry.grid.axes.len() == grid.ndim() {
+        entry.grid.axes.clone()
+    } else {
+        (0..grid.ndim()).map(|k| format!("x{k}")).collect()
+    };
+    let [a, b] = parse_axes(axes, &names, grid.ndim())?;
+    let base = slice_point(&grid, &names, at)?;
+    let values = values.to_f64();
+    let xs = grid.axis_coordinates(a);
+    let ys = grid.axis_coordinates(b);
+    let field: Vec<Vec<f64>> = xs
+        .iter()
+        .map(|&xa| {
+            ys.iter()
+                .map(|&yb| {
+                    let mut x = base.clone();
+                    x[a] = xa;
+                    x[b] = yb;
+                    grid.interpolate(&values, &x)
+                })
+                .collect()
+        })
+        .collect();
+    let scale = field.iter().flatten().fold(0.0f64, |m, v| m.max(v.abs())).max(1e-12);
+    let sliced: Vec<String> =
+        (0..grid.ndim()).filter(|k| *k != a && *k != b).map(|k| format!("{} = {:.3}", names[k], base[k])).collect();
+    let title = if sliced.is_empty() { entry.name.clone() } else { format!("{} at {}", entry.name, sliced.join(", ")) };
+
+    register_font();
+    let file = out.file_name().ok_or_else(|| Error::input("--out", "expected a file path"))?.to_string_lossy();
+    let tmp = out.with_file_name(format!(".{file}.{}.tmp.png", std::process::id()));
+    let draw = || -> std::result::Result<(), Box<dyn std::error::Error>> {
+        let root = BitMapBackend::new(&tmp, (900, 720)).into_drawing_area();
+        root.fill(&WHITE)?;
+        let (x_step, y_step) = (grid.spacing()[a], grid.spacing()[b]);
+        let x_range = xs[0] - 0.5 * x_step..xs[xs.len() - 1] + 0.5 * x_step;
+        let y_range = ys[0] - 0.5 * y_step..ys[ys.len() - 1] + 0.5 * y_step;
+        let mut chart = ChartBuilder::on(&root)
+            .caption(format!("{title}   (blue: V <= 0, black: V = 0)"), ("sans-serif", 22))
+            .margin(15)
+            .x_label_area_size(50)
+            .y_label_area_size(65)
+            .build_cartesian_2d(x_range, y_range)?;
+        chart
+            .configure_mesh()
+            .disable_mesh()
+            .x_desc(names[a].as_str())
+            .y_desc(names[b].as_str())
+            .label_style(("sans-serif", 16))
+            .axis_desc_style(("sans-serif", 20))
+            .draw()?;
+        chart.draw_series(xs.iter().enumerate().flat_map(|(i, &x)| {
+            let field = &field;
+            ys.iter().enumerate().map(move |(j, &y)| {
+                Rectangle::new(
+                    [(x - 0.5 * x_step, y - 0.5 * y_step), (x + 0.5 * x_step, y + 0.5 * y_step)],
+                    color(field[i][j], scale).filled(),
+                )
+            })
+        }))?;
+        chart.draw_series(
+            zero_segments(&xs, &ys, &field).into_iter().map(|s| PathElement::new(s.to_vec(), BLACK.stroke_width(2))),
+        )?;
+        root.present()?;
+        Ok(())
+    };
+    let result = draw().map_err(|e| Error::io(out, e.to_string()));
+    if let Err(e) = result {
+        let _ = std::fs::remove_file(&tmp);
+        return Err(e);
+    }
+    std::fs::rename(&tmp, out).map_err(|e| Error::io(out, e))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn marching_squares_finds_a_circle() {
+        let xs: Vec<f64> = (0..41).map(|i| -2.0 + 0.1 * i as f64).collect();
+        let field: Vec<Vec<f64>> =
+            xs.iter().map(|x| xs.iter().map(|y| (x * x + y * y).sqrt() - 1.0).collect()).collect();
+        let segments = zero_segments(&xs, &xs, &field);
+        assert!(!segments.is_empty());
+        for s in segments {
+            for (x, y) in s {
+                assert!(((x * x + y * y).sqrt() - 1.0).abs() < 0.01);
+            }
+        }
+    }
+
+    #[test]
+    fn axes_resolve_by_name_prefix_or_index() {
+        let names = vec!["x".to_string(), "y".to_string(), "psi".to_string()];
+        assert_eq!(axis_index("psi", &names, 3, "--at").unwrap(), 2);
+        assert_eq!(axis_index("x1", &names, 3, "--at").unwrap(), 1);
+        assert_eq!(axis_index("0", &names, 3, "--at").unwrap(), 0);
+        assert_eq!(axis_index("theta", &names, 3, "--at").unwrap_err().key, "--at");
+    }
+}

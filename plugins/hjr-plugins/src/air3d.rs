@@ -1,0 +1,66 @@
+//! Air3D, the pursuit–evasion benchmark of ToolboxLS and hj_reachability, in the evader's
+//! frame: `x' = −v_e + v_p cos ψ + u y`, `y' = v_p sin ψ − u x`, `ψ' = d − u`, with the
+//! evader's turn rate `u` the control and the pursuer's turn rate `d` the disturbance.
+
+use hjr::sets::{BoxSet, InputSet};
+use hjr::{AffineTerms, Dims, Dynamics, DynamicsSpec, Error, Result, System};
+use serde::{Deserialize, Serialize};
+
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Air3D {
+    #[serde(default = "five")]
+    pub evader_speed: f64,
+    #[serde(default = "five")]
+    pub pursuer_speed: f64,
+    #[serde(default = "unit_box")]
+    pub control: Box<dyn InputSet>,
+}
+
+fn five() -> f64 {
+    5.0
+}
+fn unit_box() -> Box<dyn InputSet> {
+    BoxSet::boxed(&[-1.0], &[1.0])
+}
+
+impl Default for Air3D {
+    fn default() -> Self {
+        Air3D { evader_speed: 5.0, pursuer_speed: 5.0, control: unit_box() }
+    }
+}
+
+impl Dynamics for Air3D {
+    fn dims(&self) -> Dims {
+        Dims { state: 3, control: 1, disturbance: 1 }
+    }
+    fn control_set(&self) -> &dyn InputSet {
+        &*self.control
+    }
+    fn state_names(&self) -> Vec<String> {
+        vec!["x".into(), "y".into(), "psi".into()]
+    }
+    #[inline]
+    fn affine(&self, x: &[f64], t: &mut AffineTerms) -> bool {
+        let (s, c) = x[2].sin_cos();
+        t.f0[0] = -self.evader_speed + self.pursuer_speed * c;
+        t.f0[1] = self.pursuer_speed * s;
+        t.set_g(0, 0, x[1]);
+        t.set_g(1, 0, -x[0]);
+        t.set_g(2, 0, -1.0);
+        t.set_h(2, 0, 1.0);
+        true
+    }
+}
+
+#[typetag::serde]
+impl DynamicsSpec for Air3D {
+    fn build(&self) -> Result<System> {
+        for (key, v) in [("evader_speed", self.evader_speed), ("pursuer_speed", self.pursuer_speed)] {
+            if !(v.is_finite() && v >= 0.0) {
+                return Err(Error::input(key, format!("expected a finite speed >= 0, got {v}")));
+            }
+        }
+        System::new(self.clone())
+    }
+}

@@ -1,0 +1,12 @@
+//! Reference plugins for hjr: validation systems with known answers.
+//!
+//! Linking this crate registers its types with typetag; binaries that load configs must
+//! link it (`use hjr_plugins as _;`).
+
+pub mod air3d;
+pub mod double_integrator;
+pub mod linear;
+
+pub use air3d::Air3D;
+pub use double_integrator::DoubleIntegrator;
+pub use linear::Linear;

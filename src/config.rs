@@ -1,0 +1,274 @@
+//! Where a config is read and validated: TOML text → [`Config`] (with `--set` overrides)
+//! → a resolved [`System`] and [`Problem`]. Every error names its key path.
+
+use crate::constraint::Shape;
+use crate::disturbance::{DisturbanceBounds, DisturbanceModel};
+use crate::dynamics::{DynamicsSpec, System};
+use crate::error::{check, Error, Result};
+use crate::grid::Grid;
+use crate::problem::{Mode, Precision, Problem, StopRule};
+use crate::scheme::{LaxFriedrichs, Scheme};
+use serde::Deserialize;
+use std::path::Path;
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Config {
+    pub name: String,
+    #[serde(default)]
+    pub precision: Precision,
+    pub dynamics: Box<dyn DynamicsSpec>,
+    #[serde(default)]
+    pub disturbance: Option<Box<dyn DisturbanceModel>>,
+    #[serde(default)]
+    pub constraint: Option<Box<dyn Shape>>,
+    #[serde(default)]
+    pub target: Option<Box<dyn Shape>>,
+    pub grid: GridConfig,
+    #[serde(default = "default_scheme")]
+    pub scheme: Box<dyn Scheme>,
+    pub solve: SolveConfig,
+}
+
+fn default_scheme() -> Box<dyn Scheme> {
+    Box::new(LaxFriedrichs::default())
+}
+
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct GridConfig {
+    pub lo: Vec<f64>,
+    pub hi: Vec<f64>,
+    pub shape: Vec<usize>,
+    #[serde(default)]
+    pub periodic: Vec<usize>,
+}
+
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SolveConfig {
+    pub mode: Mode,
+    pub horizon: f64,
+    #[serde(default = "default_check_every")]
+    pub check_every: f64,
+    #[serde(default = "default_tolerance")]
+    pub tolerance: f64,
+    /// Half-width of the convergence band; default 3 × the largest grid spacing.
+    #[serde(default)]
+    pub band: Option<f64>,
+}
+
+fn default_check_every() -> f64 {
+    0.1
+}
+fn default_tolerance() -> f64 {
+    1e-4
+}
+
+/// Parses a `--set KEY=VALUE` value as TOML (`[0.5]`, `1e-3`, `"weno5"`); a bare word that is
+/// not TOML is taken as a string, so `--set scheme.spatial=eno2` works unquoted.
+fn parse_override_value(key: &str, text: &str) -> Result<toml::Value> {
+    match toml::from_str::<toml::Table>(&format!("v = {text}")) {
+        Ok(mut t) => Ok(t.remove("v").expect("the table has the key it was parsed with")),
+        Err(_) if !text.is_empty() && text.chars().all(|c| c.is_alphanumeric() || "_-.".contains(c)) => {
+            Ok(toml::Value::String(text.to_string()))
+        }
+        Err(e) => Err(Error::input(key, format!("`--set` value `{text}` is not a TOML value: {}", e.message()))),
+    }
+}
+
+/// Applies `KEY=VALUE` overrides (dotted key paths, created as needed) to a TOML table.
+pub fn apply_overrides(table: &mut toml::Table, overrides: &[String]) -> Result<()> {
+    for item in overrides {
+        let (key, text) =
+            item.split_once('=').ok_or_else(|| Error::input("--set", format!("expected KEY=VALUE, got `{item}`")))?;
+        let key = key.trim();
+        let value = parse_override_value(key, text.trim())?;
+        let parts: Vec<&str> = key.split('.').collect();
+        if parts.iter().any(|p| p.is_empty()) {
+            return Err(Error::input("--set", format!("`{key}` is not a dotted key path")));
+        }
+        let mut node = &mut *table;
+        for (depth, part) in parts[..parts.len() - 1].iter().enumerate() {
+            let entry = node.entry(part.to_string()).or_insert_with(|| toml::Value::Table(toml::Table::new()));
+            node = entry.as_table_mut().ok_or_else(|| {
+                Error::input(
+                    parts[..=depth].join("."),
+                    format!("`--set {key}` needs a table here, the config has a value"),
+                )
+            })?;
+        }
+        node.insert(parts[parts.len() - 1].to_string(), value);
+    }
+    Ok(())
+}
+
+impl Config {
+    /// Reads a config file, applies `--set` overrides and deserializes it.
+    pub fn from_file(path: &Path, overrides: &[String]) -> Result<Config> {
+        let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
+        Config::from_toml(&text, overrides).map_err(|mut e| {
+            if e.key.is_empty() {
+                e.key = path.display().to_string();
+            }
+            e
+        })
+    }
+
+    /// Parses TOML text with overrides.
+    pub fn from_toml(text: &str, overrides: &[String]) -> Result<Config> {
+        let mut table: toml::Table = toml::from_str(text).map_err(|e| {
+            let at = e.span().map(|s| line_col(text, s.start)).unwrap_or_default();
+            Error::input("", format!("invalid TOML{at}: {}", e.message()))
+        })?;
+        apply_overrides(&mut table, overrides)?;
+        Config::from_table(table)
+    }
+
+    /// Deserializes a TOML table, reporting the key path of the first error.
+    pub fn from_table(table: toml::Table) -> Result<Config> {
+        serde_path_to_error::deserialize(toml::Value::Table(table)).map_err(|e| {
+            let path = e.path().to_string();
+            let key = if path == "." { String::new() } else { path };
+            Error::input(key, e.into_inner().message().to_string())
+        })
+    }
+
+    /// Validates the config and resolves it into a model and a problem.
+    pub fn resolve(&self) -> Result<(System, Problem)> {
+        if self.name.is_empty() || !self.name.chars().all(|c| c.is_ascii_alphanumeric() || "_-.".contains(c)) {
+            return Err(Error::input(
+                "name",
+                format!("expected letters, digits, `_`, `-` or `.` (it names the output file), got `{}`", self.name),
+            ));
+        }
+        let system = self.dynamics.build().map_err(|e| e.under("dynamics"))?;
+        let dims = system.dims();
+        let g = &self.grid;
+        let grid = Grid::new(&g.lo, &g.hi, &g.shape, &g.periodic).map_err(|e| e.under("grid"))?;
+        if grid.ndim() != dims.state {
+            return Err(Error::input(
+                "grid.shape",
+                format!("expected {} axes (the dynamics has {} states), got {}", dims.state, dims.state, grid.ndim()),
+            ));
+        }
+        let scheme = self.scheme.settings().map_err(|e| e.under("scheme"))?;
+        let precision = self.precision;
+        check_memory(grid.len(), precision)?;
+        let disturbance = match (&self.disturbance, dims.disturbance) {
+            (None, 0) => DisturbanceBounds::none(),
+            (None, q) => {
+                return Err(Error::input("disturbance", format!("missing: the dynamics has {q} disturbance input(s)")))
+            }
+            (Some(model), q) => {
+                if model.dim() != q {
+                    return Err(Error::input(
+                        "disturbance",
+                        format!("expected {q} component(s) (the dynamics' disturbance inputs), got {}", model.dim()),
+                    ));
+                }
+                model.bounds(&grid).map_err(|e| e.under("disturbance"))?
+            }
+        };
+        let mode = self.solve.mode;
+        let (used, unused) = match mode {
+            Mode::Viability => ((&self.constraint, "constraint"), (&self.target, "target")),
+            _ => ((&self.target, "target"), (&self.constraint, "constraint")),
+        };
+        if unused.0.is_some() {
+            return Err(Error::input(
+                unused.1,
+                format!("mode `{}` uses `[{}]`, not `[{}]`", mode.name(), used.1, unused.1),
+            ));
+        }
+        let shape =
+            used.0.as_ref().ok_or_else(|| Error::input(used.1, format!("missing: mode `{}` needs it", mode.name())))?;
+        shape.validate(dims.state).map_err(|e| e.under(used.1))?;
+        let set_values = grid.map_nodes(|x| shape.value(x));
+        if set_values.iter().any(|v| v.is_nan()) {
+            return Err(Error::input(used.1, "the shape evaluates to NaN on the grid"));
+        }
+        let s = &self.solve;
+        check::positive("solve.horizon", s.horizon)?;
+        check::positive("solve.check_every", s.check_every)?;
+        if !(s.tolerance.is_finite() && s.tolerance >= 0.0) {
+            return Err(Error::input("solve.tolerance", format!("expected a finite number >= 0, got {}", s.tolerance)));
+        }
+        let max_spacing = grid.spacing().iter().cloned().fold(0.0, f64::max);
+        let band = s.band.unwrap_or(3.0 * max_spacing);
+        check::positive("solve.band", band)?;
+        let problem = Problem {
+            name: self.name.clone(),
+            grid,
+            mode,
+            scheme,
+            stop: StopRule { horizon: s.horizon, check_every: s.check_every, tolerance: s.tolerance, band },
+            precision,
+            disturbance,
+            set_values,
+        };
+        Ok((system, problem))
+    }
+}
+
+fn line_col(text: &str, offset: usize) -> String {
+    let before = &text[..offset.min(text.len())];
+    let line = before.matches('\n').count() + 1;
+    let col = before.rsplit('\n').next().map_or(0, |l| l.chars().count()) + 1;
+    format!(" at line {line}, column {col}")
+}
+
+/// Refuses grids whose working arrays would not fit in memory.
+fn check_memory(nodes: usize, precision: Precision) -> Result<()> {
+    let word = match precision {
+        Precision::F64 => 8,
+        Precision::F32 => 4,
+    };
+    // The march keeps V, two stage buffers, a convergence snapshot and the floor, plus c in f64.
+    let need = nodes as f64 * (5 * word + 8) as f64;
+    let available = available_memory().unwrap_or(16.0 * (1u64 << 30) as f64);
+    if need > 0.8 * available {
+        return Err(Error::input(
+            "grid.shape",
+            format!(
+                "{nodes} nodes need about {:.1} GiB, more than this machine has available ({:.1} GiB); use a coarser grid",
+                need / (1u64 << 30) as f64,
+                available / (1u64 << 30) as f64
+            ),
+        ));
+    }
+    Ok(())
+}
+
+fn available_memory() -> Option<f64> {
+    let info = std::fs::read_to_string("/proc/meminfo").ok()?;
+    let line = info.lines().find(|l| l.starts_with("MemAvailable:"))?;
+    let kib: f64 = line.split_whitespace().nth(1)?.parse().ok()?;
+    Some(kib * 1024.0)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn overrides_set_nested_keys_with_toml_values() {
+        let mut t: toml::Table = toml::from_str("[disturbance]\nlo = [-0.2]\n").unwrap();
+        apply_overrides(
+            &mut t,
+            &["disturbance.hi=[0.5]".into(), "scheme.spatial=eno2".into(), "solve.horizon = 3".into()],
+        )
+        .unwrap();
+        assert_eq!(t["disturbance"]["hi"].as_array().unwrap()[0].as_float(), Some(0.5));
+        assert_eq!(t["scheme"]["spatial"].as_str(), Some("eno2"));
+        assert_eq!(t["solve"]["horizon"].as_integer(), Some(3));
+    }
+
+    #[test]
+    fn overrides_reject_paths_through_values() {
+        let mut t: toml::Table = toml::from_str("name = \"x\"\n").unwrap();
+        let e = apply_overrides(&mut t, &["name.inner=1".into()]).unwrap_err();
+        assert_eq!(e.key, "name");
+        assert_eq!(apply_overrides(&mut t, &["novalue".into()]).unwrap_err().key, "--set");
+    }
+}

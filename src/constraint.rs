@@ -1,0 +1,183 @@
+//! Constraint and target shapes `c(x)`: `K = {x : c(x) ≤ 0}`.
+//!
+//! Shapes are typetag-registered (`type = "Box"`, `"Ball"`, `"HalfSpace"`, `"Union"`,
+//! `"Intersection"`) and evaluated once per node when a solve starts.
+
+use crate::error::{check, Error, Result};
+use serde::{Deserialize, Serialize};
+use std::fmt::Debug;
+
+#[typetag::serde(tag = "type")]
+pub trait Shape: Debug + Send + Sync {
+    /// Checks the shape against the state dimension (keys relative to the shape).
+    fn validate(&self, state_dim: usize) -> Result<()>;
+    /// `c(x)`: negative inside, positive outside.
+    fn value(&self, x: &[f64]) -> f64;
+}
+
+/// `c(x) = max_i max(lo_i − x_i, x_i − hi_i)` over the finite bounds (`-inf`/`inf` leave an
+/// axis free). Exact signed distance inside; the max-norm form outside.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct BoxShape {
+    pub lo: Vec<f64>,
+    pub hi: Vec<f64>,
+}
+
+#[typetag::serde(name = "Box")]
+impl Shape for BoxShape {
+    fn validate(&self, n: usize) -> Result<()> {
+        check::len("lo", self.lo.len(), n, "one per state")?;
+        check::len("hi", self.hi.len(), n, "one per state")?;
+        check::not_nan("lo", &self.lo)?;
+        check::not_nan("hi", &self.hi)?;
+        check::ordered("", &self.lo, &self.hi, true)?;
+        if self.lo.iter().chain(&self.hi).all(|v| v.is_infinite()) {
+            return Err(Error::input("lo", "every bound is infinite: the box constrains nothing"));
+        }
+        Ok(())
+    }
+    fn value(&self, x: &[f64]) -> f64 {
+        let mut c = f64::NEG_INFINITY;
+        for i in 0..self.lo.len() {
+            if self.lo[i].is_finite() {
+                c = c.max(self.lo[i] - x[i]);
+            }
+            if self.hi[i].is_finite() {
+                c = c.max(x[i] - self.hi[i]);
+            }
+        }
+        c
+    }
+}
+
+/// `c(x) = |x_axes − center| − radius` over the listed axes (a cylinder in the others).
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct BallShape {
+    #[serde(default)]
+    pub axes: Option<Vec<usize>>,
+    pub center: Vec<f64>,
+    pub radius: f64,
+}
+
+impl BallShape {
+    fn axes(&self) -> Vec<usize> {
+        self.axes.clone().unwrap_or_else(|| (0..self.center.len()).collect())
+    }
+}
+
+#[typetag::serde(name = "Ball")]
+impl Shape for BallShape {
+    fn validate(&self, n: usize) -> Result<()> {
+        let axes = self.axes();
+        check::len("center", self.center.len(), axes.len(), "one per listed axis")?;
+        if let Some(a) = axes.iter().find(|&&a| a >= n) {
+            return Err(Error::input("axes", format!("axis {a} does not exist (states are 0..{})", n - 1)));
+        }
+        check::finite("center", &self.center)?;
+        check::positive("radius", self.radius)
+    }
+    fn value(&self, x: &[f64]) -> f64 {
+        let r2: f64 = self.axes().iter().zip(&self.center).map(|(&a, c)| (x[a] - c).powi(2)).sum();
+        r2.sqrt() - self.radius
+    }
+}
+
+/// `c(x) = (normal·x − offset) / |normal|`: the half-space `normal·x ≤ offset`.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct HalfSpace {
+    pub normal: Vec<f64>,
+    pub offset: f64,
+}
+
+#[typetag::serde(name = "HalfSpace")]
+impl Shape for HalfSpace {
+    fn validate(&self, n: usize) -> Result<()> {
+        check::len("normal", self.normal.len(), n, "one per state")?;
+        check::finite("normal", &self.normal)?;
+        check::finite("offset", &[self.offset])?;
+        if self.normal.iter().all(|v| *v == 0.0) {
+            return Err(Error::input("normal", "expected a non-zero normal"));
+        }
+        Ok(())
+    }
+    fn value(&self, x: &[f64]) -> f64 {
+        let norm = self.normal.iter().map(|v| v * v).sum::<f64>().sqrt();
+        (self.normal.iter().zip(x).map(|(a, b)| a * b).sum::<f64>() - self.offset) / norm
+    }
+}
+
+/// Union of shapes: `c = min_i c_i`.
+#[derive(Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Union {
+    pub shapes: Vec<Box<dyn Shape>>,
+}
+
+/// Intersection of shapes: `c = max_i c_i`.
+#[derive(Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Intersection {
+    pub shapes: Vec<Box<dyn Shape>>,
+}
+
+fn validate_all(shapes: &[Box<dyn Shape>], n: usize) -> Result<()> {
+    if shapes.is_empty() {
+        return Err(Error::input("shapes", "expected at least one shape"));
+    }
+    shapes.iter().enumerate().try_for_each(|(i, s)| s.validate(n).map_err(|e| e.under(&format!("shapes[{i}]"))))
+}
+
+#[typetag::serde(name = "Union")]
+impl Shape for Union {
+    fn validate(&self, n: usize) -> Result<()> {
+        validate_all(&self.shapes, n)
+    }
+    fn value(&self, x: &[f64]) -> f64 {
+        self.shapes.iter().map(|s| s.value(x)).fold(f64::INFINITY, f64::min)
+    }
+}
+
+#[typetag::serde(name = "Intersection")]
+impl Shape for Intersection {
+    fn validate(&self, n: usize) -> Result<()> {
+        validate_all(&self.shapes, n)
+    }
+    fn value(&self, x: &[f64]) -> f64 {
+        self.shapes.iter().map(|s| s.value(x)).fold(f64::NEG_INFINITY, f64::max)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn box_value_ignores_infinite_bounds() {
+        let b = BoxShape { lo: vec![-1.0, f64::NEG_INFINITY], hi: vec![1.0, f64::INFINITY] };
+        b.validate(2).unwrap();
+        assert_eq!(b.value(&[0.5, 100.0]), -0.5);
+        assert_eq!(b.value(&[1.5, -100.0]), 0.5);
+    }
+
+    #[test]
+    fn ball_on_axes_is_a_cylinder() {
+        let b = BallShape { axes: Some(vec![0, 1]), center: vec![0.0, 0.0], radius: 5.0 };
+        b.validate(3).unwrap();
+        assert_eq!(b.value(&[3.0, 4.0, 99.0]), 0.0);
+        assert_eq!(
+            BallShape { axes: Some(vec![3]), center: vec![0.0], radius: 1.0 }.validate(3).unwrap_err().key,
+            "axes"
+        );
+    }
+
+    #[test]
+    fn union_and_intersection_take_min_and_max() {
+        let a = || Box::new(HalfSpace { normal: vec![1.0], offset: 0.0 }) as Box<dyn Shape>;
+        let b = || Box::new(HalfSpace { normal: vec![-1.0], offset: -1.0 }) as Box<dyn Shape>;
+        assert_eq!(Union { shapes: vec![a(), b()] }.value(&[0.5]), -0.5);
+        assert_eq!(Intersection { shapes: vec![a(), b()] }.value(&[0.5]), 0.5);
+    }
+}

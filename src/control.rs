@@ -1,0 +1,153 @@
+//! The optimal safety control `u*(x)` from the interpolated value gradient, the worst-case
+//! disturbance, and RK4 rollouts under a disturbance policy.
+
+use crate::dynamics::{AffineTerms, System};
+use crate::error::{Error, Result};
+use crate::grid::Grid;
+use crate::hamiltonian::{optimal_inputs, Goal, Players};
+use crate::sets::{conic_support, SetShape};
+
+/// How the disturbance behaves in a rollout.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum DisturbancePolicy {
+    /// The Hamiltonian's optimal disturbance from the value gradient (`argmax_d ∇V·H(x)d`
+    /// in viability mode).
+    WorstCase,
+    Zero,
+    /// Uniform within a box bound (balls: rejection; polytopes: random convex weights),
+    /// redrawn every control period, from a seeded generator.
+    Random {
+        seed: u64,
+    },
+}
+
+/// A value function with the model and sets that make it a controller.
+pub struct SafetyController<'a> {
+    pub system: &'a System,
+    pub grid: &'a Grid,
+    pub values: &'a [f64],
+    pub disturbance: &'a SetShape,
+    pub players: Players,
+}
+
+impl SafetyController<'_> {
+    fn terms(&self, x: &[f64]) -> Result<(AffineTerms, Vec<f64>)> {
+        let dims = self.system.dims();
+        if x.len() != dims.state {
+            return Err(Error::input("state", format!("expected {} components, got {}", dims.state, x.len())));
+        }
+        let mut t = AffineTerms::new(dims);
+        if !self.system.affine(x, &mut t) {
+            return Err(Error::input("dynamics", "optimal inputs need the control-affine form"));
+        }
+        let mut p = vec![0.0; dims.state];
+        self.grid.gradient_at(self.values, x, &mut p);
+        Ok((t, p))
+    }
+
+    /// `V(x)` by multilinear interpolation.
+    pub fn value(&self, x: &[f64]) -> f64 {
+        self.grid.interpolate(self.values, x)
+    }
+
+    /// The optimal control and disturbance at `x` (closed form).
+    pub fn optimal_inputs(&self, x: &[f64]) -> Result<(Vec<f64>, Vec<f64>)> {
+        let (t, p) = self.terms(x)?;
+        let dims = t.dims;
+        let (mut u, mut d) = (vec![0.0; dims.control], vec![0.0; dims.disturbance]);
+        optimal_inputs(&t, &p, self.system.control(), self.disturbance, self.players, &mut u, &mut d);
+        Ok((u, d))
+    }
+
+    /// The optimal control at `x` by Clarabel on the control set's conic form: the general
+    /// path for sets without a closed form, and an oracle for the closed form.
+    pub fn optimal_control_by_conic_program(&self, x: &[f64]) -> Result<Vec<f64>> {
+        let (t, p) = self.terms(x)?;
+        let m = t.dims.control;
+        let mut c: Vec<f64> = (0..m).map(|j| (0..t.dims.state).map(|i| t.g[i * m + j] * p[i]).sum()).collect();
+        if self.players.control == Goal::Minimize {
+            c.iter_mut().for_each(|v| *v = -*v);
+        }
+        Ok(conic_support(self.system.control_conic(), &c)?.1)
+    }
+
+    /// Rolls out `x' = f(x, u*(x), d)` with RK4 for `duration` seconds; the control (and a
+    /// random disturbance) is held for each `control_period`, integrated in `substeps`
+    /// RK4 steps. Returns the visited states, one per control period, starting at `x0`.
+    pub fn rollout(
+        &self,
+        x0: &[f64],
+        duration: f64,
+        control_period: f64,
+        substeps: usize,
+        policy: DisturbancePolicy,
+    ) -> Result<Vec<Vec<f64>>> {
+        if !(control_period > 0.0 && duration >= 0.0 && substeps > 0) {
+            return Err(Error::input("rollout", "expected control_period > 0, duration >= 0 and substeps > 0"));
+        }
+        let mut rng = SplitMix(match policy {
+            DisturbancePolicy::Random { seed } => seed,
+            _ => 0,
+        });
+        let n = x0.len();
+        let mut x = x0.to_vec();
+        let mut path = vec![x.clone()];
+        let periods = (duration / control_period).round() as usize;
+        let h = control_period / substeps as f64;
+        let (mut k1, mut k2, mut k3, mut k4, mut tmp) =
+            (vec![0.0; n], vec![0.0; n], vec![0.0; n], vec![0.0; n], vec![0.0; n]);
+        for _ in 0..periods {
+            let (u, worst) = self.optimal_inputs(&x)?;
+            let d = match policy {
+                DisturbancePolicy::WorstCase => worst,
+                DisturbancePolicy::Zero => vec![0.0; worst.len()],
+                DisturbancePolicy::Random { .. } => rng.sample(self.disturbance),
+            };
+            for _ in 0..substeps {
+                let f = |y: &[f64], out: &mut [f64]| self.system.rate(y, &u, &d, out);
+                f(&x, &mut k1);
+                (0..n).for_each(|i| tmp[i] = x[i] + 0.5 * h * k1[i]);
+                f(&tmp, &mut k2);
+                (0..n).for_each(|i| tmp[i] = x[i] + 0.5 * h * k2[i]);
+                f(&tmp, &mut k3);
+                (0..n).for_each(|i| tmp[i] = x[i] + h * k3[i]);
+                f(&tmp, &mut k4);
+                (0..n).for_each(|i| x[i] += h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]));
+            }
+            path.push(x.clone());
+        }
+        Ok(path)
+    }
+}
+
+/// A small, seeded, reproducible generator (SplitMix64).
+struct SplitMix(u64);
+
+impl SplitMix {
+    fn next_f64(&mut self) -> f64 {
+        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
+        let mut z = self.0;
+        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+        ((z ^ (z >> 31)) >> 11) as f64 / (1u64 << 53) as f64
+    }
+
+    fn sample(&mut self, set: &SetShape) -> Vec<f64> {
+        match set {
+            SetShape::Box { lo, hi } => lo.iter().zip(hi).map(|(l, h)| l + (h - l) * self.next_f64()).collect(),
+            SetShape::Ball { center, radius } => loop {
+                let v: Vec<f64> = center.iter().map(|_| 2.0 * self.next_f64() - 1.0).collect();
+                if v.iter().map(|a| a * a).sum::<f64>() <= 1.0 {
+                    break center.iter().zip(&v).map(|(c, a)| c + radius * a).collect();
+                }
+            },
+            SetShape::Polytope { dim, vertices } => {
+                let w: Vec<f64> = (0..vertices.len() / dim).map(|_| -self.next_f64().max(1e-300).ln()).collect();
+                let total: f64 = w.iter().sum();
+                (0..*dim)
+                    .map(|j| w.iter().enumerate().map(|(i, wi)| wi / total * vertices[i * dim + j]).sum())
+                    .collect()
+            }
+        }
+    }
+}

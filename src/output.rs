@@ -1,0 +1,187 @@
+//! Results on disk: `.npy` value files and `report.json`, written to a temporary name and
+//! renamed, so an interrupted run never leaves a half-written file.
+
+use crate::error::{Error, Result};
+use crate::grid::Grid;
+use crate::problem::{Outcome, Problem, Values};
+use ndarray::{ArrayD, ArrayViewD, IxDyn};
+use ndarray_npy::{ReadNpyExt, WriteNpyExt};
+use serde::{Deserialize, Serialize};
+use std::fs::File;
+use std::io::{BufWriter, Write};
+use std::path::{Path, PathBuf};
+
+/// Writes through `write` into a temporary file beside `path`, then renames it into place.
+pub fn write_atomically(path: &Path, write: impl FnOnce(&mut BufWriter<File>) -> std::io::Result<()>) -> Result<()> {
+    let name = path.file_name().ok_or_else(|| Error::io(path, "not a file path"))?.to_string_lossy();
+    let tmp: PathBuf = path.with_file_name(format!(".{name}.{}.tmp", std::process::id()));
+    let result = (|| {
+        let mut w = BufWriter::new(File::create(&tmp)?);
+        write(&mut w)?;
+        w.flush()?;
+        w.get_ref().sync_all()?;
+        drop(w);
+        std::fs::rename(&tmp, path)
+    })();
+    if let Err(e) = result {
+        let _ = std::fs::remove_file(&tmp);
+        return Err(Error::io(path, e));
+    }
+    Ok(())
+}
+
+/// Writes a value function as a C-order `.npy` of the grid's shape (dtype from the values).
+pub fn write_npy(path: &Path, shape: &[usize], values: &Values) -> Result<()> {
+    let to_io = |e: ndarray_npy::WriteNpyError| std::io::Error::other(e.to_string());
+    let bad_shape = |e: ndarray::ShapeError| Error::io(path, format!("values do not match the shape {shape:?}: {e}"));
+    match values {
+        Values::F64(v) => {
+            let a = ArrayViewD::from_shape(IxDyn(shape), v).map_err(bad_shape)?;
+            write_atomically(path, |w| a.write_npy(w).map_err(to_io))
+        }
+        Values::F32(v) => {
+            let a = ArrayViewD::from_shape(IxDyn(shape), v).map_err(bad_shape)?;
+            write_atomically(path, |w| a.write_npy(w).map_err(to_io))
+        }
+    }
+}
+
+/// Reads a `.npy` value function (float64 or float32) with its shape.
+pub fn read_npy(path: &Path) -> Result<(Vec<usize>, Values)> {
+    let open = || File::open(path).map_err(|e| Error::io(path, e));
+    if let Ok(a) = ArrayD::<f64>::read_npy(open()?) {
+        let shape = a.shape().to_vec();
+        return Ok((shape, Values::F64(a.as_standard_layout().iter().cloned().collect())));
+    }
+    match ArrayD::<f32>::read_npy(open()?) {
+        Ok(a) => {
+            let shape = a.shape().to_vec();
+            Ok((shape, Values::F32(a.as_standard_layout().iter().cloned().collect())))
+        }
+        Err(e) => {
+            Err(Error::input(path.display().to_string(), format!("expected a float64 or float32 .npy file: {e}")))
+        }
+    }
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct GridReport {
+    pub lo: Vec<f64>,
+    pub hi: Vec<f64>,
+    pub shape: Vec<usize>,
+    pub periodic: Vec<usize>,
+    /// State names, one per axis.
+    #[serde(default)]
+    pub axes: Vec<String>,
+}
+
+impl GridReport {
+    pub fn new(grid: &Grid, axes: Vec<String>) -> Self {
+        GridReport {
+            lo: grid.lo().to_vec(),
+            hi: grid.hi().to_vec(),
+            shape: grid.shape().to_vec(),
+            periodic: grid.periodic_axes(),
+            axes,
+        }
+    }
+    pub fn grid(&self) -> Result<Grid> {
+        Grid::new(&self.lo, &self.hi, &self.shape, &self.periodic).map_err(|e| e.under("grid"))
+    }
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ProblemReport {
+    pub name: String,
+    pub value_file: String,
+    pub grid: GridReport,
+    pub mode: String,
+    pub converged: bool,
+    pub horizon: f64,
+    pub steps: usize,
+    pub stages_per_step: usize,
+    pub seconds: f64,
+    pub safe_fraction: f64,
+    /// `null` when no convergence check ran.
+    pub max_delta_band: Option<f64>,
+    pub membership_changes: usize,
+    pub time_step: f64,
+    pub precision: String,
+    pub scheme: String,
+}
+
+impl ProblemReport {
+    pub fn new(problem: &Problem, axes: Vec<String>, outcome: &Outcome) -> Self {
+        let s = problem.scheme;
+        ProblemReport {
+            name: problem.name.clone(),
+            value_file: format!("{}.npy", problem.name),
+            grid: GridReport::new(&problem.grid, axes),
+            mode: problem.mode.name().to_string(),
+            converged: outcome.converged,
+            horizon: outcome.horizon,
+            steps: outcome.steps,
+            stages_per_step: outcome.stages_per_step,
+            seconds: outcome.seconds,
+            safe_fraction: outcome.safe_fraction,
+            max_delta_band: outcome.max_delta_band.is_finite().then_some(outcome.max_delta_band),
+            membership_changes: outcome.membership_changes,
+            time_step: outcome.time_step,
+            precision: match outcome.values {
+                Values::F64(_) => "f64".into(),
+                Values::F32(_) => "f32".into(),
+            },
+            scheme: format!("LaxFriedrichs/{}/{}/{:?}/cfl={}", s.spatial.name(), s.time.name(), s.dissipation, s.cfl)
+                .to_lowercase(),
+        }
+    }
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Report {
+    pub problems: Vec<ProblemReport>,
+    pub seconds: f64,
+}
+
+impl Report {
+    pub fn write(&self, dir: &Path) -> Result<()> {
+        let path = dir.join("report.json");
+        let text = serde_json::to_string_pretty(self).map_err(|e| Error::io(&path, e))?;
+        write_atomically(&path, |w| w.write_all(text.as_bytes()))
+    }
+
+    pub fn read(dir: &Path) -> Result<Report> {
+        let path = dir.join("report.json");
+        let text = std::fs::read_to_string(&path).map_err(|e| Error::io(&path, e))?;
+        serde_json::from_str(&text)
+            .map_err(|e| Error::input(path.display().to_string(), format!("not a valid hjr report: {e}")))
+    }
+
+    /// One problem's entry and its value function, checked against the recorded grid.
+    pub fn load(dir: &Path, name: Option<&str>) -> Result<(ProblemReport, Grid, Values)> {
+        let report = Report::read(dir)?;
+        let names: Vec<&str> = report.problems.iter().map(|p| p.name.as_str()).collect();
+        let entry = match name {
+            Some(n) => report.problems.iter().find(|p| p.name == n).ok_or_else(|| {
+                Error::input("--name", format!("no problem `{n}` in {}; it has: {}", dir.display(), names.join(", ")))
+            })?,
+            None if report.problems.len() == 1 => &report.problems[0],
+            None => {
+                return Err(Error::input(
+                    "--name",
+                    format!("{} holds several problems; pick one of: {}", dir.display(), names.join(", ")),
+                ))
+            }
+        };
+        let grid = entry.grid.grid()?;
+        let path = dir.join(&entry.value_file);
+        let (shape, values) = read_npy(&path)?;
+        if shape != grid.shape() {
+            return Err(Error::input(
+                path.display().to_string(),
+                format!("expected shape {:?} (from report.json), got {shape:?}", grid.shape()),
+            ));
+        }
+        Ok((entry.clone(), grid, values))
+    }
+}

@@ -1,0 +1,212 @@
+//! A fully resolved problem (grid, model, sets, settings) and what solving it returns.
+
+use crate::disturbance::DisturbanceBounds;
+use crate::dynamics::{AffineTerms, Dims, Dynamics};
+use crate::grid::Grid;
+use crate::hamiltonian::{Goal, Players};
+use crate::scheme::SchemeSettings;
+use crate::sets::{ConicForm, SetShape};
+use serde::{Deserialize, Serialize};
+
+/// What is being computed. Sign conventions: `V ≤ 0` is the computed set in every mode.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Mode {
+    /// Viability kernel of `K = {c ≤ 0}`: `V ← max(c, V)` after each step; control minimizes,
+    /// disturbance maximizes. `V ≤ 0` is the safe set.
+    Viability,
+    /// Backward reachable tube of a target to avoid: rate clipped with `min(0, H)`; control
+    /// maximizes, disturbance minimizes. `V ≤ 0` is where the disturbance can force entry.
+    Avoid,
+    /// Backward reachable tube the control can reach despite the disturbance: `min(0, H)`;
+    /// control minimizes, disturbance maximizes.
+    Reach,
+    /// Backward reachable set at exactly the horizon (no clipping, no convergence test).
+    ReachSet,
+}
+
+impl Mode {
+    pub fn players(self) -> Players {
+        match self {
+            Mode::Avoid => Players { control: Goal::Maximize, disturbance: Goal::Minimize },
+            _ => Players { control: Goal::Minimize, disturbance: Goal::Maximize },
+        }
+    }
+    /// Tubes never let the set shrink.
+    pub fn clips(self) -> bool {
+        matches!(self, Mode::Avoid | Mode::Reach)
+    }
+    /// Infinite-horizon modes stop early once converged.
+    pub fn converges(self) -> bool {
+        !matches!(self, Mode::ReachSet)
+    }
+    /// The config table that defines `c`.
+    pub fn set_key(self) -> &'static str {
+        match self {
+            Mode::Viability => "constraint",
+            _ => "target",
+        }
+    }
+    pub fn name(self) -> &'static str {
+        match self {
+            Mode::Viability => "viability",
+            Mode::Avoid => "avoid",
+            Mode::Reach => "reach",
+            Mode::ReachSet => "reach_set",
+        }
+    }
+}
+
+/// Storage precision of the value function.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Precision {
+    #[default]
+    F64,
+    F32,
+}
+
+/// When to stop marching backward in time.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct StopRule {
+    /// Largest backward time (seconds).
+    pub horizon: f64,
+    /// Convergence is tested every `check_every` seconds of horizon.
+    pub check_every: f64,
+    /// Converged when the band's max |ΔV| is below this and no node changed sides; 0 disables.
+    pub tolerance: f64,
+    /// Half-width of the band around the zero level set where ΔV is measured.
+    pub band: f64,
+}
+
+/// A value function in the problem's precision.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Values {
+    F64(Vec<f64>),
+    F32(Vec<f32>),
+}
+
+impl Values {
+    pub fn len(&self) -> usize {
+        match self {
+            Values::F64(v) => v.len(),
+            Values::F32(v) => v.len(),
+        }
+    }
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+    /// The values widened to f64.
+    pub fn to_f64(&self) -> Vec<f64> {
+        match self {
+            Values::F64(v) => v.clone(),
+            Values::F32(v) => v.iter().map(|&x| x as f64).collect(),
+        }
+    }
+    pub fn precision(&self) -> Precision {
+        match self {
+            Values::F64(_) => Precision::F64,
+            Values::F32(_) => Precision::F32,
+        }
+    }
+}
+
+/// Everything a solve needs, resolved and validated.
+#[derive(Debug, Clone)]
+pub struct Problem {
+    pub name: String,
+    pub grid: Grid,
+    pub mode: Mode,
+    pub scheme: SchemeSettings,
+    pub stop: StopRule,
+    pub precision: Precision,
+    pub disturbance: DisturbanceBounds,
+    /// `c` (constraint or target) at every node, C order.
+    pub set_values: Vec<f64>,
+}
+
+/// How a solve went.
+#[derive(Debug, Clone)]
+pub struct Outcome {
+    pub values: Values,
+    pub converged: bool,
+    /// Backward time reached.
+    pub horizon: f64,
+    pub steps: usize,
+    pub stages_per_step: usize,
+    pub seconds: f64,
+    /// Seconds spent in Runge–Kutta stages alone (what `hjr bench` divides by node-stages).
+    pub stage_seconds: f64,
+    /// Fraction of nodes with `V ≤ 0`.
+    pub safe_fraction: f64,
+    /// Max |ΔV| over the band at the last convergence check (NaN before the first).
+    pub max_delta_band: f64,
+    /// Nodes that changed sides of the zero level at the last check.
+    pub membership_changes: usize,
+    /// The CFL time step used.
+    pub time_step: f64,
+}
+
+/// A progress report at each convergence check.
+#[derive(Debug, Clone, Copy)]
+pub struct Progress {
+    pub horizon_reached: f64,
+    pub horizon: f64,
+    pub steps: usize,
+    pub max_delta_band: f64,
+    pub membership_changes: usize,
+}
+
+/// Watches a solve (progress bars, logs). The default does nothing.
+pub trait Observer {
+    fn progress(&mut self, _p: &Progress) {}
+}
+
+/// An observer that ignores everything.
+pub struct Silent;
+impl Observer for Silent {}
+
+/// The operations a [`crate::dynamics::System`] offers, with the model type erased.
+pub(crate) trait ErasedModel: Send + Sync {
+    fn dims(&self) -> Dims;
+    fn state_names(&self) -> Vec<String>;
+    fn control(&self) -> &SetShape;
+    fn control_conic(&self) -> &ConicForm;
+    fn affine(&self, x: &[f64], terms: &mut AffineTerms) -> bool;
+    fn rate(&self, x: &[f64], u: &[f64], d: &[f64], out: &mut [f64]);
+    fn solve(&self, problem: &Problem, start: Option<&Values>, observer: &mut dyn Observer) -> crate::Result<Outcome>;
+}
+
+pub(crate) struct Model<D> {
+    pub model: D,
+    pub control: SetShape,
+    pub conic: ConicForm,
+}
+
+impl<D: Dynamics> ErasedModel for Model<D> {
+    fn dims(&self) -> Dims {
+        self.model.dims()
+    }
+    fn state_names(&self) -> Vec<String> {
+        self.model.state_names()
+    }
+    fn control(&self) -> &SetShape {
+        &self.control
+    }
+    fn control_conic(&self) -> &ConicForm {
+        &self.conic
+    }
+    fn affine(&self, x: &[f64], terms: &mut AffineTerms) -> bool {
+        terms.clear();
+        self.model.affine(x, terms)
+    }
+    fn rate(&self, x: &[f64], u: &[f64], d: &[f64], out: &mut [f64]) {
+        self.model.rate(x, u, d, out)
+    }
+    fn solve(&self, problem: &Problem, start: Option<&Values>, observer: &mut dyn Observer) -> crate::Result<Outcome> {
+        match problem.precision {
+            Precision::F64 => crate::solver::solve::<D, f64>(&self.model, &self.control, problem, start, observer),
+            Precision::F32 => crate::solver::solve::<D, f32>(&self.model, &self.control, problem, start, observer),
+        }
+    }
+}

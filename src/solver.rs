@@ -1,0 +1,202 @@
+//! The backward-time march: CFL time step, Runge–Kutta stages, the viability floor, and
+//! the convergence test every `check_every` seconds of horizon.
+
+use crate::convergence::{compare, Comparison};
+use crate::disturbance::DisturbanceBounds;
+use crate::dynamics::{AffineTerms, Dynamics};
+use crate::error::{Error, Result};
+use crate::grid::{Grid, MAX_DIM};
+use crate::hamiltonian::partial_bounds;
+use crate::kernel::{Dissipation, Operator, Stage};
+use crate::problem::{Mode, Observer, Outcome, Problem, Progress, Values};
+use crate::scalar::Real;
+use crate::scheme::DissipationKind;
+use crate::sets::SetShape;
+use rayon::prelude::*;
+use std::time::Instant;
+
+/// Per-axis maxima of `α_k(x)` over the grid, and `max_x Σ_k α_k(x)/Δx_k`.
+fn dissipation_bounds<D: Dynamics>(
+    grid: &Grid,
+    model: &D,
+    control: &SetShape,
+    disturbance: &SetShape,
+) -> (Vec<f64>, f64) {
+    let d = grid.ndim();
+    let dims = model.dims();
+    let identity = || (vec![0.0f64; d], 0.0f64);
+    (0..grid.len())
+        .into_par_iter()
+        .fold(
+            || (identity(), AffineTerms::new(dims), vec![0.0; d]),
+            |((mut amax, mut rate), mut terms, mut x), n| {
+                grid.node(n, &mut x);
+                terms.clear();
+                model.affine(&x, &mut terms);
+                let mut a = [0.0; MAX_DIM];
+                partial_bounds(&terms, control, disturbance, &mut a[..d]);
+                let mut r = 0.0;
+                for k in 0..d {
+                    amax[k] = amax[k].max(a[k]);
+                    r += a[k] / grid.spacing()[k];
+                }
+                rate = rate.max(r);
+                ((amax, rate), terms, x)
+            },
+        )
+        .map(|(acc, _, _)| acc)
+        .reduce(identity, |(a, r), (b, s)| (a.iter().zip(&b).map(|(x, y)| x.max(*y)).collect::<Vec<f64>>(), r.max(s)))
+}
+
+fn to_storage<T: Real>(values: &Values) -> Vec<T> {
+    match values {
+        Values::F64(v) => v.iter().map(|&x| T::from_f64(x)).collect(),
+        Values::F32(v) => v.iter().map(|&x| T::from_f64(x as f64)).collect(),
+    }
+}
+
+fn into_values<T: Real>(v: Vec<T>) -> Values {
+    // Monomorphic code knows T; the erased result carries it as a tag.
+    if T::NAME == "f32" {
+        Values::F32(v.into_iter().map(|x| x.to_f64_lossy() as f32).collect())
+    } else {
+        Values::F64(v.into_iter().map(|x| x.to_f64_lossy()).collect())
+    }
+}
+
+/// Solves `problem` for the model `D` in precision `T`, starting from `start` (a warm
+/// start on the same grid) or from `c`.
+pub(crate) fn solve<D: Dynamics, T: Real>(
+    model: &D,
+    control: &SetShape,
+    problem: &Problem,
+    start: Option<&Values>,
+    observer: &mut dyn Observer,
+) -> Result<Outcome> {
+    let clock = Instant::now();
+    let grid = &problem.grid;
+    let dims = model.dims();
+    if grid.ndim() != dims.state {
+        return Err(Error::input(
+            "grid",
+            format!("expected {} axes (the model's states), got {}", dims.state, grid.ndim()),
+        ));
+    }
+    let mut probe = AffineTerms::new(dims);
+    let mut x0 = vec![0.0; dims.state];
+    grid.node(0, &mut x0);
+    if !model.affine(&x0, &mut probe) {
+        return Err(Error::input("dynamics", "the grid solver needs the control-affine form (`Dynamics::affine`)"));
+    }
+    let DisturbanceBounds::Uniform(disturbance) = &problem.disturbance;
+    if disturbance.dim() != dims.disturbance {
+        return Err(Error::input(
+            "disturbance",
+            format!("expected {} components (the model's disturbances), got {}", dims.disturbance, disturbance.dim()),
+        ));
+    }
+    let scheme = problem.scheme;
+    let (alpha, max_rate) = dissipation_bounds(grid, model, control, disturbance);
+    let time_step = match scheme.dissipation {
+        DissipationKind::Global => {
+            let rate: f64 = alpha.iter().zip(grid.spacing()).map(|(a, h)| a / h).sum();
+            scheme.cfl / rate
+        }
+        DissipationKind::Local => scheme.cfl / max_rate,
+    };
+    let op = Operator {
+        grid,
+        model,
+        control,
+        disturbance,
+        players: problem.mode.players(),
+        spatial: scheme.spatial,
+        boundary: scheme.boundary,
+        dissipation: match scheme.dissipation {
+            DissipationKind::Global => Dissipation::Global(alpha),
+            DissipationKind::Local => Dissipation::Local,
+        },
+        clip_nonpositive: problem.mode.clips(),
+    };
+    let floor: Vec<T> = problem.set_values.iter().map(|&c| T::from_f64(c)).collect();
+    let mut v: Vec<T> = match start {
+        Some(w) if w.len() != grid.len() => {
+            return Err(Error::input("warm_start", format!("expected {} values, got {}", grid.len(), w.len())))
+        }
+        // The max(c, ·) floor keeps a warm start inside K from the first step.
+        Some(w) if problem.mode == Mode::Viability => {
+            to_storage::<T>(w).into_iter().zip(&floor).map(|(a, &c)| a.max(c)).collect()
+        }
+        Some(w) => to_storage(w),
+        None => floor.clone(),
+    };
+    let viability_floor = (problem.mode == Mode::Viability).then_some(floor.as_slice());
+    let mut s1 = vec![T::zero(); v.len()];
+    let mut s2 = vec![T::zero(); v.len()];
+    let mut snapshot = v.clone();
+    let stop = problem.stop;
+    let keeps = scheme.time.keeps();
+    let (mut tau, mut steps, mut checks) = (0.0f64, 0usize, 1usize);
+    let mut last = Comparison { max_delta_band: f64::NAN, membership_changes: 0 };
+    let mut converged = false;
+    let mut stage_seconds = 0.0;
+    while tau < stop.horizon * (1.0 - 1e-12) {
+        let next_check = (checks as f64 * stop.check_every).min(stop.horizon);
+        let dt = time_step.min(next_check - tau);
+        let dt_t = T::from_f64(dt);
+        let stage_clock = Instant::now();
+        for (s, &keep) in keeps.iter().enumerate() {
+            let last_stage = s + 1 == keeps.len();
+            let floor = if last_stage { viability_floor } else { None };
+            let keep = T::from_f64(keep);
+            // Stage sources and targets alternate between the two scratch buffers.
+            match s {
+                0 => op.stage(&Stage { src: &v, base: &v, keep, dt: dt_t, floor }, &mut s1),
+                1 => op.stage(&Stage { src: &s1, base: &v, keep, dt: dt_t, floor }, &mut s2),
+                _ => op.stage(&Stage { src: &s2, base: &v, keep, dt: dt_t, floor }, &mut s1),
+            }
+        }
+        stage_seconds += stage_clock.elapsed().as_secs_f64();
+        if keeps.len() == 2 {
+            std::mem::swap(&mut v, &mut s2);
+        } else {
+            std::mem::swap(&mut v, &mut s1);
+        }
+        steps += 1;
+        tau = if dt == next_check - tau { next_check } else { tau + dt };
+        if tau >= next_check {
+            checks += 1;
+            last = compare(grid, &snapshot, &v, stop.band)?;
+            snapshot.copy_from_slice(&v);
+            observer.progress(&Progress {
+                horizon_reached: tau,
+                horizon: stop.horizon,
+                steps,
+                max_delta_band: last.max_delta_band,
+                membership_changes: last.membership_changes,
+            });
+            if problem.mode.converges()
+                && stop.tolerance > 0.0
+                && last.max_delta_band < stop.tolerance
+                && last.membership_changes == 0
+            {
+                converged = true;
+                break;
+            }
+        }
+    }
+    let safe = v.par_iter().filter(|x| **x <= T::zero()).count();
+    Ok(Outcome {
+        safe_fraction: safe as f64 / v.len() as f64,
+        values: into_values(v),
+        converged,
+        horizon: tau,
+        steps,
+        stages_per_step: keeps.len(),
+        seconds: clock.elapsed().as_secs_f64(),
+        stage_seconds,
+        max_delta_band: last.max_delta_band,
+        membership_changes: last.membership_changes,
+        time_step,
+    })
+}

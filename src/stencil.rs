@@ -1,0 +1,210 @@
+//! One-sided (upwind) derivative approximations along one axis, applied elementwise to a
+//! row of nodes: first order, ENO2, ENO3 (Osher–Fedkiw §3.3), WENO3 and WENO5 (Jiang–Peng,
+//! Osher–Fedkiw §3.4).
+//!
+//! Each function receives a [`Window`]: seven equally long slices holding the values at
+//! offsets −3..=3 along the axis for every node of the row (ghost values already filled
+//! in), so the loops are plain elementwise code the compiler vectorizes. It writes the
+//! left (`D⁻`) and right (`D⁺`) derivatives.
+
+use crate::scalar::Real;
+use serde::{Deserialize, Serialize};
+
+/// Values at offsets −3..=3 along the differentiation axis; `w[3]` is the node itself.
+pub type Window<'a, T> = [&'a [T]; 7];
+
+/// Ghost nodes every stencil may read on each side.
+pub const GHOST: usize = 3;
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Spatial {
+    First,
+    Eno2,
+    Eno3,
+    Weno3,
+    Weno5,
+}
+
+impl Spatial {
+    /// Formal order of accuracy in smooth regions.
+    pub fn order(self) -> usize {
+        match self {
+            Spatial::First => 1,
+            Spatial::Eno2 => 2,
+            Spatial::Eno3 | Spatial::Weno3 => 3,
+            Spatial::Weno5 => 5,
+        }
+    }
+
+    pub fn name(self) -> &'static str {
+        match self {
+            Spatial::First => "first",
+            Spatial::Eno2 => "eno2",
+            Spatial::Eno3 => "eno3",
+            Spatial::Weno3 => "weno3",
+            Spatial::Weno5 => "weno5",
+        }
+    }
+
+    #[inline]
+    pub fn apply<T: Real>(self, w: &Window<T>, inv_dx: T, left: &mut [T], right: &mut [T]) {
+        match self {
+            Spatial::First => first_order(w, inv_dx, left, right),
+            Spatial::Eno2 => eno2(w, inv_dx, left, right),
+            Spatial::Eno3 => eno3(w, inv_dx, left, right),
+            Spatial::Weno3 => weno3(w, inv_dx, left, right),
+            Spatial::Weno5 => weno5(w, inv_dx, left, right),
+        }
+    }
+}
+
+/// Reslices the window to the row length so the loops below carry no bounds checks.
+#[inline(always)]
+fn rows<'a, T>(w: &Window<'a, T>, n: usize) -> [&'a [T]; 7] {
+    [&w[0][..n], &w[1][..n], &w[2][..n], &w[3][..n], &w[4][..n], &w[5][..n], &w[6][..n]]
+}
+
+#[inline(always)]
+fn c<T: Real>(v: f64) -> T {
+    T::from_f64(v)
+}
+
+pub fn first_order<T: Real>(w: &Window<T>, inv_dx: T, left: &mut [T], right: &mut [T]) {
+    let n = left.len();
+    let [_, _, m1, z, p1, _, _] = rows(w, n);
+    let right = &mut right[..n];
+    for i in 0..n {
+        left[i] = (z[i] - m1[i]) * inv_dx;
+        right[i] = (p1[i] - z[i]) * inv_dx;
+    }
+}
+
+/// The argument of smaller magnitude (the smoother ENO candidate); ties pick `a`.
+#[inline(always)]
+fn smaller<T: Real>(a: T, b: T) -> T {
+    if a.abs() <= b.abs() {
+        a
+    } else {
+        b
+    }
+}
+
+pub fn eno2<T: Real>(w: &Window<T>, inv_dx: T, left: &mut [T], right: &mut [T]) {
+    // D⁻ = Δ⁻/h + m(s_{i−1}, s_i)/(2h), D⁺ = Δ⁺/h − m(s_i, s_{i+1})/(2h), with s_j the second
+    // undivided difference and m the smaller in magnitude: exact for quadratics.
+    let n = left.len();
+    let [_, m2, m1, z, p1, p2, _] = rows(w, n);
+    let right = &mut right[..n];
+    let half = c::<T>(0.5);
+    for i in 0..n {
+        let s_m = z[i] - c::<T>(2.0) * m1[i] + m2[i];
+        let s_0 = p1[i] - c::<T>(2.0) * z[i] + m1[i];
+        let s_p = p2[i] - c::<T>(2.0) * p1[i] + z[i];
+        left[i] = (z[i] - m1[i] + half * smaller(s_m, s_0)) * inv_dx;
+        right[i] = (p1[i] - z[i] - half * smaller(s_0, s_p)) * inv_dx;
+    }
+}
+
+pub fn eno3<T: Real>(w: &Window<T>, inv_dx: T, left: &mut [T], right: &mut [T]) {
+    // Newton form on undivided differences: d1_{j+½} = φ_{j+1} − φ_j, d2_j = d1_{j+½} − d1_{j−½},
+    // d3_{j+½} = d2_{j+1} − d2_j. With the divided differences of Osher–Fedkiw (D2 = d2/(2h²),
+    // D3 = d3/(6h³)) the ENO3 derivative is Q1' + Q2' + Q3' with Q2' = D2·(2(i−k)−1)h and
+    // Q3' = D3·(3(i−k*)² − 6(i−k*) + 2)h².
+    let n = left.len();
+    let [m3, m2, m1, z, p1, p2, p3] = rows(w, n);
+    let right = &mut right[..n];
+    let (half, sixth) = (c::<T>(0.5), c::<T>(1.0 / 6.0));
+    let two = c::<T>(2.0);
+    for i in 0..n {
+        let d2 = |a: T, b: T, c: T| a - two * b + c;
+        // second differences centred at i−2 .. i+2
+        let s_m2 = d2(m1[i], m2[i], m3[i]);
+        let s_m1 = d2(z[i], m1[i], m2[i]);
+        let s_0 = d2(p1[i], z[i], m1[i]);
+        let s_p1 = d2(p2[i], p1[i], z[i]);
+        let s_p2 = d2(p3[i], p2[i], p1[i]);
+        // Left derivative: k = i−1, Q1' = (φ_i − φ_{i−1})/h.
+        let (c2, shift_left) = if s_m1.abs() <= s_0.abs() { (s_m1, true) } else { (s_0, false) };
+        // k* = k−1 = i−2 (shift_left) or k* = k = i−1. Candidates D3_{k*+½}, D3_{k*+3/2}.
+        let (t_a, t_b, factor) = if shift_left {
+            // i − k* = 2 → 3·4 − 12 + 2 = 2
+            (s_m1 - s_m2, s_0 - s_m1, c::<T>(2.0))
+        } else {
+            // i − k* = 1 → 3 − 6 + 2 = −1
+            (s_0 - s_m1, s_p1 - s_0, c::<T>(-1.0))
+        };
+        let c3 = smaller(t_a, t_b);
+        left[i] = (z[i] - m1[i] + half * c2 + sixth * factor * c3) * inv_dx;
+        // Right derivative: k = i, Q1' = (φ_{i+1} − φ_i)/h, Q2' = −D2·h.
+        let (c2, shift_left) = if s_0.abs() <= s_p1.abs() { (s_0, true) } else { (s_p1, false) };
+        let (t_a, t_b, factor) = if shift_left {
+            // k* = i−1 → i − k* = 1 → −1
+            (s_0 - s_m1, s_p1 - s_0, c::<T>(-1.0))
+        } else {
+            // k* = i → i − k* = 0 → 2
+            (s_p1 - s_0, s_p2 - s_p1, c::<T>(2.0))
+        };
+        let c3 = smaller(t_a, t_b);
+        right[i] = (p1[i] - z[i] - half * c2 + sixth * factor * c3) * inv_dx;
+    }
+}
+
+pub fn weno3<T: Real>(w: &Window<T>, inv_dx: T, left: &mut [T], right: &mut [T]) {
+    // Two second-order candidates on first differences v1..v3, ideal weights 1/3, 2/3.
+    let n = left.len();
+    let [_, m2, m1, z, p1, p2, _] = rows(w, n);
+    let right = &mut right[..n];
+    let weno = |v1: T, v2: T, v3: T| {
+        let eps = c::<T>(1e-6) * (v1 * v1).max(v2 * v2).max(v3 * v3) + T::TINY;
+        let a1 = c::<T>(1.0 / 3.0) / (eps + (v2 - v1) * (v2 - v1)).powi(2);
+        let a2 = c::<T>(2.0 / 3.0) / (eps + (v3 - v2) * (v3 - v2)).powi(2);
+        let phi1 = c::<T>(0.5) * (c::<T>(3.0) * v2 - v1);
+        let phi2 = c::<T>(0.5) * (v2 + v3);
+        (a1 * phi1 + a2 * phi2) / (a1 + a2)
+    };
+    for i in 0..n {
+        let d_m2 = (m1[i] - m2[i]) * inv_dx;
+        let d_m1 = (z[i] - m1[i]) * inv_dx;
+        let d_p1 = (p1[i] - z[i]) * inv_dx;
+        let d_p2 = (p2[i] - p1[i]) * inv_dx;
+        left[i] = weno(d_m2, d_m1, d_p1);
+        right[i] = weno(d_p2, d_p1, d_m1);
+    }
+}
+
+/// Fifth-order WENO combination of the first differences `v1..v5` (upwind first).
+#[inline(always)]
+fn weno5_combine<T: Real>(v1: T, v2: T, v3: T, v4: T, v5: T) -> T {
+    let k = |v: f64| c::<T>(v);
+    let phi1 = k(1.0 / 3.0) * v1 - k(7.0 / 6.0) * v2 + k(11.0 / 6.0) * v3;
+    let phi2 = k(-1.0 / 6.0) * v2 + k(5.0 / 6.0) * v3 + k(1.0 / 3.0) * v4;
+    let phi3 = k(1.0 / 3.0) * v3 + k(5.0 / 6.0) * v4 - k(1.0 / 6.0) * v5;
+    let sq = |a: T| a * a;
+    let s1 = k(13.0 / 12.0) * sq(v1 - k(2.0) * v2 + v3) + k(0.25) * sq(v1 - k(4.0) * v2 + k(3.0) * v3);
+    let s2 = k(13.0 / 12.0) * sq(v2 - k(2.0) * v3 + v4) + k(0.25) * sq(v2 - v4);
+    let s3 = k(13.0 / 12.0) * sq(v3 - k(2.0) * v4 + v5) + k(0.25) * sq(k(3.0) * v3 - k(4.0) * v4 + v5);
+    // ε scaled by the data (Osher–Fedkiw): keeps the weights meaningful at any magnitude.
+    let big = sq(v1).max(sq(v2)).max(sq(v3)).max(sq(v4)).max(sq(v5));
+    let eps = k(1e-6) * big + T::TINY;
+    let a1 = k(0.1) / sq(s1 + eps);
+    let a2 = k(0.6) / sq(s2 + eps);
+    let a3 = k(0.3) / sq(s3 + eps);
+    (a1 * phi1 + a2 * phi2 + a3 * phi3) / (a1 + a2 + a3)
+}
+
+pub fn weno5<T: Real>(w: &Window<T>, inv_dx: T, left: &mut [T], right: &mut [T]) {
+    let n = left.len();
+    let [m3, m2, m1, z, p1, p2, p3] = rows(w, n);
+    let right = &mut right[..n];
+    for i in 0..n {
+        let d1 = (m2[i] - m3[i]) * inv_dx; // D⁺φ_{i−3}
+        let d2 = (m1[i] - m2[i]) * inv_dx;
+        let d3 = (z[i] - m1[i]) * inv_dx;
+        let d4 = (p1[i] - z[i]) * inv_dx;
+        let d5 = (p2[i] - p1[i]) * inv_dx;
+        let d6 = (p3[i] - p2[i]) * inv_dx;
+        left[i] = weno5_combine(d1, d2, d3, d4, d5);
+        right[i] = weno5_combine(d6, d5, d4, d3, d2);
+    }
+}
