@@ -35,7 +35,7 @@ impl Boundary {
     }
 
     /// Fills `out` with the ghost row `m` nodes beyond the `edge` row.
-    #[inline]
+    #[inline(always)]
     pub fn ghost_row<T: Real>(self, edge: &[T], inner: &[T], m: usize, out: &mut [T]) {
         let m = T::from_f64(m as f64);
         for ((o, &e), &i) in out.iter_mut().zip(edge).zip(inner) {

@@ -126,7 +126,11 @@ impl Config {
     }
 
     /// Deserializes a TOML table, reporting the key path of the first error.
-    pub fn from_table(table: toml::Table) -> Result<Config> {
+    pub fn from_table(mut table: toml::Table) -> Result<Config> {
+        // `[scheme]` may omit `type`: Lax–Friedrichs is the default scheme.
+        if let Some(scheme) = table.get_mut("scheme").and_then(toml::Value::as_table_mut) {
+            scheme.entry("type").or_insert_with(|| toml::Value::String("LaxFriedrichs".into()));
+        }
         serde_path_to_error::deserialize(toml::Value::Table(table)).map_err(|e| {
             let path = e.path().to_string();
             let key = if path == "." { String::new() } else { path };

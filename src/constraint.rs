@@ -175,9 +175,10 @@ mod tests {
 
     #[test]
     fn union_and_intersection_take_min_and_max() {
-        let a = || Box::new(HalfSpace { normal: vec![1.0], offset: 0.0 }) as Box<dyn Shape>;
-        let b = || Box::new(HalfSpace { normal: vec![-1.0], offset: -1.0 }) as Box<dyn Shape>;
-        assert_eq!(Union { shapes: vec![a(), b()] }.value(&[0.5]), -0.5);
-        assert_eq!(Intersection { shapes: vec![a(), b()] }.value(&[0.5]), 0.5);
+        // a: x ≤ 1, b: x ≥ 0; at x = 0.25 their values are −0.75 and −0.25.
+        let a = || Box::new(HalfSpace { normal: vec![1.0], offset: 1.0 }) as Box<dyn Shape>;
+        let b = || Box::new(HalfSpace { normal: vec![-1.0], offset: 0.0 }) as Box<dyn Shape>;
+        assert_eq!(Union { shapes: vec![a(), b()] }.value(&[0.25]), -0.75);
+        assert_eq!(Intersection { shapes: vec![a(), b()] }.value(&[0.25]), -0.25);
     }
 }

@@ -64,7 +64,7 @@ impl SafetyController<'_> {
     pub fn optimal_control_by_conic_program(&self, x: &[f64]) -> Result<Vec<f64>> {
         let (t, p) = self.terms(x)?;
         let m = t.dims.control;
-        let mut c: Vec<f64> = (0..m).map(|j| (0..t.dims.state).map(|i| t.g[i * m + j] * p[i]).sum()).collect();
+        let mut c: Vec<f64> = (0..m).map(|j| (0..t.dims.state).map(|i| t.g[i][j] * p[i]).sum()).collect();
         if self.players.control == Goal::Minimize {
             c.iter_mut().for_each(|v| *v = -*v);
         }

@@ -18,39 +18,105 @@ pub struct Dims {
     pub disturbance: usize,
 }
 
-/// Scratch for the control-affine form `f(x,u,d) = f0(x) + G(x) u + H(x) d`.
-/// `g` is `state × control`, `h` is `state × disturbance`, both row-major.
+/// Largest state dimension a model may have (grids stop at 6; rollouts of composed systems
+/// such as the 10-D quadrotor need more).
+pub const MAX_STATE: usize = 12;
+/// Largest control or disturbance dimension.
+pub const MAX_INPUT: usize = 8;
+
+/// The control-affine form `f(x,u,d) = f0(x) + G(x) u + H(x) d` at one state, in fixed-size
+/// arrays so the per-node hot path allocates nothing.
 #[derive(Debug, Clone)]
 pub struct AffineTerms {
     pub dims: Dims,
+    pub f0: [f64; MAX_STATE],
+    /// `g[i][j] = ∂f_i/∂u_j`.
+    pub g: [[f64; MAX_INPUT]; MAX_STATE],
+    /// `h[i][j] = ∂f_i/∂d_j`.
+    pub h: [[f64; MAX_INPUT]; MAX_STATE],
+}
+
+impl AffineTerms {
+    pub fn new(dims: Dims) -> Self {
+        AffineTerms { dims, f0: [0.0; MAX_STATE], g: [[0.0; MAX_INPUT]; MAX_STATE], h: [[0.0; MAX_INPUT]; MAX_STATE] }
+    }
+    /// Zeroes the terms in use, so models need only write their non-zero entries.
+    #[inline(always)]
+    pub fn clear(&mut self) {
+        // Whole fixed-size rows: a few vector stores, never a call to memset.
+        for i in 0..self.dims.state {
+            self.f0[i] = 0.0;
+            self.g[i] = [0.0; MAX_INPUT];
+            self.h[i] = [0.0; MAX_INPUT];
+        }
+    }
+    #[inline(always)]
+    pub fn set_g(&mut self, row: usize, col: usize, v: f64) {
+        self.g[row][col] = v;
+    }
+    #[inline(always)]
+    pub fn set_h(&mut self, row: usize, col: usize, v: f64) {
+        self.h[row][col] = v;
+    }
+}
+
+/// The control-affine terms at every node of one grid row (a line along the last state
+/// axis), structure-of-arrays: entry `(k, j)` of `G` for node `i` is `g[(k·m + j)·len + i]`.
+/// The kernel zeroes the buffers before each [`Dynamics::affine_row`] call.
+#[derive(Debug, Clone)]
+pub struct RowTerms {
+    pub dims: Dims,
+    pub len: usize,
     pub f0: Vec<f64>,
     pub g: Vec<f64>,
     pub h: Vec<f64>,
 }
 
-impl AffineTerms {
-    pub fn new(dims: Dims) -> Self {
-        AffineTerms {
+impl RowTerms {
+    pub fn new(dims: Dims, len: usize) -> Self {
+        RowTerms {
             dims,
-            f0: vec![0.0; dims.state],
-            g: vec![0.0; dims.state * dims.control],
-            h: vec![0.0; dims.state * dims.disturbance],
+            len,
+            f0: vec![0.0; dims.state * len],
+            g: vec![0.0; dims.state * dims.control * len],
+            h: vec![0.0; dims.state * dims.disturbance * len],
         }
     }
-    /// Zeroes every term, so models need only write their non-zero entries.
-    #[inline]
     pub fn clear(&mut self) {
-        self.f0.iter_mut().for_each(|v| *v = 0.0);
-        self.g.iter_mut().for_each(|v| *v = 0.0);
-        self.h.iter_mut().for_each(|v| *v = 0.0);
+        self.f0.fill(0.0);
+        self.g.fill(0.0);
+        self.h.fill(0.0);
     }
-    #[inline]
-    pub fn set_g(&mut self, row: usize, col: usize, v: f64) {
-        self.g[row * self.dims.control + col] = v;
+    /// `f0_k` along the row.
+    #[inline(always)]
+    pub fn f0_mut(&mut self, k: usize) -> &mut [f64] {
+        &mut self.f0[k * self.len..(k + 1) * self.len]
     }
-    #[inline]
-    pub fn set_h(&mut self, row: usize, col: usize, v: f64) {
-        self.h[row * self.dims.disturbance + col] = v;
+    /// `G_kj` along the row.
+    #[inline(always)]
+    pub fn g_mut(&mut self, k: usize, j: usize) -> &mut [f64] {
+        let at = (k * self.dims.control + j) * self.len;
+        &mut self.g[at..at + self.len]
+    }
+    /// `H_kj` along the row.
+    #[inline(always)]
+    pub fn h_mut(&mut self, k: usize, j: usize) -> &mut [f64] {
+        let at = (k * self.dims.disturbance + j) * self.len;
+        &mut self.h[at..at + self.len]
+    }
+    #[inline(always)]
+    pub fn f0(&self, k: usize) -> &[f64] {
+        &self.f0[k * self.len..(k + 1) * self.len]
+    }
+    #[inline(always)]
+    pub fn g(&self, k: usize, j: usize) -> &[f64] {
+        let at = (k * self.dims.control + j) * self.len;
+        &self.g[at..at + self.len]
+    }
+    #[inline(always)]
+    pub fn h(&self, k: usize, j: usize) -> &[f64] {
+        let at = (k * self.dims.disturbance + j) * self.len;
+        &self.h[at..at + self.len]
     }
 }
 
@@ -67,6 +133,31 @@ pub trait Dynamics: Send + Sync + 'static {
     /// Writes `f0(x)`, `G(x)`, `H(x)` into `terms` (already cleared) and returns `true`;
     /// returns `false` for a model that is not control-affine.
     fn affine(&self, x: &[f64], terms: &mut AffineTerms) -> bool;
+    /// The terms at every node of a row: `x` is the state with its last coordinate free,
+    /// `last` the last coordinate at each node. The default calls [`Dynamics::affine`] per
+    /// node; models override it with elementwise loops (which vectorize) for speed.
+    fn affine_row(&self, x: &mut [f64], last: &[f64], rows: &mut RowTerms) -> bool {
+        let dims = rows.dims;
+        let n = dims.state;
+        let mut t = AffineTerms::new(dims);
+        for (i, &xl) in last.iter().enumerate() {
+            x[n - 1] = xl;
+            t.clear();
+            if !self.affine(x, &mut t) {
+                return false;
+            }
+            for k in 0..n {
+                rows.f0[k * rows.len + i] = t.f0[k];
+                for j in 0..dims.control {
+                    rows.g[(k * dims.control + j) * rows.len + i] = t.g[k][j];
+                }
+                for j in 0..dims.disturbance {
+                    rows.h[(k * dims.disturbance + j) * rows.len + i] = t.h[k][j];
+                }
+            }
+        }
+        true
+    }
     /// Names of the state coordinates, for reports and plots.
     fn state_names(&self) -> Vec<String> {
         (0..self.dims().state).map(|k| format!("x{k}")).collect()
@@ -78,8 +169,8 @@ pub trait Dynamics: Send + Sync + 'static {
         debug_assert!(affine, "a model without the control-affine form must override `rate`");
         let Dims { state, control, disturbance } = t.dims;
         for i in 0..state {
-            let gu: f64 = (0..control).map(|j| t.g[i * control + j] * u[j]).sum();
-            let hd: f64 = (0..disturbance).map(|j| t.h[i * disturbance + j] * d[j]).sum();
+            let gu: f64 = (0..control).map(|j| t.g[i][j] * u[j]).sum();
+            let hd: f64 = (0..disturbance).map(|j| t.h[i][j] * d[j]).sum();
             out[i] = t.f0[i] + gu + hd;
         }
     }
@@ -104,8 +195,14 @@ impl System {
     /// Wraps a model, checking its control set.
     pub fn new<D: Dynamics>(model: D) -> Result<System> {
         let dims = model.dims();
-        if dims.state == 0 {
-            return Err(Error::input("dynamics", "a model needs at least one state"));
+        if dims.state == 0 || dims.state > MAX_STATE {
+            return Err(Error::input("dynamics", format!("a model needs 1 to {MAX_STATE} states, got {}", dims.state)));
+        }
+        if dims.control > MAX_INPUT || dims.disturbance > MAX_INPUT {
+            return Err(Error::input(
+                "dynamics",
+                format!("a model may have at most {MAX_INPUT} controls and disturbances"),
+            ));
         }
         let control = model.control_set().compile().map_err(|e| e.under("dynamics.control"))?;
         if control.dim() != dims.control {

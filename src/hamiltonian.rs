@@ -4,11 +4,10 @@
 //! With `f = f0 + G u + H d`: `H(x,p) = p·f0 + ext_{u∈U} (Gᵀp)·u + ext_{d∈D} (Hᵀp)·d`,
 //! where `max_{u∈U} c·u = σ_U(c)` and `min_{u∈U} c·u = −σ_U(−c)`.
 
-use crate::dynamics::AffineTerms;
+use crate::dynamics::{AffineTerms, RowTerms};
 use crate::sets::SetShape;
 
-/// Largest control or disturbance dimension the kernels support (stack scratch).
-pub const MAX_INPUT: usize = 8;
+pub use crate::dynamics::MAX_INPUT;
 
 /// Which way a player optimizes the Hamiltonian.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -30,6 +29,7 @@ impl Goal {
         }
     }
 
+    /// `ext_{u ∈ S} c·u` without the extremizer, for sets that are not boxes.
     #[inline]
     fn extreme_value(self, set: &SetShape, c: &mut [f64]) -> f64 {
         match self {
@@ -40,6 +40,48 @@ impl Goal {
             }
         }
     }
+
+    /// The better of two values for this player (no NaN handling: the hot path).
+    #[inline(always)]
+    fn pick(self, a: f64, b: f64) -> f64 {
+        match self {
+            Goal::Maximize => {
+                if a > b {
+                    a
+                } else {
+                    b
+                }
+            }
+            Goal::Minimize => {
+                if a < b {
+                    a
+                } else {
+                    b
+                }
+            }
+        }
+    }
+}
+
+/// `ext_{w ∈ S} (Mᵀp)·w` for a term matrix `M` (rows = states, `cols` inputs). Boxes are
+/// separable, so each input is extremized alone with no scratch vector (a masked store to
+/// a stack array followed by scalar loads stalls store forwarding in the per-node loop).
+#[inline(always)]
+fn input_term(mat: &[[f64; MAX_INPUT]], cols: usize, p: &[f64], set: &SetShape, goal: Goal) -> f64 {
+    if let SetShape::Box { lo, hi } = set {
+        let mut total = 0.0;
+        for j in 0..cols {
+            let mut c = 0.0;
+            for (row, &pk) in mat.iter().zip(p) {
+                c += row[j] * pk;
+            }
+            total += goal.pick(c * lo[j], c * hi[j]);
+        }
+        return total;
+    }
+    let mut c = [0.0; MAX_INPUT];
+    transpose_times(mat, cols, p, &mut c);
+    goal.extreme_value(set, &mut c[..cols])
 }
 
 /// The two players' goals.
@@ -49,33 +91,27 @@ pub struct Players {
     pub disturbance: Goal,
 }
 
-/// `Gᵀp` (or `Hᵀp`) into `out[..cols]`.
+/// `Mᵀp` for a term matrix `M` (rows = states) into `out[..cols]`.
 #[inline]
-fn transpose_times(mat: &[f64], cols: usize, p: &[f64], out: &mut [f64]) {
+fn transpose_times(mat: &[[f64; MAX_INPUT]], cols: usize, p: &[f64], out: &mut [f64; MAX_INPUT]) {
     out[..cols].iter_mut().for_each(|v| *v = 0.0);
-    for (i, &pi) in p.iter().enumerate() {
-        let row = &mat[i * cols..(i + 1) * cols];
-        for (o, &m) in out[..cols].iter_mut().zip(row) {
-            *o += m * pi;
+    for (row, &pi) in mat.iter().zip(p) {
+        for j in 0..cols {
+            out[j] += row[j] * pi;
         }
     }
 }
 
 /// `H(x, p)` for control-affine terms evaluated at `x`.
-#[inline]
+#[inline(always)]
 pub fn hamiltonian(t: &AffineTerms, p: &[f64], control: &SetShape, disturbance: &SetShape, players: Players) -> f64 {
-    let mut h: f64 = t.f0.iter().zip(p).map(|(a, b)| a * b).sum();
-    let mut c = [0.0; MAX_INPUT];
-    let m = t.dims.control;
-    if m > 0 {
-        transpose_times(&t.g, m, p, &mut c);
-        h += players.control.extreme_value(control, &mut c[..m]);
+    let n = p.len();
+    let mut h: f64 = 0.0;
+    for k in 0..n {
+        h += t.f0[k] * p[k];
     }
-    let q = t.dims.disturbance;
-    if q > 0 {
-        transpose_times(&t.h, q, p, &mut c);
-        h += players.disturbance.extreme_value(disturbance, &mut c[..q]);
-    }
+    h += input_term(&t.g[..n], t.dims.control, p, control, players.control);
+    h += input_term(&t.h[..n], t.dims.disturbance, p, disturbance, players.disturbance);
     h
 }
 
@@ -90,21 +126,23 @@ pub fn optimal_inputs(
     u: &mut [f64],
     d: &mut [f64],
 ) {
+    let n = p.len();
     let mut c = [0.0; MAX_INPUT];
     let m = t.dims.control;
     if m > 0 {
-        transpose_times(&t.g, m, p, &mut c);
+        transpose_times(&t.g[..n], m, p, &mut c);
         players.control.extremize(control, &mut c[..m], u);
     }
     let q = t.dims.disturbance;
     if q > 0 {
-        transpose_times(&t.h, q, p, &mut c);
+        transpose_times(&t.h[..n], q, p, &mut c);
         players.disturbance.extremize(disturbance, &mut c[..q], d);
     }
 }
 
 /// `α_k(x) ≥ max_{u,d} |f_k(x,u,d)| ≥ |∂H/∂p_k|`, exactly `|f0_k| + max |(G u)_k| + max |(H d)_k|`
 /// computed with support functions of each row.
+#[inline]
 pub fn partial_bounds(t: &AffineTerms, control: &SetShape, disturbance: &SetShape, out: &mut [f64]) {
     let (m, q) = (t.dims.control, t.dims.disturbance);
     let mut c = [0.0; MAX_INPUT];
@@ -113,17 +151,178 @@ pub fn partial_bounds(t: &AffineTerms, control: &SetShape, disturbance: &SetShap
         if k == 0 {
             return 0.0;
         }
+        // r·u ranges over [−σ(−r), σ(r)], so max |r·u| = max(|σ(r)|, |σ(−r)|).
         c[..k].copy_from_slice(row);
         let up = set.support_value(&c[..k]);
         c[..k].iter_mut().for_each(|v| *v = -*v);
         let down = set.support_value(&c[..k]);
-        // r·u ranges over [−σ(−r), σ(r)], so max |r·u| = max(|σ(r)|, |σ(−r)|).
         up.abs().max(down.abs())
     };
-    for (i, o) in out.iter_mut().enumerate().take(t.dims.state) {
-        *o = t.f0[i].abs()
-            + row_bound(control, &t.g[i * m..(i + 1) * m], &mut c)
-            + row_bound(disturbance, &t.h[i * q..(i + 1) * q], &mut c);
+    for (i, o) in out.iter_mut().enumerate() {
+        *o = t.f0[i].abs() + row_bound(control, &t.g[i][..m], &mut c) + row_bound(disturbance, &t.h[i][..q], &mut c);
+    }
+}
+/// Which entries of `G` and `H` are non-zero somewhere on the grid (found by probing every
+/// node once), so the row kernels skip the structural zeros.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Sparsity {
+    pub g: Vec<bool>,
+    pub h: Vec<bool>,
+}
+
+impl Sparsity {
+    pub fn empty(dims: crate::Dims) -> Self {
+        Sparsity { g: vec![false; dims.state * dims.control], h: vec![false; dims.state * dims.disturbance] }
+    }
+    /// Marks the non-zeros of `t`.
+    pub fn record(&mut self, t: &AffineTerms) {
+        let crate::Dims { state, control, disturbance } = t.dims;
+        for k in 0..state {
+            for j in 0..control {
+                self.g[k * control + j] |= t.g[k][j] != 0.0;
+            }
+            for j in 0..disturbance {
+                self.h[k * disturbance + j] |= t.h[k][j] != 0.0;
+            }
+        }
+    }
+    pub fn union(mut self, other: &Sparsity) -> Self {
+        self.g.iter_mut().zip(&other.g).for_each(|(a, b)| *a |= b);
+        self.h.iter_mut().zip(&other.h).for_each(|(a, b)| *a |= b);
+        self
+    }
+}
+
+/// Scratch for the row Hamiltonian.
+pub(crate) struct RowScratch {
+    c: Vec<f64>,
+    cs: Vec<f64>,
+}
+
+impl RowScratch {
+    pub fn new(len: usize) -> Self {
+        RowScratch { c: vec![0.0; len], cs: vec![0.0; MAX_INPUT * len] }
+    }
+}
+
+/// `Σ_j ext_{w_j} (Mᵀp)_j w_j` along a row, added into `out`: the input term of the
+/// Hamiltonian for every node at once. `p` holds `p_k` rows of length `len`.
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+fn input_term_row(
+    entry: impl Fn(usize, usize) -> usize,
+    mat: &[f64],
+    nonzero: &[bool],
+    cols: usize,
+    p: &[f64],
+    set: &SetShape,
+    goal: Goal,
+    scratch: &mut RowScratch,
+    out: &mut [f64],
+) {
+    let len = out.len();
+    let n = p.len() / len;
+    let column = |j: usize, c: &mut [f64]| {
+        c.fill(0.0);
+        for k in 0..n {
+            if nonzero[k * cols + j] {
+                let m = &mat[entry(k, j)..][..len];
+                let pk = &p[k * len..][..len];
+                for i in 0..len {
+                    c[i] += m[i] * pk[i];
+                }
+            }
+        }
+    };
+    match set {
+        SetShape::Box { lo, hi } => {
+            for j in 0..cols {
+                column(j, &mut scratch.c);
+                let (l, h) = (lo[j], hi[j]);
+                let c = &scratch.c[..len];
+                for i in 0..len {
+                    out[i] += goal.pick(c[i] * l, c[i] * h);
+                }
+            }
+        }
+        _ => {
+            for j in 0..cols {
+                let (head, _) = scratch.cs.split_at_mut((j + 1) * len);
+                column(j, &mut head[j * len..]);
+            }
+            let mut c = [0.0; MAX_INPUT];
+            for i in 0..len {
+                for j in 0..cols {
+                    c[j] = scratch.cs[j * len + i];
+                }
+                out[i] += goal.extreme_value(set, &mut c[..cols]);
+            }
+        }
+    }
+}
+
+/// `H(x_i, p_i)` for every node `i` of a row (`p` holds the `p_k` rows), into `out`.
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+pub(crate) fn hamiltonian_row(
+    rows: &RowTerms,
+    sparsity: &Sparsity,
+    p: &[f64],
+    control: &SetShape,
+    disturbance: &SetShape,
+    players: Players,
+    scratch: &mut RowScratch,
+    out: &mut [f64],
+) {
+    let len = rows.len;
+    let crate::Dims { state: n, control: m, disturbance: q } = rows.dims;
+    out.fill(0.0);
+    for k in 0..n {
+        let (f, pk) = (rows.f0(k), &p[k * len..][..len]);
+        for i in 0..len {
+            out[i] += f[i] * pk[i];
+        }
+    }
+    input_term_row(|k, j| (k * m + j) * len, &rows.g, &sparsity.g, m, p, control, players.control, scratch, out);
+    input_term_row(
+        |k, j| (k * q + j) * len,
+        &rows.h,
+        &sparsity.h,
+        q,
+        p,
+        disturbance,
+        players.disturbance,
+        scratch,
+        out,
+    );
+}
+
+/// `Σ_k α_k(x_i)·w_k(i)` along a row: local Lax–Friedrichs dissipation with the exact
+/// per-node bounds of [`partial_bounds`], weighted by `w` (the half jumps `(p⁺ − p⁻)/2`).
+pub(crate) fn local_dissipation_row(
+    rows: &RowTerms,
+    control: &SetShape,
+    disturbance: &SetShape,
+    w: &[f64],
+    out: &mut [f64],
+) {
+    let len = rows.len;
+    let dims = rows.dims;
+    let n = dims.state;
+    let mut t = AffineTerms::new(dims);
+    let mut a = [0.0; crate::grid::MAX_DIM];
+    for i in 0..len {
+        for k in 0..n {
+            t.f0[k] = rows.f0(k)[i];
+            for j in 0..dims.control {
+                t.g[k][j] = rows.g(k, j)[i];
+            }
+            for j in 0..dims.disturbance {
+                t.h[k][j] = rows.h(k, j)[i];
+            }
+        }
+        partial_bounds(&t, control, disturbance, &mut a[..n]);
+        out[i] = (0..n).map(|k| a[k] * w[k * len + i]).sum();
     }
 }
 
@@ -152,6 +351,58 @@ mod tests {
         let (mut us, mut ds) = ([0.0], [0.0]);
         optimal_inputs(&di_terms(), &[1.0, -1.0], &u, &d, players, &mut us, &mut ds);
         assert_eq!((us[0], ds[0]), (1.0, -0.2));
+    }
+
+    #[test]
+    fn row_hamiltonian_equals_the_pointwise_one() {
+        // A model with state-dependent G and H and every set kind.
+        let dims = Dims { state: 3, control: 2, disturbance: 2 };
+        let len = 7;
+        let mut rows = RowTerms::new(dims, len);
+        let mut sparsity = Sparsity::empty(dims);
+        let terms_at = |i: usize| {
+            let mut t = AffineTerms::new(dims);
+            let x = i as f64 * 0.3 - 1.0;
+            t.f0[..3].copy_from_slice(&[x, 1.0 - x * x, 0.5]);
+            t.g[0][0] = x;
+            t.g[2][1] = 2.0;
+            t.h[1][0] = -x;
+            t.h[1][1] = 0.7;
+            t
+        };
+        for i in 0..len {
+            let t = terms_at(i);
+            sparsity.record(&t);
+            for k in 0..3 {
+                rows.f0_mut(k)[i] = t.f0[k];
+                for j in 0..2 {
+                    rows.g_mut(k, j)[i] = t.g[k][j];
+                    rows.h_mut(k, j)[i] = t.h[k][j];
+                }
+            }
+        }
+        let p: Vec<f64> = (0..3 * len).map(|v| ((v * 37 % 11) as f64 - 5.0) * 0.2).collect();
+        let sets = [
+            SetShape::Box { lo: vec![-1.0, 0.0], hi: vec![0.5, 2.0] },
+            SetShape::Ball { center: vec![0.1, -0.2], radius: 0.8 },
+            SetShape::Polytope { dim: 2, vertices: vec![0.0, 0.0, 1.0, 0.0, 0.0, 1.0] },
+        ];
+        for u in &sets {
+            for d in &sets {
+                for players in [
+                    Players { control: Goal::Minimize, disturbance: Goal::Maximize },
+                    Players { control: Goal::Maximize, disturbance: Goal::Minimize },
+                ] {
+                    let mut out = vec![0.0; len];
+                    hamiltonian_row(&rows, &sparsity, &p, u, d, players, &mut RowScratch::new(len), &mut out);
+                    for i in 0..len {
+                        let pi: Vec<f64> = (0..3).map(|k| p[k * len + i]).collect();
+                        let want = hamiltonian(&terms_at(i), &pi, u, d, players);
+                        assert!((out[i] - want).abs() < 1e-12, "{u:?} {d:?} node {i}: {} vs {want}", out[i]);
+                    }
+                }
+            }
+        }
     }
 
     #[test]

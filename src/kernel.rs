@@ -7,9 +7,9 @@
 //! slices. Ghost rows are materialised only at non-periodic faces.
 
 use crate::boundary::Boundary;
-use crate::dynamics::{AffineTerms, Dynamics};
+use crate::dynamics::{Dynamics, RowTerms};
 use crate::grid::{Grid, MAX_DIM};
-use crate::hamiltonian::{hamiltonian, partial_bounds, Players};
+use crate::hamiltonian::{hamiltonian_row, local_dissipation_row, Players, RowScratch, Sparsity};
 use crate::scalar::Real;
 use crate::sets::SetShape;
 use crate::stencil::{Spatial, Window, GHOST};
@@ -36,6 +36,10 @@ pub(crate) struct Operator<'a, D: Dynamics> {
     pub dissipation: Dissipation,
     /// Tubes clip the rate at zero (`min(0, H)`): the set only grows.
     pub clip_nonpositive: bool,
+    /// Structural non-zeros of `G` and `H` on this grid.
+    pub sparsity: Sparsity,
+    /// Coordinates along the last (row) axis.
+    pub last_axis: Vec<f64>,
 }
 
 /// One Runge–Kutta stage in Shu–Osher form:
@@ -48,12 +52,45 @@ pub(crate) struct Stage<'b, T> {
     pub floor: Option<&'b [T]>,
 }
 
+/// Whether the AVX2 + FMA build of the row kernel can run on this CPU.
+fn wide_vectors_available() -> bool {
+    #[cfg(target_arch = "x86_64")]
+    {
+        std::is_x86_feature_detected!("avx2") && std::is_x86_feature_detected!("fma")
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        false
+    }
+}
+
+/// Whether the AVX-512 build of the row kernel can run on this CPU.
+fn widest_vectors_available() -> bool {
+    #[cfg(target_arch = "x86_64")]
+    {
+        std::env::var_os("HJR_NO_AVX512").is_none()
+            && std::is_x86_feature_detected!("avx512f")
+            && std::is_x86_feature_detected!("avx512vl")
+            && wide_vectors_available()
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        false
+    }
+}
+
 struct Scratch<T> {
     padded: Vec<T>,
     ghosts: Vec<Vec<T>>,
     left: Vec<Vec<T>>,
     right: Vec<Vec<T>>,
-    terms: AffineTerms,
+    /// `p̄_k` and `(p⁺_k − p⁻_k)/2` rows, axis-major.
+    p: Vec<f64>,
+    jump: Vec<f64>,
+    rows: RowTerms,
+    hamiltonian: RowScratch,
+    rate: Vec<f64>,
+    dissipation: Vec<f64>,
     x: Vec<f64>,
 }
 
@@ -65,14 +102,44 @@ impl<D: Dynamics> Operator<'_, D> {
         let rows = self.grid.len() / row_len;
         let blocks = rayon::current_num_threads() * 16;
         let rows_per_block = rows.div_ceil(blocks).max(1);
+        let wide = wide_vectors_available();
+        let widest = widest_vectors_available();
         out.par_chunks_mut(rows_per_block * row_len).enumerate().for_each_init(
             || self.scratch(row_len),
             |scratch, (b, block)| {
                 for (j, out_row) in block.chunks_exact_mut(row_len).enumerate() {
-                    self.row(b * rows_per_block + j, stage, scratch, out_row);
+                    let r = b * rows_per_block + j;
+                    #[cfg(target_arch = "x86_64")]
+                    if widest {
+                        // SAFETY: the CPU supports AVX-512F/VL, AVX2 and FMA (checked at run time).
+                        unsafe { self.row_avx512(r, stage, scratch, out_row) };
+                        continue;
+                    }
+                    #[cfg(target_arch = "x86_64")]
+                    if wide {
+                        // SAFETY: the CPU supports AVX2 and FMA (checked at run time above).
+                        unsafe { self.row_avx2(r, stage, scratch, out_row) };
+                        continue;
+                    }
+                    let _ = (wide, widest);
+                    self.row(r, stage, scratch, out_row);
                 }
             },
         );
+    }
+
+    /// The same row code compiled for AVX-512: eight f64 lanes and 32 vector registers.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx512f,avx512vl,avx2,fma")]
+    unsafe fn row_avx512<T: Real>(&self, r: usize, stage: &Stage<T>, s: &mut Scratch<T>, out: &mut [T]) {
+        self.row(r, stage, s, out)
+    }
+
+    /// The same row code compiled for AVX2 + FMA: the stencils vectorize four f64 wide.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2,fma")]
+    unsafe fn row_avx2<T: Real>(&self, r: usize, stage: &Stage<T>, s: &mut Scratch<T>, out: &mut [T]) {
+        self.row(r, stage, s, out)
     }
 
     fn scratch<T: Real>(&self, row_len: usize) -> Scratch<T> {
@@ -82,11 +149,17 @@ impl<D: Dynamics> Operator<'_, D> {
             ghosts: vec![vec![T::zero(); row_len]; 2 * GHOST],
             left: vec![vec![T::zero(); row_len]; d],
             right: vec![vec![T::zero(); row_len]; d],
-            terms: AffineTerms::new(self.model.dims()),
+            p: vec![0.0; d * row_len],
+            jump: vec![0.0; d * row_len],
+            rows: RowTerms::new(self.model.dims(), row_len),
+            hamiltonian: RowScratch::new(row_len),
+            rate: vec![0.0; row_len],
+            dissipation: vec![0.0; row_len],
             x: vec![0.0; d],
         }
     }
 
+    #[inline(always)]
     fn row<T: Real>(&self, r: usize, stage: &Stage<T>, s: &mut Scratch<T>, out: &mut [T]) {
         let g = self.grid;
         let d = g.ndim();
@@ -157,43 +230,71 @@ impl<D: Dynamics> Operator<'_, D> {
         self.combine(start, stage, s, out);
     }
 
-    /// Hamiltonian, dissipation and the stage update for every node of a row.
-    #[inline]
+    /// Hamiltonian, dissipation and the stage update for every node of a row, as
+    /// elementwise loops over structure-of-arrays row buffers.
+    #[inline(always)]
     fn combine<T: Real>(&self, start: usize, stage: &Stage<T>, s: &mut Scratch<T>, out: &mut [T]) {
-        let g = self.grid;
-        let d = g.ndim();
+        let d = self.grid.ndim();
         let n = out.len();
-        let one_minus_keep = T::one() - stage.keep;
-        let mut p = [0.0; MAX_DIM];
-        let mut jump = [0.0; MAX_DIM];
-        let mut alpha = [0.0; MAX_DIM];
-        if let Dissipation::Global(a) = &self.dissipation {
-            alpha[..d].copy_from_slice(a);
+        for k in 0..d {
+            let (l, r) = (&s.left[k][..n], &s.right[k][..n]);
+            let (pk, jk) = (&mut s.p[k * n..][..n], &mut s.jump[k * n..][..n]);
+            for i in 0..n {
+                let (l, r) = (l[i].to_f64_lossy(), r[i].to_f64_lossy());
+                pk[i] = 0.5 * (l + r);
+                jk[i] = 0.5 * (r - l);
+            }
         }
+        s.rows.clear();
+        self.model.affine_row(&mut s.x, &self.last_axis, &mut s.rows);
+        let rate = &mut s.rate[..n];
+        hamiltonian_row(
+            &s.rows,
+            &self.sparsity,
+            &s.p,
+            self.control,
+            self.disturbance,
+            self.players,
+            &mut s.hamiltonian,
+            rate,
+        );
+        match &self.dissipation {
+            Dissipation::Global(alpha) => {
+                for (k, &a) in alpha.iter().enumerate() {
+                    let jk = &s.jump[k * n..][..n];
+                    for i in 0..n {
+                        rate[i] += a * jk[i];
+                    }
+                }
+            }
+            Dissipation::Local => {
+                local_dissipation_row(&s.rows, self.control, self.disturbance, &s.jump, &mut s.dissipation);
+                for i in 0..n {
+                    rate[i] += s.dissipation[i];
+                }
+            }
+        }
+        if self.clip_nonpositive {
+            for r in rate.iter_mut() {
+                if *r > 0.0 {
+                    *r = 0.0;
+                }
+            }
+        }
+        let one_minus_keep = T::one() - stage.keep;
+        let (src, base) = (&stage.src[start..start + n], &stage.base[start..start + n]);
         for i in 0..n {
-            s.x[d - 1] = g.coordinate(d - 1, i);
-            for k in 0..d {
-                let (l, r) = (s.left[k][i].to_f64_lossy(), s.right[k][i].to_f64_lossy());
-                p[k] = 0.5 * (l + r);
-                jump[k] = 0.5 * (r - l);
+            let advanced = src[i] + stage.dt * T::from_f64(rate[i]);
+            out[i] = stage.keep * base[i] + one_minus_keep * advanced;
+        }
+        // `<` rather than `max`: a NaN must survive the floor so the march can report it.
+        if let Some(floor) = stage.floor {
+            let floor = &floor[start..start + n];
+            for i in 0..n {
+                if out[i] < floor[i] {
+                    out[i] = floor[i];
+                }
             }
-            s.terms.clear();
-            self.model.affine(&s.x, &mut s.terms);
-            let h = hamiltonian(&s.terms, &p[..d], self.control, self.disturbance, self.players);
-            if let Dissipation::Local = self.dissipation {
-                partial_bounds(&s.terms, self.control, self.disturbance, &mut alpha[..d]);
-            }
-            let mut rate = h + (0..d).map(|k| alpha[k] * jump[k]).sum::<f64>();
-            if self.clip_nonpositive {
-                rate = rate.min(0.0);
-            }
-            let node = start + i;
-            let advanced = stage.src[node] + stage.dt * T::from_f64(rate);
-            let mut v = stage.keep * stage.base[node] + one_minus_keep * advanced;
-            if let Some(floor) = stage.floor {
-                v = v.max(floor[node]);
-            }
-            out[i] = v;
         }
     }
 }

@@ -5,15 +5,20 @@ use num_traits::Float;
 /// A storage scalar for value functions and stencils.
 pub trait Real: Float + Send + Sync + Copy + std::fmt::Debug + std::iter::Sum + 'static {
     const NAME: &'static str;
-    /// Smallest ε that keeps WENO weights finite in this precision.
+    /// The ε floor of WENO weights `d/(β + ε)²`: `ε²` must stay a normal number, or a
+    /// linear region (β = 0) gives ∞/∞ = NaN.
     const TINY: Self;
+    /// Whether products of four squared WENO smoothness terms stay normal numbers
+    /// (true for f64), which allows the single-division weight formula.
+    const WIDE_EXPONENT: bool;
     fn from_f64(v: f64) -> Self;
     fn to_f64_lossy(self) -> f64;
 }
 
 impl Real for f64 {
     const NAME: &'static str = "f64";
-    const TINY: f64 = 1e-99;
+    const TINY: f64 = 1e-70;
+    const WIDE_EXPONENT: bool = true;
     #[inline(always)]
     fn from_f64(v: f64) -> Self {
         v
@@ -26,7 +31,8 @@ impl Real for f64 {
 
 impl Real for f32 {
     const NAME: &'static str = "f32";
-    const TINY: f32 = 1e-30;
+    const TINY: f32 = 1e-18;
+    const WIDE_EXPONENT: bool = false;
     #[inline(always)]
     fn from_f64(v: f64) -> Self {
         v as f32

@@ -100,7 +100,7 @@ impl SetShape {
         }
     }
 
-    /// Support value only, without the maximizer (hot path: no scratch needed for boxes).
+    /// Support value only, without the maximizer.
     #[inline]
     pub fn support_value(&self, c: &[f64]) -> f64 {
         match self {

@@ -6,7 +6,7 @@ use crate::disturbance::DisturbanceBounds;
 use crate::dynamics::{AffineTerms, Dynamics};
 use crate::error::{Error, Result};
 use crate::grid::{Grid, MAX_DIM};
-use crate::hamiltonian::partial_bounds;
+use crate::hamiltonian::{partial_bounds, Sparsity};
 use crate::kernel::{Dissipation, Operator, Stage};
 use crate::problem::{Mode, Observer, Outcome, Problem, Progress, Values};
 use crate::scalar::Real;
@@ -15,37 +15,41 @@ use crate::sets::SetShape;
 use rayon::prelude::*;
 use std::time::Instant;
 
-/// Per-axis maxima of `α_k(x)` over the grid, and `max_x Σ_k α_k(x)/Δx_k`.
-fn dissipation_bounds<D: Dynamics>(
+/// One pass over the grid: per-axis maxima of `α_k(x)`, `max_x Σ_k α_k(x)/Δx_k`, and the
+/// structural non-zeros of `G` and `H`.
+fn probe_model<D: Dynamics>(
     grid: &Grid,
     model: &D,
     control: &SetShape,
     disturbance: &SetShape,
-) -> (Vec<f64>, f64) {
+) -> (Vec<f64>, f64, Sparsity) {
     let d = grid.ndim();
     let dims = model.dims();
-    let identity = || (vec![0.0f64; d], 0.0f64);
-    (0..grid.len())
+    type Acc = ([f64; MAX_DIM], f64, Sparsity);
+    let merge = |(a, r, s): Acc, (b, q, t): Acc| (std::array::from_fn(|k| a[k].max(b[k])), r.max(q), s.union(&t));
+    // Chunks with their own scratch: a per-node fold would move the terms by value.
+    let chunk = 4096;
+    let (amax, rate, sparsity) = (0..grid.len().div_ceil(chunk))
         .into_par_iter()
-        .fold(
-            || (identity(), AffineTerms::new(dims), vec![0.0; d]),
-            |((mut amax, mut rate), mut terms, mut x), n| {
+        .map(|c| {
+            let (mut terms, mut x) = (AffineTerms::new(dims), vec![0.0; d]);
+            let (mut amax, mut rate, mut sparsity) = ([0.0f64; MAX_DIM], 0.0f64, Sparsity::empty(dims));
+            for n in c * chunk..((c + 1) * chunk).min(grid.len()) {
                 grid.node(n, &mut x);
                 terms.clear();
                 model.affine(&x, &mut terms);
+                sparsity.record(&terms);
                 let mut a = [0.0; MAX_DIM];
                 partial_bounds(&terms, control, disturbance, &mut a[..d]);
-                let mut r = 0.0;
+                rate = rate.max((0..d).map(|k| a[k] / grid.spacing()[k]).sum::<f64>());
                 for k in 0..d {
                     amax[k] = amax[k].max(a[k]);
-                    r += a[k] / grid.spacing()[k];
                 }
-                rate = rate.max(r);
-                ((amax, rate), terms, x)
-            },
-        )
-        .map(|(acc, _, _)| acc)
-        .reduce(identity, |(a, r), (b, s)| (a.iter().zip(&b).map(|(x, y)| x.max(*y)).collect::<Vec<f64>>(), r.max(s)))
+            }
+            (amax, rate, sparsity)
+        })
+        .reduce(|| ([0.0; MAX_DIM], 0.0, Sparsity::empty(dims)), merge);
+    (amax[..d].to_vec(), rate, sparsity)
 }
 
 fn to_storage<T: Real>(values: &Values) -> Vec<T> {
@@ -96,7 +100,7 @@ pub(crate) fn solve<D: Dynamics, T: Real>(
         ));
     }
     let scheme = problem.scheme;
-    let (alpha, max_rate) = dissipation_bounds(grid, model, control, disturbance);
+    let (alpha, max_rate, sparsity) = probe_model(grid, model, control, disturbance);
     let time_step = match scheme.dissipation {
         DissipationKind::Global => {
             let rate: f64 = alpha.iter().zip(grid.spacing()).map(|(a, h)| a / h).sum();
@@ -117,6 +121,8 @@ pub(crate) fn solve<D: Dynamics, T: Real>(
             DissipationKind::Local => Dissipation::Local,
         },
         clip_nonpositive: problem.mode.clips(),
+        sparsity,
+        last_axis: grid.axis_coordinates(grid.ndim() - 1),
     };
     let floor: Vec<T> = problem.set_values.iter().map(|&c| T::from_f64(c)).collect();
     let mut v: Vec<T> = match start {

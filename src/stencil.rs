@@ -47,7 +47,7 @@ impl Spatial {
         }
     }
 
-    #[inline]
+    #[inline(always)]
     pub fn apply<T: Real>(self, w: &Window<T>, inv_dx: T, left: &mut [T], right: &mut [T]) {
         match self {
             Spatial::First => first_order(w, inv_dx, left, right),
@@ -70,6 +70,7 @@ fn c<T: Real>(v: f64) -> T {
     T::from_f64(v)
 }
 
+#[inline(always)]
 pub fn first_order<T: Real>(w: &Window<T>, inv_dx: T, left: &mut [T], right: &mut [T]) {
     let n = left.len();
     let [_, _, m1, z, p1, _, _] = rows(w, n);
@@ -77,6 +78,16 @@ pub fn first_order<T: Real>(w: &Window<T>, inv_dx: T, left: &mut [T], right: &mu
     for i in 0..n {
         left[i] = (z[i] - m1[i]) * inv_dx;
         right[i] = (p1[i] - z[i]) * inv_dx;
+    }
+}
+
+/// The larger argument, without `f64::max`'s NaN handling (a NaN surfaces later anyway).
+#[inline(always)]
+fn larger<T: Real>(a: T, b: T) -> T {
+    if a > b {
+        a
+    } else {
+        b
     }
 }
 
@@ -90,6 +101,7 @@ fn smaller<T: Real>(a: T, b: T) -> T {
     }
 }
 
+#[inline(always)]
 pub fn eno2<T: Real>(w: &Window<T>, inv_dx: T, left: &mut [T], right: &mut [T]) {
     // D⁻ = Δ⁻/h + m(s_{i−1}, s_i)/(2h), D⁺ = Δ⁺/h − m(s_i, s_{i+1})/(2h), with s_j the second
     // undivided difference and m the smaller in magnitude: exact for quadratics.
@@ -106,6 +118,7 @@ pub fn eno2<T: Real>(w: &Window<T>, inv_dx: T, left: &mut [T], right: &mut [T]) 
     }
 }
 
+#[inline(always)]
 pub fn eno3<T: Real>(w: &Window<T>, inv_dx: T, left: &mut [T], right: &mut [T]) {
     // Newton form on undivided differences: d1_{j+½} = φ_{j+1} − φ_j, d2_j = d1_{j+½} − d1_{j−½},
     // d3_{j+½} = d2_{j+1} − d2_j. With the divided differences of Osher–Fedkiw (D2 = d2/(2h²),
@@ -150,13 +163,14 @@ pub fn eno3<T: Real>(w: &Window<T>, inv_dx: T, left: &mut [T], right: &mut [T]) 
     }
 }
 
+#[inline(always)]
 pub fn weno3<T: Real>(w: &Window<T>, inv_dx: T, left: &mut [T], right: &mut [T]) {
     // Two second-order candidates on first differences v1..v3, ideal weights 1/3, 2/3.
     let n = left.len();
     let [_, m2, m1, z, p1, p2, _] = rows(w, n);
     let right = &mut right[..n];
     let weno = |v1: T, v2: T, v3: T| {
-        let eps = c::<T>(1e-6) * (v1 * v1).max(v2 * v2).max(v3 * v3) + T::TINY;
+        let eps = c::<T>(1e-6) * larger(larger(v1 * v1, v2 * v2), v3 * v3) + T::TINY;
         let a1 = c::<T>(1.0 / 3.0) / (eps + (v2 - v1) * (v2 - v1)).powi(2);
         let a2 = c::<T>(2.0 / 3.0) / (eps + (v3 - v2) * (v3 - v2)).powi(2);
         let phi1 = c::<T>(0.5) * (c::<T>(3.0) * v2 - v1);
@@ -185,14 +199,25 @@ fn weno5_combine<T: Real>(v1: T, v2: T, v3: T, v4: T, v5: T) -> T {
     let s2 = k(13.0 / 12.0) * sq(v2 - k(2.0) * v3 + v4) + k(0.25) * sq(v2 - v4);
     let s3 = k(13.0 / 12.0) * sq(v3 - k(2.0) * v4 + v5) + k(0.25) * sq(k(3.0) * v3 - k(4.0) * v4 + v5);
     // ε scaled by the data (Osher–Fedkiw): keeps the weights meaningful at any magnitude.
-    let big = sq(v1).max(sq(v2)).max(sq(v3)).max(sq(v4)).max(sq(v5));
+    let big = larger(larger(larger(sq(v1), sq(v2)), larger(sq(v3), sq(v4))), sq(v5));
     let eps = k(1e-6) * big + T::TINY;
-    let a1 = k(0.1) / sq(s1 + eps);
-    let a2 = k(0.6) / sq(s2 + eps);
-    let a3 = k(0.3) / sq(s3 + eps);
-    (a1 * phi1 + a2 * phi2 + a3 * phi3) / (a1 + a2 + a3)
+    let (q1, q2, q3) = (sq(s1 + eps), sq(s2 + eps), sq(s3 + eps));
+    if T::WIDE_EXPONENT {
+        // αᵢ = dᵢ/qᵢ scaled by q1·q2·q3: one division per evaluation instead of four.
+        // Safe in f64: each qᵢ ≥ TINY² = 1e-140, so products of two stay normal.
+        let a1 = k(0.1) * q2 * q3;
+        let a2 = k(0.6) * q1 * q3;
+        let a3 = k(0.3) * q1 * q2;
+        (a1 * phi1 + a2 * phi2 + a3 * phi3) / (a1 + a2 + a3)
+    } else {
+        let a1 = k(0.1) / q1;
+        let a2 = k(0.6) / q2;
+        let a3 = k(0.3) / q3;
+        (a1 * phi1 + a2 * phi2 + a3 * phi3) / (a1 + a2 + a3)
+    }
 }
 
+#[inline(always)]
 pub fn weno5<T: Real>(w: &Window<T>, inv_dx: T, left: &mut [T], right: &mut [T]) {
     let n = left.len();
     let [m3, m2, m1, z, p1, p2, p3] = rows(w, n);

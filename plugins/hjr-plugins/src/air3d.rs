@@ -2,6 +2,7 @@
 //! frame: `x' = −v_e + v_p cos ψ + u y`, `y' = v_p sin ψ − u x`, `ψ' = d − u`, with the
 //! evader's turn rate `u` the control and the pursuer's turn rate `d` the disturbance.
 
+use hjr::dynamics::RowTerms;
 use hjr::sets::{BoxSet, InputSet};
 use hjr::{AffineTerms, Dims, Dynamics, DynamicsSpec, Error, Result, System};
 use serde::{Deserialize, Serialize};
@@ -40,7 +41,7 @@ impl Dynamics for Air3D {
     fn state_names(&self) -> Vec<String> {
         vec!["x".into(), "y".into(), "psi".into()]
     }
-    #[inline]
+    #[inline(always)]
     fn affine(&self, x: &[f64], t: &mut AffineTerms) -> bool {
         let (s, c) = x[2].sin_cos();
         t.f0[0] = -self.evader_speed + self.pursuer_speed * c;
@@ -49,6 +50,18 @@ impl Dynamics for Air3D {
         t.set_g(1, 0, -x[0]);
         t.set_g(2, 0, -1.0);
         t.set_h(2, 0, 1.0);
+        true
+    }
+    fn affine_row(&self, x: &mut [f64], last: &[f64], rows: &mut RowTerms) -> bool {
+        for (i, &psi) in last.iter().enumerate() {
+            let (s, c) = psi.sin_cos();
+            rows.f0_mut(0)[i] = -self.evader_speed + self.pursuer_speed * c;
+            rows.f0_mut(1)[i] = self.pursuer_speed * s;
+        }
+        rows.g_mut(0, 0).fill(x[1]);
+        rows.g_mut(1, 0).fill(-x[0]);
+        rows.g_mut(2, 0).fill(-1.0);
+        rows.h_mut(2, 0).fill(1.0);
         true
     }
 }

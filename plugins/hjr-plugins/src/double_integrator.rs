@@ -1,5 +1,6 @@
 //! `x1' = x2`, `x2' = u + d`: the textbook system whose safe set has a closed form.
 
+use hjr::dynamics::RowTerms;
 use hjr::sets::{BoxSet, InputSet};
 use hjr::{AffineTerms, Dims, Dynamics, DynamicsSpec, Result, System};
 use serde::{Deserialize, Serialize};
@@ -31,11 +32,17 @@ impl Dynamics for DoubleIntegrator {
     fn state_names(&self) -> Vec<String> {
         vec!["position".into(), "velocity".into()]
     }
-    #[inline]
+    #[inline(always)]
     fn affine(&self, x: &[f64], t: &mut AffineTerms) -> bool {
         t.f0[0] = x[1];
         t.set_g(1, 0, 1.0);
         t.set_h(1, 0, 1.0);
+        true
+    }
+    fn affine_row(&self, _x: &mut [f64], last: &[f64], rows: &mut RowTerms) -> bool {
+        rows.f0_mut(0).copy_from_slice(last);
+        rows.g_mut(1, 0).fill(1.0);
+        rows.h_mut(1, 0).fill(1.0);
         true
     }
 }

@@ -1,5 +1,7 @@
 //! Linear time-invariant systems `x' = A x + B u + E d`, given by their matrices.
 
+use hjr::dynamics::RowTerms;
+use hjr::dynamics::{MAX_INPUT, MAX_STATE};
 use hjr::sets::InputSet;
 use hjr::{AffineTerms, Dims, Dynamics, DynamicsSpec, Error, Result, System};
 use serde::{Deserialize, Serialize};
@@ -29,13 +31,72 @@ impl Linear {
     }
 }
 
-impl Dynamics for Linear {
+/// The model a [`Linear`] config builds: rows padded to fixed sizes so the per-node copy
+/// is a handful of vector moves.
+#[derive(Debug, Clone)]
+struct LinearModel {
+    dims: Dims,
+    a: Vec<[f64; MAX_STATE]>,
+    b: Vec<[f64; MAX_INPUT]>,
+    e: Vec<[f64; MAX_INPUT]>,
+    spec: Linear,
+}
+
+fn padded<const N: usize>(rows: &[Vec<f64>], n: usize) -> Vec<[f64; N]> {
+    (0..n)
+        .map(|i| {
+            let mut row = [0.0; N];
+            if let Some(r) = rows.get(i) {
+                row[..r.len()].copy_from_slice(r);
+            }
+            row
+        })
+        .collect()
+}
+
+impl Dynamics for LinearModel {
     fn dims(&self) -> Dims {
-        Dims { state: self.n(), control: Self::cols(&self.b), disturbance: Self::cols(&self.e) }
+        self.dims
     }
     fn control_set(&self) -> &dyn InputSet {
-        &*self.control
+        &*self.spec.control
     }
+    fn state_names(&self) -> Vec<String> {
+        self.spec.state_names()
+    }
+    #[inline(always)]
+    fn affine(&self, x: &[f64], t: &mut AffineTerms) -> bool {
+        let n = self.dims.state;
+        for i in 0..n {
+            let a = &self.a[i];
+            t.f0[i] = (0..n).map(|k| a[k] * x[k]).sum();
+            t.g[i] = self.b[i];
+            t.h[i] = self.e[i];
+        }
+        true
+    }
+    fn affine_row(&self, x: &mut [f64], last: &[f64], rows: &mut RowTerms) -> bool {
+        // Along a row only the last coordinate moves: f0_k = (A x)_k with x_last = last[i].
+        let Dims { state: n, control: m, disturbance: q } = self.dims;
+        for k in 0..n {
+            let a = &self.a[k];
+            let fixed: f64 = (0..n - 1).map(|l| a[l] * x[l]).sum();
+            let slope = a[n - 1];
+            for (f, &xl) in rows.f0_mut(k).iter_mut().zip(last) {
+                *f = fixed + slope * xl;
+            }
+            for j in 0..m {
+                rows.g_mut(k, j).fill(self.b[k][j]);
+            }
+            for j in 0..q {
+                rows.h_mut(k, j).fill(self.e[k][j]);
+            }
+        }
+        true
+    }
+}
+
+impl Linear {
     fn state_names(&self) -> Vec<String> {
         if self.names.len() == self.n() {
             self.names.clone()
@@ -43,17 +104,11 @@ impl Dynamics for Linear {
             (0..self.n()).map(|k| format!("x{k}")).collect()
         }
     }
-    #[inline]
-    fn affine(&self, x: &[f64], t: &mut AffineTerms) -> bool {
-        let Dims { control: m, disturbance: q, .. } = t.dims;
-        for (i, row) in self.a.iter().enumerate() {
-            t.f0[i] = row.iter().zip(x).map(|(a, b)| a * b).sum();
-            t.g[i * m..(i + 1) * m].copy_from_slice(&self.b[i]);
-            if q > 0 {
-                t.h[i * q..(i + 1) * q].copy_from_slice(&self.e[i]);
-            }
-        }
-        true
+}
+
+impl Linear {
+    fn dims(&self) -> Dims {
+        Dims { state: self.n(), control: Self::cols(&self.b), disturbance: Self::cols(&self.e) }
     }
 }
 
@@ -84,6 +139,16 @@ impl DynamicsSpec for Linear {
         if !self.e.is_empty() {
             check_matrix("e", &self.e, n, Self::cols(&self.e))?;
         }
-        System::new(self.clone())
+        let dims = self.dims();
+        if n > MAX_STATE || dims.control > MAX_INPUT || dims.disturbance > MAX_INPUT {
+            return Err(Error::input("a", format!("at most {MAX_STATE} states and {MAX_INPUT} inputs are supported")));
+        }
+        System::new(LinearModel {
+            dims,
+            a: padded(&self.a, n),
+            b: padded(&self.b, n),
+            e: padded(&self.e, n),
+            spec: self.clone(),
+        })
     }
 }

@@ -1,0 +1,85 @@
+//! Every solver mode against a 1-D closed form, `x' = u + d` on a box (the fronts move at
+//! the net speed the winning player can force).
+
+mod common;
+use common::{solve, zero_crossings};
+
+fn config(mode: &str, u: (f64, f64), d: Option<(f64, f64)>, horizon: f64) -> String {
+    let (e, dist) = match d {
+        Some((lo, hi)) => ("e = [[1.0]]", format!("[disturbance]\ntype = \"Box\"\nlo = [{lo}]\nhi = [{hi}]\n")),
+        None => ("", String::new()),
+    };
+    let set = if mode == "viability" { "constraint" } else { "target" };
+    format!(
+        r#"
+name = "line"
+[dynamics]
+type = "Linear"
+a = [[0.0]]
+b = [[1.0]]
+{e}
+control = {{ type = "Box", lo = [{}], hi = [{}] }}
+{dist}
+[{set}]
+type = "Box"
+lo = [-1.0]
+hi = [1.0]
+[grid]
+lo = [-3.0]
+hi = [3.0]
+shape = [301]
+[solve]
+mode = "{mode}"
+horizon = {horizon}
+tolerance = 0
+"#,
+        u.0, u.1
+    )
+}
+
+fn crossings(text: &str) -> Vec<f64> {
+    let (problem, outcome) = solve(text, &[]);
+    zero_crossings(&problem.grid.axis_coordinates(0), &outcome.values.to_f64())
+}
+
+fn assert_near(got: &[f64], want: &[f64]) {
+    assert_eq!(got.len(), want.len(), "crossings {got:?}, expected {want:?}");
+    for (g, w) in got.iter().zip(want) {
+        assert!((g - w).abs() < 0.04, "crossings {got:?}, expected {want:?}");
+    }
+}
+
+#[test]
+fn viability_shrinks_k_at_the_disturbance_surplus() {
+    // |d| can beat |u| by 1: the walls close in at speed 1.
+    assert_near(&crossings(&config("viability", (-1.0, 1.0), Some((-2.0, 2.0)), 0.5)), &[-0.5, 0.5]);
+}
+
+#[test]
+fn viability_keeps_k_when_control_dominates() {
+    assert_near(&crossings(&config("viability", (-1.0, 1.0), Some((-0.5, 0.5)), 1.0)), &[-1.0, 1.0]);
+}
+
+#[test]
+fn reach_tube_grows_at_the_control_surplus() {
+    assert_near(&crossings(&config("reach", (-1.0, 1.0), Some((-0.5, 0.5)), 1.0)), &[-1.5, 1.5]);
+}
+
+#[test]
+fn avoid_tube_grows_at_the_disturbance_surplus() {
+    // The disturbance (pursuer) forces entry; the control (evader) maximizes.
+    assert_near(&crossings(&config("avoid", (-0.5, 0.5), Some((-1.0, 1.0)), 1.0)), &[-1.5, 1.5]);
+}
+
+#[test]
+fn avoid_tube_stays_the_target_when_the_control_wins() {
+    assert_near(&crossings(&config("avoid", (-1.0, 1.0), Some((-0.5, 0.5)), 1.0)), &[-1.0, 1.0]);
+}
+
+#[test]
+fn reach_set_moves_while_the_reach_tube_accumulates() {
+    // Drift x' = 1 (the control set is the single point 1): after 0.5 s the states that
+    // *are* in the target came from [-1.5, 0.5]; the tube is everything that passed through.
+    assert_near(&crossings(&config("reach_set", (1.0, 1.0), None, 0.5)), &[-1.5, 0.5]);
+    assert_near(&crossings(&config("reach", (1.0, 1.0), None, 0.5)), &[-1.5, 1.0]);
+}

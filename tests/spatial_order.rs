@@ -1,0 +1,87 @@
+//! Each upwind scheme's order of accuracy on a smooth periodic function: the max error of
+//! both one-sided derivatives must fall by 2^order when the grid is halved.
+
+use hjr::stencil::{Spatial, Window};
+
+fn f(x: f64) -> f64 {
+    (x).sin() + 0.3 * (2.0 * x + 0.4).cos()
+}
+fn df(x: f64) -> f64 {
+    x.cos() - 0.6 * (2.0 * x + 0.4).sin()
+}
+
+/// Max error of D⁻ and D⁺ on `n` periodic nodes over [0, 2π).
+fn max_error(scheme: Spatial, n: usize) -> f64 {
+    let h = 2.0 * std::f64::consts::PI / n as f64;
+    let xs: Vec<f64> = (0..n).map(|i| i as f64 * h).collect();
+    let shifted: Vec<Vec<f64>> =
+        (-3i64..=3).map(|o| (0..n as i64).map(|i| f(xs[(i + o).rem_euclid(n as i64) as usize])).collect()).collect();
+    let w: Window<f64> = std::array::from_fn(|j| shifted[j].as_slice());
+    let (mut left, mut right) = (vec![0.0; n], vec![0.0; n]);
+    scheme.apply(&w, 1.0 / h, &mut left, &mut right);
+    (0..n).map(|i| (left[i] - df(xs[i])).abs().max((right[i] - df(xs[i])).abs())).fold(0.0, f64::max)
+}
+
+fn observed_order(scheme: Spatial, n: usize) -> f64 {
+    let p = (max_error(scheme, n) / max_error(scheme, 2 * n)).log2();
+    eprintln!("{scheme:?} at n = {n}: observed order {p:.3}");
+    p
+}
+
+#[test]
+fn first_order_upwind_is_first_order() {
+    let p = observed_order(Spatial::First, 100);
+    assert!((0.9..1.2).contains(&p), "observed order {p}");
+}
+
+#[test]
+fn eno2_is_second_order() {
+    let p = observed_order(Spatial::Eno2, 100);
+    assert!((1.8..2.4).contains(&p), "observed order {p}");
+}
+
+#[test]
+fn eno3_is_third_order() {
+    let p = observed_order(Spatial::Eno3, 100);
+    assert!((2.7..3.5).contains(&p), "observed order {p}");
+}
+
+#[test]
+fn weno3_is_at_least_second_and_near_third_order() {
+    // WENO3 drops towards second order at critical points; away from them it is third.
+    let p = observed_order(Spatial::Weno3, 200);
+    assert!((1.9..3.5).contains(&p), "observed order {p}");
+}
+
+#[test]
+fn weno5_is_fifth_order() {
+    let p = observed_order(Spatial::Weno5, 40);
+    assert!((4.5..5.8).contains(&p), "observed order {p}");
+}
+
+#[test]
+fn every_scheme_is_exact_for_linear_functions() {
+    for scheme in [Spatial::First, Spatial::Eno2, Spatial::Eno3, Spatial::Weno3, Spatial::Weno5] {
+        let rows: Vec<Vec<f64>> = (-3..=3).map(|o| (0..5).map(|i| 2.0 * (i + o) as f64 - 1.0).collect()).collect();
+        let w: Window<f64> = std::array::from_fn(|j| rows[j].as_slice());
+        let (mut l, mut r) = (vec![0.0; 5], vec![0.0; 5]);
+        scheme.apply(&w, 1.0, &mut l, &mut r);
+        assert!(l.iter().chain(&r).all(|d| (d - 2.0).abs() < 1e-12), "{scheme:?}: {l:?} {r:?}");
+    }
+}
+
+#[test]
+fn f32_stencils_track_f64() {
+    let n = 64;
+    let rows: Vec<Vec<f64>> = (-3i64..=3).map(|o| (0..n as i64).map(|i| f((i + o) as f64 * 0.1)).collect()).collect();
+    let rows32: Vec<Vec<f32>> = rows.iter().map(|r| r.iter().map(|&v| v as f32).collect()).collect();
+    let w: Window<f64> = std::array::from_fn(|j| rows[j].as_slice());
+    let w32: Window<f32> = std::array::from_fn(|j| rows32[j].as_slice());
+    let (mut l, mut r) = (vec![0.0; n], vec![0.0; n]);
+    let (mut l32, mut r32) = (vec![0.0f32; n], vec![0.0f32; n]);
+    Spatial::Weno5.apply(&w, 10.0, &mut l, &mut r);
+    Spatial::Weno5.apply(&w32, 10.0, &mut l32, &mut r32);
+    for i in 0..n {
+        assert!((l[i] - l32[i] as f64).abs() < 1e-4 && (r[i] - r32[i] as f64).abs() < 1e-4);
+    }
+}
