@@ -56,6 +56,9 @@ pub struct SolveConfig {
     /// Half-width of the convergence band; default 3 × the largest grid spacing.
     #[serde(default)]
     pub band: Option<f64>,
+    /// Viability values are clipped at this level (> 0); default: the largest `c` on the grid.
+    #[serde(default)]
+    pub value_cap: Option<f64>,
 }
 
 fn default_check_every() -> f64 {
@@ -201,6 +204,17 @@ impl Config {
         let max_spacing = grid.spacing().iter().cloned().fold(0.0, f64::max);
         let band = s.band.unwrap_or(3.0 * max_spacing);
         check::positive("solve.band", band)?;
+        let max_c = set_values.iter().cloned().fold(f64::NEG_INFINITY, f64::max);
+        let value_cap = match (mode, s.value_cap) {
+            (Mode::Viability, Some(cap)) => {
+                check::positive("solve.value_cap", cap)?;
+                Some(cap)
+            }
+            (Mode::Viability, None) if max_c > 0.0 => Some(max_c),
+            (Mode::Viability, None) => None,
+            (_, Some(_)) => return Err(Error::input("solve.value_cap", "only viability mode clips values")),
+            (_, None) => None,
+        };
         let problem = Problem {
             name: self.name.clone(),
             grid,
@@ -210,6 +224,7 @@ impl Config {
             precision,
             disturbance,
             set_values,
+            value_cap,
         };
         Ok((system, problem))
     }

@@ -43,13 +43,15 @@ pub(crate) struct Operator<'a, D: Dynamics> {
 }
 
 /// One Runge–Kutta stage in Shu–Osher form:
-/// `out = keep·base + (1 − keep)·(src + dt·L(src))`, then `out = max(out, floor)`.
+/// `out = keep·base + (1 − keep)·(src + dt·L(src))`, then `out = min(max(out, floor), cap)`.
 pub(crate) struct Stage<'b, T> {
     pub src: &'b [T],
     pub base: &'b [T],
     pub keep: T,
     pub dt: T,
     pub floor: Option<&'b [T]>,
+    /// Upper clip applied with the floor (viability only; see `Problem::value_cap`).
+    pub cap: T,
 }
 
 /// Whether the AVX2 + FMA build of the row kernel can run on this CPU.
@@ -293,6 +295,9 @@ impl<D: Dynamics> Operator<'_, D> {
             for i in 0..n {
                 if out[i] < floor[i] {
                     out[i] = floor[i];
+                }
+                if out[i] > stage.cap {
+                    out[i] = stage.cap;
                 }
             }
         }

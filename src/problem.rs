@@ -123,6 +123,9 @@ pub struct Problem {
     pub disturbance: DisturbanceBounds,
     /// `c` (constraint or target) at every node, C order.
     pub set_values: Vec<f64>,
+    /// Viability values are clipped at this level (any M > 0 keeps the zero level set);
+    /// `None` leaves them unbounded.
+    pub value_cap: Option<f64>,
 }
 
 /// How a solve went.

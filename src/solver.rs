@@ -137,6 +137,11 @@ pub(crate) fn solve<D: Dynamics, T: Real>(
         None => floor.clone(),
     };
     let viability_floor = (problem.mode == Mode::Viability).then_some(floor.as_slice());
+    // min(M, ·) commutes with the max/inf/sup of the dynamic programming principle, so capping
+    // V at any M > 0 leaves {V ≤ 0} (and every {V ≤ −γ}) unchanged — and stops the values of
+    // unstable systems, which grow like the escaping trajectories' c, from overflowing and
+    // leaking into the safe set through the stencils.
+    let cap = T::from_f64(problem.value_cap.unwrap_or(f64::INFINITY));
     let mut s1 = vec![T::zero(); v.len()];
     let mut s2 = vec![T::zero(); v.len()];
     let mut snapshot = v.clone();
@@ -157,9 +162,9 @@ pub(crate) fn solve<D: Dynamics, T: Real>(
             let keep = T::from_f64(keep);
             // Stage sources and targets alternate between the two scratch buffers.
             match s {
-                0 => op.stage(&Stage { src: &v, base: &v, keep, dt: dt_t, floor }, &mut s1),
-                1 => op.stage(&Stage { src: &s1, base: &v, keep, dt: dt_t, floor }, &mut s2),
-                _ => op.stage(&Stage { src: &s2, base: &v, keep, dt: dt_t, floor }, &mut s1),
+                0 => op.stage(&Stage { src: &v, base: &v, keep, dt: dt_t, floor, cap }, &mut s1),
+                1 => op.stage(&Stage { src: &s1, base: &v, keep, dt: dt_t, floor, cap }, &mut s2),
+                _ => op.stage(&Stage { src: &s2, base: &v, keep, dt: dt_t, floor, cap }, &mut s1),
             }
         }
         stage_seconds += stage_clock.elapsed().as_secs_f64();

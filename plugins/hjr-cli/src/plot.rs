@@ -108,7 +108,10 @@ fn zero_segments(xs: &[f64], ys: &[f64], v: &[Vec<f64>]) -> Vec<[(f64, f64); 2]>
     segments
 }
 
-fn color(v: f64, scale: f64) -> RGBColor {
+/// Blue below zero, red above, each side scaled on its own (the unsafe side of a viability
+/// value is often orders of magnitude larger than the safe side).
+fn color(v: f64, (neg, pos): (f64, f64)) -> RGBColor {
+    let scale = if v <= 0.0 { neg } else { pos };
     let t = (v.abs() / scale).clamp(0.0, 1.0).powf(0.6);
     let fade = |full: u8| (255.0 - t * (255.0 - full as f64)) as u8;
     if v <= 0.0 {
@@ -146,7 +149,11 @@ pub fn plot(dir: &Path, name: Option<&str>, axes: &str, at: Option<&str>, out: &
                 .collect()
         })
         .collect();
-    let scale = field.iter().flatten().fold(0.0f64, |m, v| m.max(v.abs())).max(1e-12);
+    let neg = field.iter().flatten().fold(0.0f64, |m, v| m.max(-v)).max(1e-12);
+    let mut positive: Vec<f64> = field.iter().flatten().filter(|v| **v > 0.0).cloned().collect();
+    positive.sort_by(f64::total_cmp);
+    let pos = positive.get(positive.len() * 95 / 100).cloned().unwrap_or(1.0).max(1e-12);
+    let scale = (neg, pos);
     let sliced: Vec<String> =
         (0..grid.ndim()).filter(|k| *k != a && *k != b).map(|k| format!("{} = {:.3}", names[k], base[k])).collect();
     let title = if sliced.is_empty() { entry.name.clone() } else { format!("{} at {}", entry.name, sliced.join(", ")) };
