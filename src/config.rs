@@ -134,10 +134,12 @@ impl Config {
         if let Some(scheme) = table.get_mut("scheme").and_then(toml::Value::as_table_mut) {
             scheme.entry("type").or_insert_with(|| toml::Value::String("LaxFriedrichs".into()));
         }
-        serde_path_to_error::deserialize(toml::Value::Table(table)).map_err(|e| {
+        let value = toml::Value::Table(table);
+        serde_path_to_error::deserialize(value.clone()).map_err(|e| {
             let path = e.path().to_string();
             let key = if path == "." { String::new() } else { path };
-            Error::input(key, e.into_inner().message().to_string())
+            let message = e.into_inner().message().to_string();
+            Error::input(refine_key(&value, key, &message), message)
         })
     }
 
@@ -228,6 +230,35 @@ impl Config {
         };
         Ok((system, problem))
     }
+}
+
+/// Plugin tables (`type = "..."`) are buffered by typetag, which hides the inner key from
+/// the path tracker; recover it from the message where it names the field or the value.
+fn refine_key(root: &toml::Value, key: String, message: &str) -> String {
+    let quoted = |prefix: &str| message.strip_prefix(prefix).and_then(|m| m.split('`').next()).map(str::to_string);
+    if let Some(field) = quoted("unknown field `").or_else(|| quoted("missing field `")) {
+        if key.rsplit('.').next() == Some(field.as_str()) {
+            return key; // the path tracker already reached the field
+        }
+    }
+    let mut node = root;
+    for part in key.split('.').filter(|p| !p.is_empty()) {
+        match node.get(part) {
+            Some(next) => node = next,
+            None => return key,
+        }
+    }
+    let Some(table) = node.as_table() else { return key };
+    let join = |field: &str| if key.is_empty() { field.to_string() } else { format!("{key}.{field}") };
+    if let Some(field) = quoted("unknown field `").or_else(|| quoted("missing field `")) {
+        return join(&field);
+    }
+    if let Some(variant) = quoted("unknown variant `") {
+        if let Some((field, _)) = table.iter().find(|(_, v)| v.as_str() == Some(variant.as_str())) {
+            return join(field);
+        }
+    }
+    key
 }
 
 fn line_col(text: &str, offset: usize) -> String {

@@ -204,10 +204,11 @@ impl System {
                 format!("a model may have at most {MAX_INPUT} controls and disturbances"),
             ));
         }
-        let control = model.control_set().compile().map_err(|e| e.under("dynamics.control"))?;
+        // Keys are relative to `[dynamics]`; the config layer re-roots them.
+        let control = model.control_set().compile().map_err(|e| e.under("control"))?;
         if control.dim() != dims.control {
             return Err(Error::input(
-                "dynamics.control",
+                "control",
                 format!("expected a set of dimension {} (the model's controls), got {}", dims.control, control.dim()),
             ));
         }

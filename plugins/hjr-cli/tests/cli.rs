@@ -1,0 +1,162 @@
+//! The `hjr` binary as a user drives it: outputs, exit statuses, messages, and files that
+//! a failed run must leave alone.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+fn hjr(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_hjr")).args(args).output().expect("hjr runs")
+}
+
+fn example(name: &str) -> String {
+    format!("{}/../../examples/configs/{name}", env!("CARGO_MANIFEST_DIR"))
+}
+
+fn scratch(name: &str) -> PathBuf {
+    let dir = Path::new(env!("CARGO_TARGET_TMPDIR")).join(name);
+    let _ = std::fs::remove_dir_all(&dir);
+    dir
+}
+
+fn stderr(o: &Output) -> String {
+    String::from_utf8_lossy(&o.stderr).into_owned()
+}
+
+/// The header dict of a `.npy` file.
+fn npy_header(path: &Path) -> String {
+    let bytes = std::fs::read(path).unwrap();
+    assert_eq!(&bytes[..6], b"\x93NUMPY");
+    let len = u16::from_le_bytes([bytes[8], bytes[9]]) as usize;
+    String::from_utf8_lossy(&bytes[10..10 + len]).into_owned()
+}
+
+#[test]
+fn solve_writes_a_report_and_a_numpy_value_file() {
+    let out = scratch("solve_ok");
+    let o = hjr(&[
+        "solve",
+        &example("double_integrator.toml"),
+        "--out",
+        out.to_str().unwrap(),
+        "--set",
+        "grid.shape=[61,41]",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let report: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).unwrap()).unwrap();
+    let p = &report["problems"][0];
+    for key in [
+        "name",
+        "value_file",
+        "grid",
+        "mode",
+        "converged",
+        "horizon",
+        "steps",
+        "stages_per_step",
+        "seconds",
+        "safe_fraction",
+        "max_delta_band",
+    ] {
+        assert!(!p[key].is_null(), "report lacks `{key}`: {p}");
+    }
+    for key in ["lo", "hi", "shape", "periodic"] {
+        assert!(!p["grid"][key].is_null(), "report grid lacks `{key}`");
+    }
+    assert!(report["seconds"].is_number());
+    assert_eq!(p["grid"]["shape"], serde_json::json!([61, 41]));
+    assert_eq!(p["converged"], serde_json::json!(true));
+    let header = npy_header(&out.join("double_integrator.npy"));
+    assert!(header.contains("'descr': '<f8'") && header.contains("'fortran_order': False"), "{header}");
+    assert!(header.contains("(61, 41)"), "{header}");
+    // Nothing temporary is left behind.
+    let names: Vec<String> =
+        std::fs::read_dir(&out).unwrap().map(|e| e.unwrap().file_name().to_string_lossy().into()).collect();
+    assert!(names.iter().all(|n| !n.starts_with('.')), "{names:?}");
+}
+
+#[test]
+fn f32_configs_write_float32() {
+    let out = scratch("solve_f32");
+    let o = hjr(&[
+        "solve",
+        &example("double_integrator.toml"),
+        "--out",
+        out.to_str().unwrap(),
+        "--quiet",
+        "--set",
+        "grid.shape=[31,31]",
+        "--set",
+        "precision=\"f32\"",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(o.stdout.is_empty(), "--quiet prints nothing");
+    assert!(npy_header(&out.join("double_integrator.npy")).contains("'descr': '<f4'"));
+}
+
+#[test]
+fn a_run_that_fails_validation_exits_2_and_overwrites_nothing() {
+    let out = scratch("solve_bad");
+    std::fs::create_dir_all(&out).unwrap();
+    std::fs::write(out.join("report.json"), "previous results").unwrap();
+    let o =
+        hjr(&["solve", &example("double_integrator.toml"), "--out", out.to_str().unwrap(), "--set", "grid.lo=[0.0]"]);
+    assert_eq!(o.status.code(), Some(2));
+    let err = stderr(&o);
+    assert_eq!(err.trim().lines().count(), 1, "one message: {err}");
+    assert!(err.contains("`grid.lo`") && err.contains("expected 2"), "{err}");
+    assert_eq!(std::fs::read_to_string(out.join("report.json")).unwrap(), "previous results");
+}
+
+#[test]
+fn user_mistakes_on_the_command_line_exit_2() {
+    let out = scratch("cli_bad");
+    let dir = out.to_str().unwrap();
+    for args in [
+        vec!["solve", "no/such/config.toml", "--out", dir],
+        vec!["solve", &example("air3d.toml"), "--out", dir, "--set", "novalue"],
+        vec!["solve"],
+        vec!["frobnicate"],
+        vec!["plot", "no/such/dir", "--out", "x.png"],
+        vec!["bench", "--shape", "8,8"],
+    ] {
+        let o = hjr(&args);
+        assert_eq!(o.status.code(), Some(2), "{args:?}: {}", stderr(&o));
+        assert!(!stderr(&o).contains("panicked"), "{args:?}");
+    }
+}
+
+#[test]
+fn plot_draws_a_png_and_rejects_bad_slices() {
+    let out = scratch("plot");
+    let o = hjr(&[
+        "solve",
+        &example("air3d.toml"),
+        "--out",
+        out.to_str().unwrap(),
+        "--quiet",
+        "--set",
+        "grid.shape=[21,21,12]",
+        "--set",
+        "solve.horizon=0.5",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let png = out.join("slice.png");
+    let o = hjr(&["plot", out.to_str().unwrap(), "--axes", "x,y", "--at", "psi=3.14", "--out", png.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert_eq!(&std::fs::read(&png).unwrap()[..8], b"\x89PNG\r\n\x1a\n");
+    let o = hjr(&["plot", out.to_str().unwrap(), "--at", "theta=1", "--out", png.to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(stderr(&o).contains("`--at`") && stderr(&o).contains("psi"), "{}", stderr(&o));
+    let o = hjr(&["plot", out.to_str().unwrap(), "--at", "x=100", "--out", png.to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(stderr(&o).contains("outside the grid"), "{}", stderr(&o));
+}
+
+#[test]
+fn bench_reports_ns_per_node_stage() {
+    let o = hjr(&["bench", "--shape", "8,8,8,8", "--steps", "1", "--repeats", "1", "--spatial", "weno5,first"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let text = String::from_utf8_lossy(&o.stdout);
+    assert!(text.contains("| weno5 | rk3 | f64 |") && text.contains("| first | rk3 | f64 |"), "{text}");
+}

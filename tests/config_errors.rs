@@ -1,0 +1,85 @@
+//! Every class of config mistake is an error value naming the key path and what was
+//! expected — never a panic.
+
+mod common;
+use common::example;
+use hjr::config::Config;
+use hjr::ErrorKind;
+use hjr_plugins as _;
+
+/// The error for the double-integrator example with `overrides` (or a text edit).
+fn error(text: &str, overrides: &[&str]) -> hjr::Error {
+    let overrides: Vec<String> = overrides.iter().map(|s| s.to_string()).collect();
+    let result = Config::from_toml(text, &overrides).and_then(|c| c.resolve().map(|_| ()));
+    let e = result.expect_err("the config must be rejected");
+    eprintln!("{:<28} {e}", format!("{overrides:?}"));
+    assert_eq!(e.kind, ErrorKind::Input);
+    assert_eq!(e.exit_code(), 2);
+    e
+}
+
+fn di() -> String {
+    example("double_integrator.toml")
+}
+
+fn assert_error(overrides: &[&str], key: &str, words: &[&str]) {
+    let e = error(&di(), overrides);
+    assert_eq!(e.key, key, "{e}");
+    for w in words {
+        assert!(e.message.contains(w), "`{}` should mention `{w}`", e.message);
+    }
+}
+
+#[test]
+fn unknown_keys_are_named() {
+    assert_error(&["grid.spacing=0.1"], "grid.spacing", &["unknown field", "shape"]);
+    assert_error(&["colour=1"], "colour", &["unknown field"]);
+    assert_error(&["solve.tolerence=1e-3"], "solve.tolerence", &["tolerance"]);
+}
+
+#[test]
+fn unknown_types_list_the_registered_ones() {
+    assert_error(&["dynamics.type=\"Quadrotor\""], "dynamics.type", &["Quadrotor", "DoubleIntegrator", "Air3D"]);
+    assert_error(&["constraint.type=\"Cube\""], "constraint.type", &["Cube", "Box", "Ball"]);
+    assert_error(&["solve.mode=\"safe\""], "solve.mode", &["viability", "avoid"]);
+    assert_error(&["scheme.spatial=\"weno7\""], "scheme.spatial", &["weno5"]);
+}
+
+#[test]
+fn wrong_lengths_and_dimensions_are_named() {
+    assert_error(&["grid.lo=[-1.5]"], "grid.lo", &["expected 2"]);
+    assert_error(&["grid.shape=[11,11,11]", "grid.lo=[0,0,0]", "grid.hi=[1,1,1]"], "grid.shape", &["2 states"]);
+    assert_error(&["constraint.lo=[-1.0, -1.0, 0.0]"], "constraint.lo", &["expected 2"]);
+    assert_error(&["disturbance.lo=[-0.2, -0.2]", "disturbance.hi=[0.2, 0.2]"], "disturbance", &["1 component"]);
+    assert_error(&["dynamics.control.lo=[-1.0, -1.0]", "dynamics.control.hi=[1.0, 1.0]"], "dynamics.control", &["1"]);
+}
+
+#[test]
+fn bad_values_are_named() {
+    assert_error(&["grid.hi=[-1.5, 2.5]"], "grid.hi[0]", &["hi > lo"]);
+    assert_error(&["grid.shape=[2, 201]"], "grid.shape[0]", &["at least 3"]);
+    assert_error(&["grid.shape=[100000, 100000]"], "grid.shape", &["GiB"]);
+    assert_error(&["disturbance.lo=[nan]"], "disturbance.lo[0]", &["finite"]);
+    assert_error(&["disturbance.lo=[0.3]"], "disturbance.lo[0]", &["lo <= hi"]);
+    assert_error(&["solve.horizon=-1"], "solve.horizon", &["> 0"]);
+    assert_error(&["scheme.cfl=1.5"], "scheme.cfl", &["(0, 1]"]);
+    assert_error(&["grid.periodic=[4]"], "grid.periodic", &["axis 4"]);
+    assert_error(&["grid.shape=\"big\""], "grid.shape", &["invalid type"]);
+    assert_error(&["name=\"a/b\""], "name", &["letters"]);
+}
+
+#[test]
+fn the_wrong_set_table_for_the_mode_is_named() {
+    assert_error(&["solve.mode=avoid"], "constraint", &["target"]);
+    let text = di().replace("[constraint]", "[other]");
+    let e = error(&text, &[]);
+    assert!(e.key == "other" || e.key == "constraint", "{e}");
+}
+
+#[test]
+fn invalid_toml_points_at_the_line() {
+    let e = error("name = \"x\"\n[grid\nlo = 1\n", &[]);
+    assert!(e.message.contains("line 2"), "{e}");
+    let e = error(&di(), &["grid.lo=[1,"]);
+    assert_eq!(e.key, "grid.lo");
+}
