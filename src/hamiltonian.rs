@@ -262,7 +262,7 @@ fn input_term_row(
 }
 
 /// `H(x_i, p_i)` for every node `i` of a row (`p` holds the `p_k` rows), into `out`.
-#[inline(always)]
+#[cfg(test)]
 #[allow(clippy::too_many_arguments)]
 pub(crate) fn hamiltonian_row(
     rows: &RowTerms,
@@ -275,14 +275,32 @@ pub(crate) fn hamiltonian_row(
     out: &mut [f64],
 ) {
     let len = rows.len;
-    let crate::Dims { state: n, control: m, disturbance: q } = rows.dims;
     out.fill(0.0);
-    for k in 0..n {
+    for k in 0..rows.dims.state {
         let (f, pk) = (rows.f0(k), &p[k * len..][..len]);
         for i in 0..len {
             out[i] += f[i] * pk[i];
         }
     }
+    add_input_terms_row(rows, sparsity, p, control, disturbance, players, scratch, out);
+}
+
+/// Adds the control and disturbance terms of the Hamiltonian along a row to `out` (the
+/// drift term `p·f0` is fused into the kernel's derivative loop).
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+pub(crate) fn add_input_terms_row(
+    rows: &RowTerms,
+    sparsity: &Sparsity,
+    p: &[f64],
+    control: &SetShape,
+    disturbance: &SetShape,
+    players: Players,
+    scratch: &mut RowScratch,
+    out: &mut [f64],
+) {
+    let len = rows.len;
+    let crate::Dims { control: m, disturbance: q, .. } = rows.dims;
     input_term_row(|k, j| (k * m + j) * len, &rows.g, &sparsity.g, m, p, control, players.control, scratch, out);
     input_term_row(
         |k, j| (k * q + j) * len,

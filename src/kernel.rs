@@ -9,7 +9,7 @@
 use crate::boundary::Boundary;
 use crate::dynamics::{Dynamics, RowTerms};
 use crate::grid::{Grid, MAX_DIM};
-use crate::hamiltonian::{hamiltonian_row, local_dissipation_row, Players, RowScratch, Sparsity};
+use crate::hamiltonian::{add_input_terms_row, local_dissipation_row, Players, RowScratch, Sparsity};
 use crate::scalar::Real;
 use crate::sets::SetShape;
 use crate::stencil::{Spatial, Window, GHOST};
@@ -238,19 +238,30 @@ impl<D: Dynamics> Operator<'_, D> {
     fn combine<T: Real>(&self, start: usize, stage: &Stage<T>, s: &mut Scratch<T>, out: &mut [T]) {
         let d = self.grid.ndim();
         let n = out.len();
+        s.rows.clear();
+        self.model.affine_row(&mut s.x, &self.last_axis, &mut s.rows);
+        // One pass per axis: p̄_k, the half jump, the drift term p̄_k·f0_k and (global LF) the
+        // dissipation α_k·(p⁺_k − p⁻_k)/2, accumulated straight into the rate.
+        let rate = &mut s.rate[..n];
+        rate.fill(0.0);
+        let global = match &self.dissipation {
+            Dissipation::Global(alpha) => Some(alpha),
+            Dissipation::Local => None,
+        };
         for k in 0..d {
             let (l, r) = (&s.left[k][..n], &s.right[k][..n]);
             let (pk, jk) = (&mut s.p[k * n..][..n], &mut s.jump[k * n..][..n]);
+            let f0 = s.rows.f0(k);
+            let a = global.map_or(0.0, |alpha| alpha[k]);
             for i in 0..n {
                 let (l, r) = (l[i].to_f64_lossy(), r[i].to_f64_lossy());
-                pk[i] = 0.5 * (l + r);
-                jk[i] = 0.5 * (r - l);
+                let (p, j) = (0.5 * (l + r), 0.5 * (r - l));
+                pk[i] = p;
+                jk[i] = j;
+                rate[i] += f0[i] * p + a * j;
             }
         }
-        s.rows.clear();
-        self.model.affine_row(&mut s.x, &self.last_axis, &mut s.rows);
-        let rate = &mut s.rate[..n];
-        hamiltonian_row(
+        add_input_terms_row(
             &s.rows,
             &self.sparsity,
             &s.p,
@@ -260,20 +271,10 @@ impl<D: Dynamics> Operator<'_, D> {
             &mut s.hamiltonian,
             rate,
         );
-        match &self.dissipation {
-            Dissipation::Global(alpha) => {
-                for (k, &a) in alpha.iter().enumerate() {
-                    let jk = &s.jump[k * n..][..n];
-                    for i in 0..n {
-                        rate[i] += a * jk[i];
-                    }
-                }
-            }
-            Dissipation::Local => {
-                local_dissipation_row(&s.rows, self.control, self.disturbance, &s.jump, &mut s.dissipation);
-                for i in 0..n {
-                    rate[i] += s.dissipation[i];
-                }
+        if global.is_none() {
+            local_dissipation_row(&s.rows, self.control, self.disturbance, &s.jump, &mut s.dissipation);
+            for i in 0..n {
+                rate[i] += s.dissipation[i];
             }
         }
         if self.clip_nonpositive {
@@ -285,19 +286,24 @@ impl<D: Dynamics> Operator<'_, D> {
         }
         let one_minus_keep = T::one() - stage.keep;
         let (src, base) = (&stage.src[start..start + n], &stage.base[start..start + n]);
-        for i in 0..n {
-            let advanced = src[i] + stage.dt * T::from_f64(rate[i]);
-            out[i] = stage.keep * base[i] + one_minus_keep * advanced;
-        }
-        // `<` rather than `max`: a NaN must survive the floor so the march can report it.
-        if let Some(floor) = stage.floor {
-            let floor = &floor[start..start + n];
-            for i in 0..n {
-                if out[i] < floor[i] {
-                    out[i] = floor[i];
+        match stage.floor {
+            None => {
+                for i in 0..n {
+                    out[i] = stage.keep * base[i] + one_minus_keep * (src[i] + stage.dt * T::from_f64(rate[i]));
                 }
-                if out[i] > stage.cap {
-                    out[i] = stage.cap;
+            }
+            Some(floor) => {
+                let floor = &floor[start..start + n];
+                for i in 0..n {
+                    let mut v = stage.keep * base[i] + one_minus_keep * (src[i] + stage.dt * T::from_f64(rate[i]));
+                    // `<` rather than `max`: a NaN must survive the floor so the march reports it.
+                    if v < floor[i] {
+                        v = floor[i];
+                    }
+                    if v > stage.cap {
+                        v = stage.cap;
+                    }
+                    out[i] = v;
                 }
             }
         }
