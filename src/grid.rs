@@ -231,6 +231,51 @@ impl Grid {
             .collect()
     }
 
+    /// Upwind (left `D⁻`, right `D⁺`) derivatives along every axis at every node with the
+    /// given stencil, one pair of arrays per axis. Ghost values come from `boundary` on
+    /// non-periodic axes and wrap on periodic ones, exactly as in the solver.
+    pub fn upwind_gradients<T: Real>(
+        &self,
+        values: &[T],
+        spatial: crate::stencil::Spatial,
+        boundary: crate::boundary::Boundary,
+    ) -> Vec<(Vec<T>, Vec<T>)> {
+        use crate::stencil::{Window, GHOST};
+        (0..self.ndim())
+            .map(|k| {
+                let (n, stride) = (self.shape[k], self.strides[k]);
+                let (mut left, mut right) = (vec![T::zero(); values.len()], vec![T::zero(); values.len()]);
+                let mut padded = vec![T::zero(); n + 2 * GHOST];
+                let (mut l, mut r) = (vec![T::zero(); n], vec![T::zero(); n]);
+                // Each line along axis k starts at a node whose k-th index is zero.
+                for start in (0..values.len()).filter(|&f| (f / stride) % n == 0) {
+                    for i in 0..n {
+                        padded[GHOST + i] = values[start + i * stride];
+                    }
+                    for m in 1..=GHOST {
+                        let (lo, hi) = if self.periodic[k] {
+                            (padded[GHOST + (n - m % n) % n], padded[GHOST + (m - 1) % n])
+                        } else {
+                            let mm = T::from_f64(m as f64);
+                            let at = |i: usize| padded[GHOST + i];
+                            (boundary.ghost(at(0), at(1), mm), boundary.ghost(at(n - 1), at(n - 2), mm))
+                        };
+                        padded[GHOST - m] = lo;
+                        padded[GHOST + n - 1 + m] = hi;
+                    }
+                    let p = &padded;
+                    let w: Window<T> = std::array::from_fn(|j| &p[j..]);
+                    spatial.apply(&w, T::from_f64(1.0 / self.spacing[k]), &mut l, &mut r);
+                    for i in 0..n {
+                        left[start + i * stride] = l[i];
+                        right[start + i * stride] = r[i];
+                    }
+                }
+                (left, right)
+            })
+            .collect()
+    }
+
     /// Resamples node values onto `target` by multilinear interpolation (clamped outside).
     pub fn resample<T: Real>(&self, values: &[T], target: &Grid) -> Result<Vec<T>> {
         if target.ndim() != self.ndim() {
@@ -295,6 +340,27 @@ mod tests {
         let mut grad = [0.0; 2];
         g.gradient_at(&v, &[0.33, 1.01], &mut grad);
         assert!((grad[0] - 3.0).abs() < 1e-12 && (grad[1] + 2.0).abs() < 1e-12);
+    }
+
+    #[test]
+    fn upwind_gradients_match_the_derivative_on_every_axis() {
+        use crate::boundary::Boundary;
+        use crate::stencil::Spatial;
+        let tau = std::f64::consts::TAU;
+        let g = Grid::new(&[0.0, -1.0], &[tau, 1.0], &[64, 41], &[0]).unwrap();
+        let v: Vec<f64> = g.map_nodes(|x| x[0].sin() + x[1] * x[1]);
+        let grads = g.upwind_gradients(&v, Spatial::Weno5, Boundary::Extrapolate);
+        let mut x = [0.0; 2];
+        for n in 0..g.len() {
+            g.node(n, &mut x);
+            let want = [x[0].cos(), 2.0 * x[1]];
+            for k in 0..2 {
+                // Linear extrapolation makes the outermost stencils first order on axis 1.
+                let tol = if k == 1 && x[1].abs() > 0.85 { 0.2 } else { 1e-4 };
+                assert!((grads[k].0[n] - want[k]).abs() < tol, "axis {k} at {x:?}: {}", grads[k].0[n]);
+                assert!((grads[k].1[n] - want[k]).abs() < tol, "axis {k} at {x:?}: {}", grads[k].1[n]);
+            }
+        }
     }
 
     #[test]

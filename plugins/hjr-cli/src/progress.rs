@@ -16,7 +16,7 @@ impl Bar {
         }
         let bar = ProgressBar::with_draw_target(Some(TICKS as u64), ProgressDrawTarget::stderr());
         bar.set_style(
-            ProgressStyle::with_template("{spinner} horizon {msg} [{bar:30}] {percent}% eta {eta}")
+            ProgressStyle::with_template("{spinner} {msg} [{bar:20}] eta {eta}")
                 .expect("the template is valid")
                 .progress_chars("=> "),
         );
@@ -35,7 +35,7 @@ impl Observer for Bar {
         if let Some(b) = &self.0 {
             b.set_position((p.horizon_reached / p.horizon * TICKS) as u64);
             b.set_message(format!(
-                "{:.2}/{:.2} s, max |dV| {:.2e}, {} flips",
+                "t {:.2}/{:.2} s |dV| {:.1e} flips {}",
                 p.horizon_reached, p.horizon, p.max_delta_band, p.membership_changes
             ));
         }
