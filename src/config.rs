@@ -59,6 +59,12 @@ pub struct SolveConfig {
     /// Viability values are clipped at this level (> 0); default: the largest `c` on the grid.
     #[serde(default)]
     pub value_cap: Option<f64>,
+    /// Coarser grid shapes to converge on first, coarsest first (coarse-to-fine).
+    #[serde(default)]
+    pub refine: Vec<Vec<usize>>,
+    /// What a warm start does when the new disturbance bound is tighter than the old.
+    #[serde(default)]
+    pub on_tighter: crate::warm_start::OnTighter,
 }
 
 fn default_check_every() -> f64 {
@@ -143,8 +149,24 @@ impl Config {
         })
     }
 
-    /// Validates the config and resolves it into a model and a problem.
+    /// Validates the config and resolves it into a model and the problem on the config's
+    /// grid (a config that defines several problems must use [`Config::jobs`]).
     pub fn resolve(&self) -> Result<(System, Problem)> {
+        let mut jobs = self.jobs()?;
+        if jobs.len() != 1 {
+            return Err(Error::input(
+                "dynamics",
+                format!("the config defines {} problems; use `Config::jobs`", jobs.len()),
+            ));
+        }
+        let job = jobs.remove(0);
+        let problem = job.levels.into_iter().last().expect("every job has its fine level");
+        Ok((job.system, problem))
+    }
+
+    /// Validates the config and resolves it into its jobs: one per problem, each with the
+    /// problems of its refinement levels (coarsest first, the config's grid last).
+    pub fn jobs(&self) -> Result<Vec<Job>> {
         if self.name.is_empty() || !self.name.chars().all(|c| c.is_ascii_alphanumeric() || "_-.".contains(c)) {
             return Err(Error::input(
                 "name",
@@ -154,31 +176,15 @@ impl Config {
         let system = self.dynamics.build().map_err(|e| e.under("dynamics"))?;
         let dims = system.dims();
         let g = &self.grid;
-        let grid = Grid::new(&g.lo, &g.hi, &g.shape, &g.periodic).map_err(|e| e.under("grid"))?;
-        if grid.ndim() != dims.state {
+        if g.shape.len() != dims.state {
             return Err(Error::input(
                 "grid.shape",
-                format!("expected {} axes (the dynamics has {} states), got {}", dims.state, dims.state, grid.ndim()),
+                format!("expected {} axes (the dynamics has {} states), got {}", dims.state, dims.state, g.shape.len()),
             ));
         }
-        let scheme = self.scheme.settings().map_err(|e| e.under("scheme"))?;
-        let precision = self.precision;
-        check_memory(grid.len(), precision)?;
-        let disturbance = match (&self.disturbance, dims.disturbance) {
-            (None, 0) => DisturbanceBounds::none(),
-            (None, q) => {
-                return Err(Error::input("disturbance", format!("missing: the dynamics has {q} disturbance input(s)")))
-            }
-            (Some(model), q) => {
-                if model.dim() != q {
-                    return Err(Error::input(
-                        "disturbance",
-                        format!("expected {q} component(s) (the dynamics' disturbance inputs), got {}", model.dim()),
-                    ));
-                }
-                model.bounds(&grid).map_err(|e| e.under("disturbance"))?
-            }
-        };
+        // The fine grid first, so its errors name `grid.*`.
+        Grid::new(&g.lo, &g.hi, &g.shape, &g.periodic).map_err(|e| e.under("grid"))?;
+        self.scheme.settings().map_err(|e| e.under("scheme"))?;
         let mode = self.solve.mode;
         let (used, unused) = match mode {
             Mode::Viability => ((&self.constraint, "constraint"), (&self.target, "target")),
@@ -190,14 +196,70 @@ impl Config {
                 format!("mode `{}` uses `[{}]`, not `[{}]`", mode.name(), used.1, unused.1),
             ));
         }
-        let shape =
-            used.0.as_ref().ok_or_else(|| Error::input(used.1, format!("missing: mode `{}` needs it", mode.name())))?;
-        shape.validate(dims.state).map_err(|e| e.under(used.1))?;
-        let set_values = grid.map_nodes(|x| shape.value(x));
+        let (set, set_key) = (
+            used.0.as_ref().ok_or_else(|| Error::input(used.1, format!("missing: mode `{}` needs it", mode.name())))?,
+            used.1,
+        );
+        set.validate(dims.state).map_err(|e| e.under(set_key))?;
+        match (&self.disturbance, dims.disturbance) {
+            (None, 0) => {}
+            (None, q) => {
+                return Err(Error::input("disturbance", format!("missing: the dynamics has {q} disturbance input(s)")))
+            }
+            (Some(model), q) if model.dim() != q => {
+                return Err(Error::input(
+                    "disturbance",
+                    format!("expected {q} component(s) (the dynamics' disturbance inputs), got {}", model.dim()),
+                ))
+            }
+            _ => {}
+        }
+        let mut shapes = Vec::new();
+        for (i, level) in self.solve.refine.iter().enumerate() {
+            let key = format!("solve.refine[{i}]");
+            check::len(&key, level.len(), g.shape.len(), "one per grid axis")?;
+            if let Some(k) = (0..level.len()).find(|&k| level[k] > g.shape[k]) {
+                return Err(Error::input(
+                    format!("{key}[{k}]"),
+                    format!("expected a level no finer than grid.shape ({}), got {}", g.shape[k], level[k]),
+                ));
+            }
+            shapes.push((key, level.clone()));
+        }
+        shapes.push(("grid.shape".to_string(), g.shape.clone()));
+        let levels = shapes
+            .into_iter()
+            .map(|(key, shape)| {
+                let grid =
+                    Grid::new(&g.lo, &g.hi, &shape, &g.periodic).map_err(|e| Error::input(key, e.to_string()))?;
+                self.problem_on(&self.name, grid, &**set, set_key, self.disturbance.as_deref())
+            })
+            .collect::<Result<Vec<_>>>()?;
+        Ok(vec![Job { system, levels }])
+    }
+
+    /// The problem on one grid: `c` and the disturbance bound evaluated there.
+    fn problem_on(
+        &self,
+        name: &str,
+        grid: Grid,
+        set: &dyn Shape,
+        set_key: &str,
+        disturbance: Option<&dyn DisturbanceModel>,
+    ) -> Result<Problem> {
+        let scheme = self.scheme.settings().map_err(|e| e.under("scheme"))?;
+        let precision = self.precision;
+        check_memory(grid.len(), precision)?;
+        let disturbance = match disturbance {
+            None => DisturbanceBounds::none(),
+            Some(model) => model.bounds(&grid).map_err(|e| e.under("disturbance"))?,
+        };
+        let set_values = grid.map_nodes(|x| set.value(x));
         if set_values.iter().any(|v| v.is_nan()) {
-            return Err(Error::input(used.1, "the shape evaluates to NaN on the grid"));
+            return Err(Error::input(set_key, "the shape evaluates to NaN on the grid"));
         }
         let s = &self.solve;
+        let mode = s.mode;
         check::positive("solve.horizon", s.horizon)?;
         check::positive("solve.check_every", s.check_every)?;
         if !(s.tolerance.is_finite() && s.tolerance >= 0.0) {
@@ -217,8 +279,8 @@ impl Config {
             (_, Some(_)) => return Err(Error::input("solve.value_cap", "only viability mode clips values")),
             (_, None) => None,
         };
-        let problem = Problem {
-            name: self.name.clone(),
+        Ok(Problem {
+            name: name.to_string(),
             grid,
             mode,
             scheme,
@@ -227,8 +289,22 @@ impl Config {
             disturbance,
             set_values,
             value_cap,
-        };
-        Ok((system, problem))
+        })
+    }
+}
+
+/// One problem of a config: its model and its refinement levels, coarsest first; the last
+/// level is on the config's grid.
+#[derive(Debug, Clone)]
+pub struct Job {
+    pub system: System,
+    pub levels: Vec<Problem>,
+}
+
+impl Job {
+    /// The problem on the config's grid.
+    pub fn fine(&self) -> &Problem {
+        self.levels.last().expect("every job has its fine level")
     }
 }
 

@@ -27,6 +27,7 @@ pub mod sets;
 mod solver;
 pub mod stencil;
 pub mod time_integration;
+pub mod warm_start;
 
 pub use dynamics::{AffineTerms, Dims, Dynamics, DynamicsSpec, System};
 pub use error::{Error, ErrorKind, Result};

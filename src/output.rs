@@ -108,6 +108,25 @@ pub struct ProblemReport {
     pub time_step: f64,
     pub precision: String,
     pub scheme: String,
+    /// The disturbance bound the problem was solved for (compared by later warm starts).
+    #[serde(default)]
+    pub disturbance: Option<crate::warm_start::BoundRecord>,
+    /// Per refinement level, coarsest first; the last is the config's grid.
+    #[serde(default)]
+    pub levels: Vec<LevelReport>,
+    /// How a warm start was used, if any.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub warm_start: Option<crate::warm_start::WarmReport>,
+}
+
+/// One level of a coarse-to-fine solve.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct LevelReport {
+    pub shape: Vec<usize>,
+    pub converged: bool,
+    pub horizon: f64,
+    pub steps: usize,
+    pub seconds: f64,
 }
 
 impl ProblemReport {
@@ -133,6 +152,9 @@ impl ProblemReport {
             },
             scheme: format!("LaxFriedrichs/{}/{}/{:?}/cfl={}", s.spatial.name(), s.time.name(), s.dissipation, s.cfl)
                 .to_lowercase(),
+            disturbance: Some(crate::run::bound_record(problem)),
+            levels: Vec::new(),
+            warm_start: None,
         }
     }
 }

@@ -1,11 +1,13 @@
 //! The library's front door: config in, solved problems and files out. The CLI and the
-//! examples call these.
+//! examples call these. Coarse-to-fine levels and warm starts are driven here.
 
-use crate::config::Config;
+use crate::config::{Config, Job};
+use crate::disturbance::DisturbanceBounds;
 use crate::dynamics::System;
 use crate::error::{Error, Result};
-use crate::output::{write_npy, ProblemReport, Report};
-use crate::problem::{Observer, Outcome, Problem};
+use crate::output::{write_npy, LevelReport, ProblemReport, Report};
+use crate::problem::{Observer, Outcome, Problem, Values};
+use crate::warm_start::{prepare, BoundRecord, OnTighter, WarmReport, WarmStart};
 use std::path::Path;
 use std::time::Instant;
 
@@ -14,20 +16,92 @@ pub struct Solved {
     pub system: System,
     pub problem: Problem,
     pub outcome: Outcome,
+    /// One entry per refinement level, coarsest first (the last is `outcome`'s).
+    pub levels: Vec<LevelReport>,
+    pub warm_start: Option<WarmReport>,
 }
 
 impl Solved {
     pub fn report(&self) -> ProblemReport {
-        ProblemReport::new(&self.problem, self.system.state_names(), &self.outcome)
+        let mut r = ProblemReport::new(&self.problem, self.system.state_names(), &self.outcome);
+        r.seconds = self.levels.iter().map(|l| l.seconds).sum();
+        r.levels = self.levels.clone();
+        r.warm_start = self.warm_start.clone();
+        r
     }
 }
 
-/// Validates and solves every problem a config defines (one today; decomposed configs
-/// will define one per subsystem).
+/// The bound a problem was solved for, as recorded in reports.
+pub fn bound_record(problem: &Problem) -> BoundRecord {
+    let DisturbanceBounds::Uniform(set) = &problem.disturbance;
+    BoundRecord::of(set)
+}
+
+/// Solves a job: each refinement level to convergence, resampled to warm-start the next;
+/// the first level starts from `warm` (per `policy`) or from `c`.
+pub fn solve_job(
+    job: &Job,
+    warm: Option<&WarmStart>,
+    policy: OnTighter,
+    observer: &mut dyn Observer,
+) -> Result<Solved> {
+    let mut levels = Vec::with_capacity(job.levels.len());
+    let first = &job.levels[0];
+    let (mut start, warm_report) = match warm {
+        Some(w) => {
+            let (values, report) =
+                prepare(w, &first.grid, first.mode, &bound_record(first), policy, &first.set_values)?;
+            (values, Some(report))
+        }
+        None => (None, None),
+    };
+    let mut last: Option<(Outcome, &Problem)> = None;
+    for (i, problem) in job.levels.iter().enumerate() {
+        if i > 0 {
+            let (prev_outcome, prev_problem) = last.as_ref().expect("levels solve in order");
+            let v = prev_outcome.values.to_f64();
+            start = Some(Values::F64(prev_problem.grid.resample(&v, &problem.grid)?));
+        }
+        let outcome = job.system.solve(problem, start.as_ref(), observer)?;
+        levels.push(LevelReport {
+            shape: problem.grid.shape().to_vec(),
+            converged: outcome.converged,
+            horizon: outcome.horizon,
+            steps: outcome.steps,
+            seconds: outcome.seconds,
+        });
+        last = Some((outcome, problem));
+    }
+    let (outcome, problem) = last.expect("every job has its fine level");
+    Ok(Solved { system: job.system.clone(), problem: problem.clone(), outcome, levels, warm_start: warm_report })
+}
+
+/// Validates and solves every problem a config defines.
 pub fn solve_config(config: &Config, observer: &mut dyn Observer) -> Result<Vec<Solved>> {
-    let (system, problem) = config.resolve()?;
-    let outcome = system.solve(&problem, None, observer)?;
-    Ok(vec![Solved { system, problem, outcome }])
+    solve_config_from(config, None, observer)
+}
+
+/// As [`solve_config`], warm-starting each problem from the same-named problem in
+/// `previous` (a directory written by an earlier solve).
+pub fn solve_config_from(config: &Config, previous: Option<&Path>, observer: &mut dyn Observer) -> Result<Vec<Solved>> {
+    let jobs = config.jobs()?;
+    let warm: Vec<Option<WarmStart>> = jobs
+        .iter()
+        .map(|job| previous.map(|dir| load_warm_start(dir, &job.fine().name)).transpose())
+        .collect::<Result<_>>()?;
+    jobs.iter().zip(&warm).map(|(job, w)| solve_job(job, w.as_ref(), config.solve.on_tighter, observer)).collect()
+}
+
+/// Reads problem `name` of an earlier solve as a warm start.
+pub fn load_warm_start(dir: &Path, name: &str) -> Result<WarmStart> {
+    let (entry, grid, values) = Report::load(dir, Some(name)).map_err(|e| {
+        if e.key == "--name" {
+            Error::input("--warm-start", e.message)
+        } else {
+            e
+        }
+    })?;
+    Ok(WarmStart { grid, values, bound: entry.disturbance, source: dir.join(&entry.value_file).display().to_string() })
 }
 
 /// Writes `DIR/<name>.npy` per problem and `DIR/report.json`.
@@ -43,12 +117,18 @@ pub fn write_outputs(dir: &Path, solved: &[Solved], seconds: f64) -> Result<Repo
 
 /// `hjr solve`: load, validate, solve, write. Nothing is written unless everything before
 /// the write succeeded.
-pub fn solve_file(path: &Path, overrides: &[String], out: &Path, observer: &mut dyn Observer) -> Result<Report> {
+pub fn solve_file(
+    path: &Path,
+    overrides: &[String],
+    out: &Path,
+    warm_start: Option<&Path>,
+    observer: &mut dyn Observer,
+) -> Result<Report> {
     let clock = Instant::now();
     let config = Config::from_file(path, overrides)?;
     if out.exists() && !out.is_dir() {
         return Err(Error::input("--out", format!("{} exists and is not a directory", out.display())));
     }
-    let solved = solve_config(&config, observer)?;
+    let solved = solve_config_from(&config, warm_start, observer)?;
     write_outputs(out, &solved, clock.elapsed().as_secs_f64())
 }

@@ -34,6 +34,10 @@ enum Command {
         /// No progress output.
         #[arg(long)]
         quiet: bool,
+        /// Start from the value functions in an earlier output directory (same problem
+        /// names; resampled if the grids differ).
+        #[arg(long, value_name = "PREV_DIR")]
+        warm_start: Option<PathBuf>,
     },
     /// Plot a 2-D slice of a solved value function with its zero level set.
     Plot {
@@ -55,12 +59,20 @@ enum Command {
 
 fn run(cli: Cli) -> hjr::Result<()> {
     match cli.command {
-        Command::Solve { config, out, set, quiet } => {
+        Command::Solve { config, out, set, quiet, warm_start } => {
             let mut observer = progress::Bar::new(!quiet);
-            let report = hjr::run::solve_file(&config, &set, &out, &mut observer)?;
+            let report = hjr::run::solve_file(&config, &set, &out, warm_start.as_deref(), &mut observer)?;
             observer.finish();
             if !quiet {
                 for p in &report.problems {
+                    if let Some(w) = &p.warm_start {
+                        let how = match (w.used, w.conservative) {
+                            (false, _) => "dropped (bound tighter, on_tighter = cold)",
+                            (true, true) => "kept although the bound is tighter: result is conservative",
+                            (true, false) => "used",
+                        };
+                        println!("{}: warm start from {} {how}", p.name, w.from);
+                    }
                     let delta = p.max_delta_band.map_or("-".to_string(), |d| format!("{d:.2e}"));
                     println!(
                         "{}: {} {}, horizon {:.3} s, {} steps, safe fraction {:.4}, max |dV| in band {delta}, {:.2} s -> {}",

@@ -160,3 +160,45 @@ fn bench_reports_ns_per_node_stage() {
     let text = String::from_utf8_lossy(&o.stdout);
     assert!(text.contains("| weno5 | rk3 | f64 |") && text.contains("| first | rk3 | f64 |"), "{text}");
 }
+
+#[test]
+fn warm_start_reads_an_earlier_output_directory() {
+    let first = scratch("warm_first");
+    let second = scratch("warm_second");
+    let di = example("double_integrator.toml");
+    let o = hjr(&["solve", &di, "--out", first.to_str().unwrap(), "--quiet", "--set", "grid.shape=[41,41]"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let o = hjr(&[
+        "solve",
+        &di,
+        "--out",
+        second.to_str().unwrap(),
+        "--warm-start",
+        first.to_str().unwrap(),
+        "--set",
+        "grid.shape=[61,61]",
+        "--set",
+        "disturbance.lo=[-0.3]",
+        "--set",
+        "disturbance.hi=[0.3]",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(String::from_utf8_lossy(&o.stdout).contains("warm start from"));
+    let report: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(second.join("report.json")).unwrap()).unwrap();
+    let w = &report["problems"][0]["warm_start"];
+    assert_eq!(w["bound_change"], "wider");
+    assert_eq!(w["used"], true);
+    assert_eq!(w["resampled"], true);
+    // A directory without the problem is a user error.
+    let o = hjr(&[
+        "solve",
+        &example("air3d.toml"),
+        "--out",
+        second.to_str().unwrap(),
+        "--warm-start",
+        first.to_str().unwrap(),
+    ]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(stderr(&o).contains("--warm-start"), "{}", stderr(&o));
+}
