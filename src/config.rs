@@ -65,6 +65,13 @@ pub struct SolveConfig {
     /// What a warm start does when the new disturbance bound is tighter than the old.
     #[serde(default)]
     pub on_tighter: crate::warm_start::OnTighter,
+    /// Solve a decomposable model per subsystem (default); `false` solves it whole.
+    #[serde(default = "yes")]
+    pub decompose: bool,
+}
+
+fn yes() -> bool {
+    true
 }
 
 fn default_check_every() -> f64 {
@@ -182,8 +189,14 @@ impl Config {
                 format!("expected {} axes (the dynamics has {} states), got {}", dims.state, dims.state, g.shape.len()),
             ));
         }
-        // The fine grid first, so its errors name `grid.*`.
-        Grid::new(&g.lo, &g.hi, &g.shape, &g.periodic).map_err(|e| e.under("grid"))?;
+        check::len("grid.lo", g.lo.len(), dims.state, "one per state")?;
+        check::len("grid.hi", g.hi.len(), dims.state, "one per state")?;
+        if let Some(&a) = g.periodic.iter().find(|&&a| a >= dims.state) {
+            return Err(Error::input(
+                "grid.periodic",
+                format!("axis {a} does not exist (states are 0..{})", dims.state - 1),
+            ));
+        }
         self.scheme.settings().map_err(|e| e.under("scheme"))?;
         let mode = self.solve.mode;
         let (used, unused) = match mode {
@@ -227,15 +240,58 @@ impl Config {
             shapes.push((key, level.clone()));
         }
         shapes.push(("grid.shape".to_string(), g.shape.clone()));
-        let levels = shapes
+        let subsystems =
+            if self.solve.decompose { system.subsystems().map_err(|e| e.under("dynamics"))? } else { vec![] };
+        if subsystems.is_empty() {
+            let all: Vec<usize> = (0..dims.state).collect();
+            let levels = shapes
+                .iter()
+                .map(|(key, shape)| {
+                    let grid = self.sub_grid(&all, shape, key)?;
+                    self.problem_on(&self.name, grid, &**set, set_key, self.disturbance.as_deref())
+                })
+                .collect::<Result<Vec<_>>>()?;
+            return Ok(vec![Job { system, subsystem: None, levels }]);
+        }
+        subsystems
             .into_iter()
-            .map(|(key, shape)| {
-                let grid =
-                    Grid::new(&g.lo, &g.hi, &shape, &g.periodic).map_err(|e| Error::input(key, e.to_string()))?;
-                self.problem_on(&self.name, grid, &**set, set_key, self.disturbance.as_deref())
+            .map(|(sub, sub_system)| {
+                let sub_set = set.project(&sub.states).map_err(|e| e.under(set_key))?;
+                let sub_disturbance = match &self.disturbance {
+                    Some(d) => Some(d.project(&sub.disturbances, &sub.states).map_err(|e| e.under("disturbance"))?),
+                    None => None,
+                };
+                let name = format!("{}_{}", self.name, sub.name);
+                let levels = shapes
+                    .iter()
+                    .map(|(key, shape)| {
+                        let grid = self.sub_grid(&sub.states, shape, key)?;
+                        self.problem_on(&name, grid, &*sub_set, set_key, sub_disturbance.as_deref())
+                    })
+                    .collect::<Result<Vec<_>>>()?;
+                Ok(Job { system: sub_system, subsystem: Some(sub), levels })
             })
-            .collect::<Result<Vec<_>>>()?;
-        Ok(vec![Job { system, levels }])
+            .collect()
+    }
+
+    /// The grid over the state axes `axes` with `shape` (a full-length shape list), errors
+    /// keyed by the config's axis indices.
+    fn sub_grid(&self, axes: &[usize], shape: &[usize], shape_key: &str) -> Result<Grid> {
+        let g = &self.grid;
+        let pick = |v: &[f64]| axes.iter().map(|&a| v[a]).collect::<Vec<f64>>();
+        let sub_shape: Vec<usize> = axes.iter().map(|&a| shape[a]).collect();
+        let periodic: Vec<usize> = g.periodic.iter().filter_map(|p| axes.iter().position(|a| a == p)).collect();
+        Grid::new(&pick(&g.lo), &pick(&g.hi), &sub_shape, &periodic).map_err(|e| {
+            // `hi[1]` of the subsystem grid is `grid.hi[axes[1]]` of the config.
+            let (field, rest) = e.key.split_once('[').unwrap_or((e.key.as_str(), ""));
+            let index = rest.trim_end_matches(']').parse::<usize>().ok().map(|i| axes[i]);
+            let table = if field == "shape" { shape_key.to_string() } else { format!("grid.{field}") };
+            let key = match index {
+                Some(i) => format!("{table}[{i}]"),
+                None => table,
+            };
+            Error::input(key, e.message)
+        })
     }
 
     /// The problem on one grid: `c` and the disturbance bound evaluated there.
@@ -298,6 +354,8 @@ impl Config {
 #[derive(Debug, Clone)]
 pub struct Job {
     pub system: System,
+    /// The subsystem this job solves, for decomposed models.
+    pub subsystem: Option<crate::dynamics::Subsystem>,
     pub levels: Vec<Problem>,
 }
 

@@ -13,6 +13,12 @@ pub trait Shape: Debug + Send + Sync {
     fn validate(&self, state_dim: usize) -> Result<()>;
     /// `c(x)`: negative inside, positive outside.
     fn value(&self, x: &[f64]) -> f64;
+    /// The factor of a product shape on the coordinates `axes` (decomposition needs
+    /// `c(x) = max_i c_i(x_i)`); shapes that are not products over those axes refuse.
+    fn project(&self, axes: &[usize]) -> Result<Box<dyn Shape>> {
+        let _ = axes;
+        Err(Error::input("type", "this shape is not a product over subsystems, so it cannot be decomposed"))
+    }
 }
 
 /// `c(x) = max_i max(lo_i − x_i, x_i − hi_i)` over the finite bounds (`-inf`/`inf` leave an
@@ -36,6 +42,14 @@ impl Shape for BoxShape {
             return Err(Error::input("lo", "every bound is infinite: the box constrains nothing"));
         }
         Ok(())
+    }
+    fn project(&self, axes: &[usize]) -> Result<Box<dyn Shape>> {
+        let lo: Vec<f64> = axes.iter().map(|&a| self.lo[a]).collect();
+        let hi: Vec<f64> = axes.iter().map(|&a| self.hi[a]).collect();
+        if lo.iter().chain(&hi).all(|v| v.is_infinite()) {
+            return Err(Error::input("lo", format!("the box constrains none of the subsystem's states {axes:?}")));
+        }
+        Ok(Box::new(BoxShape { lo, hi }))
     }
     fn value(&self, x: &[f64]) -> f64 {
         let mut c = f64::NEG_INFINITY;
@@ -77,6 +91,14 @@ impl Shape for BallShape {
         }
         check::finite("center", &self.center)?;
         check::positive("radius", self.radius)
+    }
+    fn project(&self, axes: &[usize]) -> Result<Box<dyn Shape>> {
+        let own = self.axes();
+        let mapped: Option<Vec<usize>> = own.iter().map(|a| axes.iter().position(|b| b == a)).collect();
+        match mapped {
+            Some(m) => Ok(Box::new(BallShape { axes: Some(m), center: self.center.clone(), radius: self.radius })),
+            None => Err(Error::input("axes", format!("the ball's axes {own:?} are not all in the subsystem {axes:?}"))),
+        }
     }
     fn value(&self, x: &[f64]) -> f64 {
         let r2: f64 = self.axes().iter().zip(&self.center).map(|(&a, c)| (x[a] - c).powi(2)).sum();
@@ -144,6 +166,14 @@ impl Shape for Union {
 impl Shape for Intersection {
     fn validate(&self, n: usize) -> Result<()> {
         validate_all(&self.shapes, n)
+    }
+    /// Members that constrain the subsystem project; the rest constrain other subsystems.
+    fn project(&self, axes: &[usize]) -> Result<Box<dyn Shape>> {
+        let shapes: Vec<Box<dyn Shape>> = self.shapes.iter().filter_map(|s| s.project(axes).ok()).collect();
+        if shapes.is_empty() {
+            return Err(Error::input("shapes", format!("no member constrains the subsystem's states {axes:?}")));
+        }
+        Ok(Box::new(Intersection { shapes }))
     }
     fn value(&self, x: &[f64]) -> f64 {
         self.shapes.iter().map(|s| s.value(x)).fold(f64::NEG_INFINITY, f64::max)

@@ -12,6 +12,9 @@ pub trait DisturbanceModel: Debug + Send + Sync {
     fn dim(&self) -> usize;
     /// The bound on `grid` (keys in errors are relative to the model's table).
     fn bounds(&self, grid: &Grid) -> Result<DisturbanceBounds>;
+    /// The model of the `components` seen by a subsystem with `states` (a state-dependent
+    /// bound takes the worst case over the coordinates the subsystem does not have).
+    fn project(&self, components: &[usize], states: &[usize]) -> Result<Box<dyn DisturbanceModel>>;
 }
 
 /// The disturbance set the kernels see.
@@ -40,6 +43,13 @@ pub struct BoxDisturbance {
 impl DisturbanceModel for BoxDisturbance {
     fn dim(&self) -> usize {
         self.lo.len()
+    }
+    fn project(&self, components: &[usize], _states: &[usize]) -> Result<Box<dyn DisturbanceModel>> {
+        crate::error::check::len("hi", self.hi.len(), self.lo.len(), "as many as `lo`")?;
+        Ok(Box::new(BoxDisturbance {
+            lo: components.iter().map(|&j| self.lo[j]).collect(),
+            hi: components.iter().map(|&j| self.hi[j]).collect(),
+        }))
     }
     fn bounds(&self, _grid: &Grid) -> Result<DisturbanceBounds> {
         let set = BoxSet { lo: self.lo.clone(), hi: self.hi.clone() }.compile()?;

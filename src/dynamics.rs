@@ -158,6 +158,16 @@ pub trait Dynamics: Send + Sync + 'static {
         }
         true
     }
+    /// Self-contained subsystems this model splits into (decomposition): each one's rates
+    /// depend only on its own states, controls and disturbances. Empty: not decomposable.
+    fn subsystems(&self) -> Vec<Subsystem> {
+        Vec::new()
+    }
+    /// A dedicated (faster) model for subsystem `index`; `None` lets hjr project this model
+    /// onto the subsystem generically. Either way hjr checks it against this model.
+    fn subsystem_model(&self, _index: usize) -> Option<Result<System>> {
+        None
+    }
     /// Names of the state coordinates, for reports and plots.
     fn state_names(&self) -> Vec<String> {
         (0..self.dims().state).map(|k| format!("x{k}")).collect()
@@ -174,6 +184,19 @@ pub trait Dynamics: Send + Sync + 'static {
             out[i] = t.f0[i] + gu + hd;
         }
     }
+}
+
+/// One self-contained part of a decomposable model: index sets into the full model's
+/// states, controls and disturbances.
+#[derive(Debug, Clone, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Subsystem {
+    pub name: String,
+    pub states: Vec<usize>,
+    #[serde(default)]
+    pub controls: Vec<usize>,
+    #[serde(default)]
+    pub disturbances: Vec<usize>,
 }
 
 /// What a config's `[dynamics]` table deserializes into.
@@ -213,7 +236,7 @@ impl System {
             ));
         }
         let conic = model.control_set().conic();
-        Ok(System { inner: Arc::new(crate::problem::Model { model, control, conic }) })
+        Ok(System { inner: Arc::new(crate::problem::Model { model: Arc::new(model), control, conic }) })
     }
 
     pub fn dims(&self) -> Dims {
@@ -236,6 +259,11 @@ impl System {
     /// `f(x, u, d)`.
     pub fn rate(&self, x: &[f64], u: &[f64], d: &[f64], out: &mut [f64]) {
         self.inner.rate(x, u, d, out)
+    }
+    /// The model's subsystems with a model for each (dedicated or projected), each checked
+    /// to be self-contained and to agree with this model. Empty when not decomposable.
+    pub fn subsystems(&self) -> Result<Vec<(Subsystem, System)>> {
+        crate::decomposition::subsystems(self)
     }
     /// Solves a problem with this model (monomorphic inside), from `start` or from `c`.
     pub fn solve(

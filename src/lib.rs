@@ -12,6 +12,7 @@ pub mod config;
 pub mod constraint;
 pub mod control;
 pub mod convergence;
+pub mod decomposition;
 pub mod disturbance;
 pub mod dynamics;
 pub mod error;

@@ -178,10 +178,12 @@ pub(crate) trait ErasedModel: Send + Sync {
     fn affine(&self, x: &[f64], terms: &mut AffineTerms) -> bool;
     fn rate(&self, x: &[f64], u: &[f64], d: &[f64], out: &mut [f64]);
     fn solve(&self, problem: &Problem, start: Option<&Values>, observer: &mut dyn Observer) -> crate::Result<Outcome>;
+    fn declared_subsystems(&self) -> Vec<crate::dynamics::Subsystem>;
+    fn subsystem_model(&self, index: usize) -> Option<crate::Result<crate::dynamics::System>>;
 }
 
 pub(crate) struct Model<D> {
-    pub model: D,
+    pub model: std::sync::Arc<D>,
     pub control: SetShape,
     pub conic: ConicForm,
 }
@@ -208,8 +210,14 @@ impl<D: Dynamics> ErasedModel for Model<D> {
     }
     fn solve(&self, problem: &Problem, start: Option<&Values>, observer: &mut dyn Observer) -> crate::Result<Outcome> {
         match problem.precision {
-            Precision::F64 => crate::solver::solve::<D, f64>(&self.model, &self.control, problem, start, observer),
-            Precision::F32 => crate::solver::solve::<D, f32>(&self.model, &self.control, problem, start, observer),
+            Precision::F64 => crate::solver::solve::<D, f64>(&*self.model, &self.control, problem, start, observer),
+            Precision::F32 => crate::solver::solve::<D, f32>(&*self.model, &self.control, problem, start, observer),
         }
+    }
+    fn declared_subsystems(&self) -> Vec<crate::dynamics::Subsystem> {
+        self.model.subsystems()
+    }
+    fn subsystem_model(&self, index: usize) -> Option<crate::Result<crate::dynamics::System>> {
+        self.model.subsystem_model(index)
     }
 }

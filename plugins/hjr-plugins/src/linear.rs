@@ -1,6 +1,6 @@
 //! Linear time-invariant systems `x' = A x + B u + E d`, given by their matrices.
 
-use hjr::dynamics::RowTerms;
+use hjr::dynamics::{RowTerms, Subsystem};
 use hjr::dynamics::{MAX_INPUT, MAX_STATE};
 use hjr::sets::InputSet;
 use hjr::{AffineTerms, Dims, Dynamics, DynamicsSpec, Error, Result, System};
@@ -20,6 +20,9 @@ pub struct Linear {
     /// Optional state names.
     #[serde(default)]
     pub names: Vec<String>,
+    /// Optional decomposition into self-contained subsystems (checked against `a`, `b`, `e`).
+    #[serde(default)]
+    pub subsystems: Vec<Subsystem>,
 }
 
 impl Linear {
@@ -63,6 +66,9 @@ impl Dynamics for LinearModel {
     }
     fn state_names(&self) -> Vec<String> {
         self.spec.state_names()
+    }
+    fn subsystems(&self) -> Vec<Subsystem> {
+        self.spec.subsystems.clone()
     }
     #[inline(always)]
     fn affine(&self, x: &[f64], t: &mut AffineTerms) -> bool {
