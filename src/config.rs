@@ -53,9 +53,12 @@ pub struct SolveConfig {
     pub check_every: f64,
     #[serde(default = "default_tolerance")]
     pub tolerance: f64,
-    /// Half-width of the convergence band; default 3 × the largest grid spacing.
+    /// Half-width of the convergence band in value units; default: the nodes within
+    /// `band_cells` cells of the zero level set.
     #[serde(default)]
     pub band: Option<f64>,
+    #[serde(default = "two")]
+    pub band_cells: usize,
     /// Viability values are clipped at this level (> 0); default: the largest `c` on the grid.
     #[serde(default)]
     pub value_cap: Option<f64>,
@@ -72,6 +75,9 @@ pub struct SolveConfig {
 
 fn yes() -> bool {
     true
+}
+fn two() -> usize {
+    2
 }
 
 fn default_check_every() -> f64 {
@@ -91,6 +97,17 @@ fn parse_override_value(key: &str, text: &str) -> Result<toml::Value> {
         }
         Err(e) => Err(Error::input(key, format!("`--set` value `{text}` is not a TOML value: {}", e.message()))),
     }
+}
+
+/// A TOML table, as configs are parsed before deserialization.
+pub type TomlTable = toml::Table;
+
+/// Parses config text into a TOML table; syntax errors give the line and column.
+pub fn parse_table(text: &str) -> Result<TomlTable> {
+    toml::from_str(text).map_err(|e| {
+        let at = e.span().map(|s| line_col(text, s.start)).unwrap_or_default();
+        Error::input("", format!("invalid TOML{at}: {}", e.message()))
+    })
 }
 
 /// Applies `KEY=VALUE` overrides (dotted key paths, created as needed) to a TOML table.
@@ -133,10 +150,7 @@ impl Config {
 
     /// Parses TOML text with overrides.
     pub fn from_toml(text: &str, overrides: &[String]) -> Result<Config> {
-        let mut table: toml::Table = toml::from_str(text).map_err(|e| {
-            let at = e.span().map(|s| line_col(text, s.start)).unwrap_or_default();
-            Error::input("", format!("invalid TOML{at}: {}", e.message()))
-        })?;
+        let mut table = parse_table(text)?;
         apply_overrides(&mut table, overrides)?;
         Config::from_table(table)
     }
@@ -321,9 +335,14 @@ impl Config {
         if !(s.tolerance.is_finite() && s.tolerance >= 0.0) {
             return Err(Error::input("solve.tolerance", format!("expected a finite number >= 0, got {}", s.tolerance)));
         }
-        let max_spacing = grid.spacing().iter().cloned().fold(0.0, f64::max);
-        let band = s.band.unwrap_or(3.0 * max_spacing);
-        check::positive("solve.band", band)?;
+        let band = match s.band {
+            Some(width) => {
+                check::positive("solve.band", width)?;
+                crate::convergence::Band::Value(width)
+            }
+            None if s.band_cells == 0 => return Err(Error::input("solve.band_cells", "expected at least 1 cell")),
+            None => crate::convergence::Band::Cells(s.band_cells),
+        };
         let max_c = set_values.iter().cloned().fold(f64::NEG_INFINITY, f64::max);
         let value_cap = match (mode, s.value_cap) {
             (Mode::Viability, Some(cap)) => {

@@ -7,18 +7,51 @@ use crate::scalar::Real;
 use crate::stencil::GHOST;
 use rayon::prelude::*;
 
+/// Which nodes count as "near the zero level set".
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Band {
+    /// Nodes with `|V| ≤ width` (old or new), in value units.
+    Value(f64),
+    /// Nodes within this many cells (along any axis) of a sign change of the new `V`:
+    /// free of units, so it suits value functions whose slopes differ by axis.
+    Cells(usize),
+}
+
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Comparison {
-    /// Max |new − old| over nodes with |V| ≤ band (old or new) at least GHOST nodes from a
-    /// non-periodic face (ghost extrapolation keeps moving values there, harmlessly).
+    /// Max |new − old| over the band's nodes at least GHOST nodes from a non-periodic face
+    /// (ghost extrapolation keeps moving values there, harmlessly).
     pub max_delta_band: f64,
     /// Nodes (outside the boundary layer) whose `V ≤ 0` label changed.
     pub membership_changes: usize,
 }
 
+/// Whether node `n` (multi-index `index`) lies within `cells` of a sign change of `v`.
+fn near_sign_change<T: Real>(grid: &Grid, v: &[T], n: usize, index: &[usize], cells: usize) -> bool {
+    let inside = v[n] <= T::zero();
+    for k in 0..grid.ndim() {
+        let (len, stride) = (grid.shape()[k], grid.strides()[k]);
+        let i = index[k];
+        for o in 1..=cells {
+            for j in [i as isize - o as isize, (i + o) as isize] {
+                let j = if grid.is_periodic(k) {
+                    j.rem_euclid(len as isize) as usize
+                } else if (0..len as isize).contains(&j) {
+                    j as usize
+                } else {
+                    continue;
+                };
+                if (v[n - i * stride + j * stride] <= T::zero()) != inside {
+                    return true;
+                }
+            }
+        }
+    }
+    false
+}
+
 /// Compares two successive value functions; NaN anywhere is a numerical error.
-pub fn compare<T: Real>(grid: &Grid, old: &[T], new: &[T], band: f64) -> Result<Comparison> {
-    let band = T::from_f64(band);
+pub fn compare<T: Real>(grid: &Grid, old: &[T], new: &[T], band: Band) -> Result<Comparison> {
     let (delta, changes, nan) = (0..new.len())
         .into_par_iter()
         .fold(
@@ -28,12 +61,16 @@ pub fn compare<T: Real>(grid: &Grid, old: &[T], new: &[T], band: f64) -> Result<
                 if b.is_nan() {
                     return (delta, changes, true, index);
                 }
-                grid.unravel(n, &mut index[..grid.ndim()]);
-                if grid.boundary_distance(&index[..grid.ndim()]) < GHOST {
+                let d = grid.ndim();
+                grid.unravel(n, &mut index[..d]);
+                if grid.boundary_distance(&index[..d]) < GHOST {
                     return (delta, changes, nan, index);
                 }
                 let flipped = (a <= T::zero()) != (b <= T::zero());
-                let in_band = a.abs() <= band || b.abs() <= band;
+                let in_band = match band {
+                    Band::Value(w) => a.abs() <= T::from_f64(w) || b.abs() <= T::from_f64(w),
+                    Band::Cells(c) => flipped || near_sign_change(grid, new, n, &index[..d], c),
+                };
                 let delta = if in_band { delta.max((b - a).abs().to_f64_lossy()) } else { delta };
                 (delta, changes + flipped as usize, nan, index)
             },

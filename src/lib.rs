@@ -27,6 +27,7 @@ pub mod scheme;
 pub mod sets;
 mod solver;
 pub mod stencil;
+pub mod table;
 pub mod time_integration;
 pub mod warm_start;
 

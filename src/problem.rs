@@ -75,8 +75,8 @@ pub struct StopRule {
     pub check_every: f64,
     /// Converged when the band's max |ΔV| is below this and no node changed sides; 0 disables.
     pub tolerance: f64,
-    /// Half-width of the band around the zero level set where ΔV is measured.
-    pub band: f64,
+    /// The nodes near the zero level set where ΔV is measured.
+    pub band: crate::convergence::Band,
 }
 
 /// A value function in the problem's precision.

@@ -1,5 +1,6 @@
 //! Decomposition: the value of a system made of self-contained subsystems is the max of the
 //! subsystem values, checked against a solve of the whole system on its full grid.
+#![allow(clippy::needless_range_loop)]
 
 mod common;
 use hjr::config::Config;

@@ -53,6 +53,18 @@ enum Command {
         #[arg(long)]
         out: PathBuf,
     },
+    /// The paper's computation table: prior / warm / new x initial / update per subsystem.
+    Table {
+        config: PathBuf,
+        #[arg(long)]
+        out: PathBuf,
+        /// Override a config key for every solve (repeatable).
+        #[arg(long = "set", value_name = "KEY=VALUE")]
+        set: Vec<String>,
+        /// The update's new setting (repeatable); default: the Box disturbance widened by 5/3.
+        #[arg(long = "update-set", value_name = "KEY=VALUE")]
+        update_set: Vec<String>,
+    },
     /// Time the Runge–Kutta stage kernel: ns per grid node per stage.
     Bench(bench::BenchArgs),
 }
@@ -90,8 +102,34 @@ fn run(cli: Cli) -> hjr::Result<()> {
             Ok(())
         }
         Command::Plot { dir, name, axes, at, out } => plot::plot(&dir, name.as_deref(), &axes, at.as_deref(), &out),
+        Command::Table { config, out, set, update_set } => {
+            let text = std::fs::read_to_string(&config).map_err(|e| hjr::Error::io(&config, e))?;
+            let update = if update_set.is_empty() {
+                let mut table: hjr::config::TomlTable = toml_table(&text, &config)?;
+                hjr::config::apply_overrides(&mut table, &set)?;
+                hjr::table::default_update(&table)?
+            } else {
+                update_set
+            };
+            if out.exists() && !out.is_dir() {
+                return Err(hjr::Error::input("--out", format!("{} exists and is not a directory", out.display())));
+            }
+            let table = hjr::table::computation_table(&text, &set, &update)?;
+            std::fs::create_dir_all(&out).map_err(|e| hjr::Error::io(&out, e))?;
+            let json = serde_json::to_string_pretty(&table).map_err(|e| hjr::Error::io(&out, e))?;
+            hjr::output::write_atomically(&out.join("table.json"), |w| std::io::Write::write_all(w, json.as_bytes()))?;
+            println!("update: {}\n\n{}", table.update.join(" "), table.markdown());
+            Ok(())
+        }
         Command::Bench(args) => bench::run(&args),
     }
+}
+
+fn toml_table(text: &str, path: &std::path::Path) -> hjr::Result<hjr::config::TomlTable> {
+    hjr::config::parse_table(text).map_err(|mut e| {
+        e.key = path.display().to_string();
+        e
+    })
 }
 
 fn main() -> ExitCode {

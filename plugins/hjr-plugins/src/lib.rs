@@ -1,4 +1,5 @@
-//! Reference plugins for hjr: validation systems with known answers.
+//! Reference plugins for hjr: validation systems with known answers and the quadrotor
+//! models of the seed paper.
 //!
 //! Linking this crate registers its types with typetag; binaries that load configs must
 //! link it (`use hjr_plugins as _;`).
@@ -6,7 +7,9 @@
 pub mod air3d;
 pub mod double_integrator;
 pub mod linear;
+pub mod quadrotor;
 
 pub use air3d::Air3D;
 pub use double_integrator::DoubleIntegrator;
 pub use linear::Linear;
+pub use quadrotor::{NearHoverQuad10D, QuadVertical2D};

@@ -1,0 +1,115 @@
+//! The quadrotor reference plugins: snapshots of the example configs before and after a
+//! disturbance-bound update, and the 10-D decomposition.
+
+mod common;
+use common::{example, Lcg};
+use hjr::config::Config;
+use hjr::decomposition::combined_value;
+use hjr::run::{bound_record, solve_job, Solved};
+use hjr::warm_start::{OnTighter, WarmStart};
+use hjr::Silent;
+
+fn solve_all(name: &str, overrides: &[String], warm: Option<&[Solved]>) -> Vec<Solved> {
+    let config = Config::from_toml(&example(name), overrides).unwrap();
+    config
+        .jobs()
+        .unwrap()
+        .iter()
+        .enumerate()
+        .map(|(i, job)| {
+            let w = warm.map(|prev| WarmStart {
+                grid: prev[i].problem.grid.clone(),
+                values: prev[i].outcome.values.clone(),
+                bound: Some(bound_record(&prev[i].problem)),
+                source: "initial".into(),
+            });
+            solve_job(job, w.as_ref(), OnTighter::Cold, &mut Silent).unwrap()
+        })
+        .collect()
+}
+
+fn summary(solved: &[Solved]) -> String {
+    solved
+        .iter()
+        .map(|s| {
+            let v = s.outcome.values.to_f64();
+            let (lo, hi) = v.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &x| (a.min(x), b.max(x)));
+            let warm = s.warm_start.as_ref().map_or("cold".to_string(), |w| format!("warm ({:?})", w.bound_change));
+            format!(
+                "{}: {warm}, grid {:?}, converged {}, horizon {:.2}, steps {}, safe fraction {:.4}, V in [{:.3}, {:.3}]",
+                s.problem.name,
+                s.problem.grid.shape(),
+                s.outcome.converged,
+                s.outcome.horizon,
+                s.outcome.steps,
+                s.outcome.safe_fraction,
+                lo,
+                hi
+            )
+        })
+        .collect::<Vec<_>>()
+        .join("\n")
+}
+
+fn wider() -> Vec<String> {
+    vec!["disturbance.lo=[-0.5]".into(), "disturbance.hi=[0.5]".into()]
+}
+
+#[test]
+fn quad2d_initial_and_updated() {
+    let initial = solve_all("quad2d.toml", &[], None);
+    let updated = solve_all("quad2d.toml", &wider(), Some(&initial));
+    insta::assert_snapshot!(format!("initial\n{}\n\nupdate to ±0.5\n{}", summary(&initial), summary(&updated)));
+}
+
+#[test]
+fn quad10d_small_initial_and_updated() {
+    let initial = solve_all("quad10d_small.toml", &[], None);
+    assert_eq!(initial.len(), 3);
+    let update: Vec<String> = vec!["disturbance.lo=[-0.5, -0.5, -0.5]".into(), "disturbance.hi=[0.5, 0.5, 0.5]".into()];
+    let updated = solve_all("quad10d_small.toml", &update, Some(&initial));
+    // More disturbance never enlarges a safe set.
+    for (a, b) in initial.iter().zip(&updated) {
+        assert!(b.outcome.safe_fraction <= a.outcome.safe_fraction + 1e-12);
+    }
+    insta::assert_snapshot!(format!("initial\n{}\n\nupdate to ±0.5\n{}", summary(&initial), summary(&updated)));
+}
+
+#[test]
+fn the_10d_model_splits_into_consistent_subsystems_whose_max_is_the_full_value() {
+    let config = Config::from_toml(
+        &example("quad10d_small.toml"),
+        &["grid.shape=[9,9,9,9,9,9,9,9,11,11]".into(), "solve.horizon=0.2".into()],
+    )
+    .unwrap();
+    // jobs() checks each dedicated subsystem model against the 10-D model at probe states.
+    let jobs = config.jobs().unwrap();
+    let names: Vec<&str> = jobs.iter().map(|j| j.subsystem.as_ref().unwrap().name.as_str()).collect();
+    assert_eq!(names, ["x", "y", "z"]);
+    let solved: Vec<Solved> = jobs.iter().map(|j| solve_job(j, None, OnTighter::Cold, &mut Silent).unwrap()).collect();
+    let subsystems: Vec<_> = jobs.iter().map(|j| j.subsystem.clone().unwrap()).collect();
+    let values: Vec<Vec<f64>> = solved.iter().map(|s| s.outcome.values.to_f64()).collect();
+    let mut rng = Lcg(5);
+    for _ in 0..200 {
+        let x: Vec<f64> = (0..10).map(|k| rng.uniform(config.grid.lo[k], config.grid.hi[k])).collect();
+        let v = combined_value(&subsystems, &x, |i, xi| solved[i].problem.grid.interpolate(&values[i], xi));
+        let parts = [
+            solved[0].problem.grid.interpolate(&values[0], &x[0..4]),
+            solved[1].problem.grid.interpolate(&values[1], &x[4..8]),
+            solved[2].problem.grid.interpolate(&values[2], &x[8..10]),
+        ];
+        assert_eq!(v, parts.iter().cloned().fold(f64::NEG_INFINITY, f64::max));
+    }
+}
+
+#[test]
+fn a_control_set_that_is_not_a_product_cannot_be_decomposed() {
+    // A ball couples Sx, Sy and Tz: the subsystems would not be self-contained.
+    let bad = Config::from_toml(
+        &example("quad10d_small.toml"),
+        &["dynamics.control={ type = \"Ball\", center = [0.0, 0.0, 2.0], radius = 0.2 }".into()],
+    )
+    .unwrap();
+    let e = bad.jobs().unwrap_err();
+    assert_eq!(e.key, "dynamics.control", "{e}");
+}
