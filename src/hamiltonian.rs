@@ -319,11 +319,16 @@ pub(crate) fn add_input_terms_row(
 /// per-node bounds of [`partial_bounds`], weighted by `w` (the half jumps `(p⁺ − p⁻)/2`).
 pub(crate) fn local_dissipation_row(
     rows: &RowTerms,
+    sparsity: &Sparsity,
     control: &SetShape,
     disturbance: &SetShape,
     w: &[f64],
+    scratch: &mut RowScratch,
     out: &mut [f64],
 ) {
+    if let (SetShape::Box { lo: ul, hi: uh }, SetShape::Box { lo: dl, hi: dh }) = (control, disturbance) {
+        return local_dissipation_row_boxes(rows, sparsity, (ul, uh), (dl, dh), w, scratch, out);
+    }
     let len = rows.len;
     let dims = rows.dims;
     let n = dims.state;
@@ -341,6 +346,53 @@ pub(crate) fn local_dissipation_row(
         }
         partial_bounds(&t, control, disturbance, &mut a[..n]);
         out[i] = (0..n).map(|k| a[k] * w[k * len + i]).sum();
+    }
+}
+
+/// The same for box sets, as elementwise loops: for a row `r` of `G` (or `H`),
+/// `r·u` ranges over `[−σ(−r), σ(r)]` with `σ(r) = Σ_j max(r_j lo_j, r_j hi_j)`.
+#[allow(clippy::too_many_arguments)]
+fn local_dissipation_row_boxes(
+    rows: &RowTerms,
+    sparsity: &Sparsity,
+    (ul, uh): (&[f64], &[f64]),
+    (dl, dh): (&[f64], &[f64]),
+    w: &[f64],
+    scratch: &mut RowScratch,
+    out: &mut [f64],
+) {
+    let len = rows.len;
+    let crate::Dims { state: n, control: m, disturbance: q } = rows.dims;
+    out[..len].fill(0.0);
+    let (up, down) = scratch.cs.split_at_mut(len);
+    let (up, down) = (&mut up[..len], &mut down[..len]);
+    for k in 0..n {
+        let f0 = rows.f0(k);
+        let wk = &w[k * len..][..len];
+        let mut add_block = |entries: &[f64], nonzero: &[bool], cols: usize, lo: &[f64], hi: &[f64]| {
+            if !(0..cols).any(|j| nonzero[k * cols + j]) {
+                return;
+            }
+            up.fill(0.0);
+            down.fill(0.0);
+            for j in (0..cols).filter(|&j| nonzero[k * cols + j]) {
+                let r = &entries[(k * cols + j) * len..][..len];
+                let (l, h) = (lo[j], hi[j]);
+                for i in 0..len {
+                    let (a, b) = (r[i] * l, r[i] * h);
+                    up[i] += if a > b { a } else { b };
+                    down[i] += if -a > -b { -a } else { -b };
+                }
+            }
+            for i in 0..len {
+                out[i] += up[i].abs().max(down[i].abs()) * wk[i];
+            }
+        };
+        add_block(&rows.g, &sparsity.g, m, ul, uh);
+        add_block(&rows.h, &sparsity.h, q, dl, dh);
+        for i in 0..len {
+            out[i] += f0[i].abs() * wk[i];
+        }
     }
 }
 
@@ -420,6 +472,50 @@ mod tests {
                     }
                 }
             }
+        }
+    }
+
+    #[test]
+    fn local_dissipation_on_boxes_equals_the_pointwise_bounds() {
+        let dims = Dims { state: 2, control: 2, disturbance: 1 };
+        let len = 5;
+        let mut rows = RowTerms::new(dims, len);
+        let mut sparsity = Sparsity::empty(dims);
+        for i in 0..len {
+            let x = i as f64 - 2.0;
+            let mut t = AffineTerms::new(dims);
+            t.f0[0] = x;
+            t.f0[1] = -0.5;
+            t.g[0][1] = x * x - 1.0;
+            t.g[1][0] = 2.0;
+            t.h[1][0] = x;
+            sparsity.record(&t);
+            for k in 0..2 {
+                rows.f0_mut(k)[i] = t.f0[k];
+                for j in 0..2 {
+                    rows.g_mut(k, j)[i] = t.g[k][j];
+                }
+                rows.h_mut(k, 0)[i] = t.h[k][0];
+            }
+        }
+        let w: Vec<f64> = (0..2 * len).map(|v| 0.1 * v as f64 - 0.3).collect();
+        let u = SetShape::Box { lo: vec![-1.0, 0.5], hi: vec![2.0, 1.5] };
+        let d = SetShape::Box { lo: vec![-0.2], hi: vec![0.4] };
+        let (mut fast, mut slow) = (vec![0.0; len], vec![0.0; len]);
+        local_dissipation_row(&rows, &sparsity, &u, &d, &w, &mut RowScratch::new(len), &mut fast);
+        // The generic per-node path, reached through polytopes equal to the boxes.
+        let as_polytope = |lo: &[f64], hi: &[f64]| {
+            let dim = lo.len();
+            let vertices = (0..1usize << dim)
+                .flat_map(|c| (0..dim).map(move |j| if (c >> j) & 1 == 1 { hi[j] } else { lo[j] }))
+                .collect();
+            SetShape::Polytope { dim, vertices }
+        };
+        let (SetShape::Box { lo: ul, hi: uh }, SetShape::Box { lo: dl, hi: dh }) = (&u, &d) else { unreachable!() };
+        let (pu, pd) = (as_polytope(ul, uh), as_polytope(dl, dh));
+        local_dissipation_row(&rows, &sparsity, &pu, &pd, &w, &mut RowScratch::new(len), &mut slow);
+        for i in 0..len {
+            assert!((fast[i] - slow[i]).abs() < 1e-12, "node {i}: {} vs {}", fast[i], slow[i]);
         }
     }
 

@@ -272,7 +272,15 @@ impl<D: Dynamics> Operator<'_, D> {
             rate,
         );
         if global.is_none() {
-            local_dissipation_row(&s.rows, self.control, self.disturbance, &s.jump, &mut s.dissipation);
+            local_dissipation_row(
+                &s.rows,
+                &self.sparsity,
+                self.control,
+                self.disturbance,
+                &s.jump,
+                &mut s.hamiltonian,
+                &mut s.dissipation,
+            );
             for i in 0..n {
                 rate[i] += s.dissipation[i];
             }

@@ -15,6 +15,9 @@ pub struct BenchArgs {
     /// Precisions to time, comma separated (f64, f32).
     #[arg(long, default_value = "f64")]
     precision: String,
+    /// Lax–Friedrichs dissipation: global or local.
+    #[arg(long, default_value = "global")]
+    dissipation: String,
     /// Time steps per measurement.
     #[arg(long, default_value_t = 10)]
     steps: usize,
@@ -72,14 +75,15 @@ pub fn run(args: &BenchArgs) -> Result<()> {
         args.steps,
         args.repeats
     );
-    println!("| spatial | time | precision | ns / node-stage (median) | min | max |");
-    println!("|---|---|---|---|---|---|");
+    println!("| spatial | time | dissipation | precision | ns / node-stage (median) | min | max |");
+    println!("|---|---|---|---|---|---|---|");
     for precision in list(&args.precision) {
         for spatial in list(&args.spatial) {
             let base = vec![
                 format!("grid.shape={shape:?}"),
                 format!("scheme.spatial={spatial}"),
                 format!("precision={precision}"),
+                format!("scheme.dissipation={}", args.dissipation),
             ];
             let config = |horizon: f64| {
                 let mut set = base.clone();
@@ -102,8 +106,9 @@ pub fn run(args: &BenchArgs) -> Result<()> {
             samples.sort_by(f64::total_cmp);
             let median = samples[samples.len() / 2];
             println!(
-                "| {spatial} | {} | {precision} | {median:.2} | {:.2} | {:.2} |",
+                "| {spatial} | {} | {} | {precision} | {median:.2} | {:.2} | {:.2} |",
                 problem.scheme.time.name(),
+                args.dissipation,
                 samples[0],
                 samples[samples.len() - 1]
             );

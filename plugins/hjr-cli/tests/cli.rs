@@ -158,7 +158,10 @@ fn bench_reports_ns_per_node_stage() {
     let o = hjr(&["bench", "--shape", "8,8,8,8", "--steps", "1", "--repeats", "1", "--spatial", "weno5,first"]);
     assert!(o.status.success(), "{}", stderr(&o));
     let text = String::from_utf8_lossy(&o.stdout);
-    assert!(text.contains("| weno5 | rk3 | f64 |") && text.contains("| first | rk3 | f64 |"), "{text}");
+    assert!(
+        text.contains("| weno5 | rk3 | global | f64 |") && text.contains("| first | rk3 | global | f64 |"),
+        "{text}"
+    );
 }
 
 #[test]
