@@ -6,7 +6,6 @@
 
 use hjr::config::Config;
 use hjr::control::{DisturbancePolicy, SafetyController};
-use hjr::disturbance::DisturbanceBounds;
 use hjr::dynamics::RowTerms;
 use hjr::sets::InputSet;
 use hjr::{AffineTerms, Dims, Dynamics, DynamicsSpec, Error, Result, Silent, System};
@@ -71,14 +70,7 @@ pub fn run() -> Result<String> {
     let (system, problem) = config.resolve()?;
     let outcome = system.solve(&problem, None, &mut Silent)?;
     let values = outcome.values.to_f64();
-    let DisturbanceBounds::Uniform(disturbance) = &problem.disturbance;
-    let controller = SafetyController {
-        system: &system,
-        grid: &problem.grid,
-        values: &values,
-        disturbance,
-        players: problem.mode.players(),
-    };
+    let controller = SafetyController::new(&system, &problem, &values);
     // From a state near the edge of the safe set, the safety controller keeps |θ| ≤ 0.5 for
     // 5 s against the worst-case disturbance.
     let start = [-0.4, 1.5];

@@ -30,7 +30,13 @@ pub struct SafetyController<'a> {
     pub players: Players,
 }
 
-impl SafetyController<'_> {
+impl<'a> SafetyController<'a> {
+    /// The controller of a solved problem: its model, grid, disturbance bound and players.
+    pub fn new(system: &'a System, problem: &'a crate::Problem, values: &'a [f64]) -> Self {
+        let crate::disturbance::DisturbanceBounds::Uniform(disturbance) = &problem.disturbance;
+        SafetyController { system, grid: &problem.grid, values, disturbance, players: problem.mode.players() }
+    }
+
     fn terms(&self, x: &[f64]) -> Result<(AffineTerms, Vec<f64>)> {
         let dims = self.system.dims();
         if x.len() != dims.state {

@@ -5,23 +5,20 @@ mod common;
 use common::{example, Lcg};
 use hjr::config::Config;
 use hjr::control::{DisturbancePolicy, SafetyController};
-use hjr::disturbance::DisturbanceBounds;
-use hjr::Silent;
+use hjr::{Problem, Silent, System};
+
+/// The double-integrator example solved on an `n × n` grid.
+fn solved(n: usize) -> (System, Problem, Vec<f64>) {
+    let config = Config::from_toml(&example("double_integrator.toml"), &[format!("grid.shape=[{n},{n}]")]).unwrap();
+    let (system, problem) = config.resolve().unwrap();
+    let values = system.solve(&problem, None, &mut Silent).unwrap().values.to_f64();
+    (system, problem, values)
+}
 
 #[test]
 fn closed_form_control_equals_clarabel_and_rollouts_stay_safe() {
-    let config = Config::from_toml(&example("double_integrator.toml"), &["grid.shape=[101,101]".into()]).unwrap();
-    let (system, problem) = config.resolve().unwrap();
-    let outcome = system.solve(&problem, None, &mut Silent).unwrap();
-    let values = outcome.values.to_f64();
-    let DisturbanceBounds::Uniform(disturbance) = &problem.disturbance;
-    let c = SafetyController {
-        system: &system,
-        grid: &problem.grid,
-        values: &values,
-        disturbance,
-        players: problem.mode.players(),
-    };
+    let (system, problem, values) = solved(101);
+    let c = SafetyController::new(&system, &problem, &values);
     let mut rng = Lcg(7);
     let (mut checked, mut rolled) = (0, 0);
     while rolled < 40 {
@@ -48,17 +45,8 @@ fn closed_form_control_equals_clarabel_and_rollouts_stay_safe() {
 
 #[test]
 fn random_disturbance_rollouts_are_reproducible() {
-    let config = Config::from_toml(&example("double_integrator.toml"), &["grid.shape=[41,41]".into()]).unwrap();
-    let (system, problem) = config.resolve().unwrap();
-    let values = system.solve(&problem, None, &mut Silent).unwrap().values.to_f64();
-    let DisturbanceBounds::Uniform(disturbance) = &problem.disturbance;
-    let c = SafetyController {
-        system: &system,
-        grid: &problem.grid,
-        values: &values,
-        disturbance,
-        players: problem.mode.players(),
-    };
+    let (system, problem, values) = solved(41);
+    let c = SafetyController::new(&system, &problem, &values);
     let a = c.rollout(&[0.0, 0.5], 1.0, 0.05, 2, DisturbancePolicy::Random { seed: 3 }).unwrap();
     let b = c.rollout(&[0.0, 0.5], 1.0, 0.05, 2, DisturbancePolicy::Random { seed: 3 }).unwrap();
     assert_eq!(a, b);
