@@ -140,28 +140,34 @@ pub fn optimal_inputs(
     }
 }
 
-/// `α_k(x) ≥ max_{u,d} |f_k(x,u,d)| ≥ |∂H/∂p_k|`, exactly `|f0_k| + max |(G u)_k| + max |(H d)_k|`
-/// computed with support functions of each row.
+/// `α_k(x) = max_{u,d} |f_k(x,u,d)| ≥ |∂H/∂p_k|`, exactly: `f_k` ranges over
+/// `[f0_k − σ_U(−g_k) − σ_D(−h_k), f0_k + σ_U(g_k) + σ_D(h_k)]` (`g_k`, `h_k` the rows of `G`,
+/// `H`), so `α_k` is the larger magnitude of the two ends. Tighter than
+/// `|f0_k| + max|g_k·u| + max|h_k·d|` whenever the drift and the inputs point differently
+/// (gravity against thrust), which lengthens the CFL step.
 #[inline]
 pub fn partial_bounds(t: &AffineTerms, control: &SetShape, disturbance: &SetShape, out: &mut [f64]) {
     let (m, q) = (t.dims.control, t.dims.disturbance);
     let mut c = [0.0; MAX_INPUT];
-    let row_bound = |set: &SetShape, row: &[f64], c: &mut [f64; MAX_INPUT]| {
+    // (σ(r), σ(−r)) of a row over a set.
+    let extent = |set: &SetShape, row: &[f64], c: &mut [f64; MAX_INPUT]| {
         let k = row.len();
         if k == 0 {
-            return 0.0;
+            return (0.0, 0.0);
         }
-        // r·u ranges over [−σ(−r), σ(r)], so max |r·u| = max(|σ(r)|, |σ(−r)|).
         c[..k].copy_from_slice(row);
         let up = set.support_value(&c[..k]);
         c[..k].iter_mut().for_each(|v| *v = -*v);
-        let down = set.support_value(&c[..k]);
-        up.abs().max(down.abs())
+        (up, set.support_value(&c[..k]))
     };
     for (i, o) in out.iter_mut().enumerate() {
-        *o = t.f0[i].abs() + row_bound(control, &t.g[i][..m], &mut c) + row_bound(disturbance, &t.h[i][..q], &mut c);
+        let (gu, gd) = extent(control, &t.g[i][..m], &mut c);
+        let (hu, hd) = extent(disturbance, &t.h[i][..q], &mut c);
+        let (lo, hi) = (t.f0[i] - gd - hd, t.f0[i] + gu + hu);
+        *o = lo.abs().max(hi.abs());
     }
 }
+
 /// Which entries of `G` and `H` are non-zero somewhere on the grid (found by probing every
 /// node once), so the row kernels skip the structural zeros.
 #[derive(Debug, Clone, PartialEq)]
@@ -369,12 +375,12 @@ fn local_dissipation_row_boxes(
     for k in 0..n {
         let f0 = rows.f0(k);
         let wk = &w[k * len..][..len];
+        // up = f0 + σ(g_k) + σ(h_k), down = −f0 + σ(−g_k) + σ(−h_k): the ends of f_k's range.
+        for i in 0..len {
+            up[i] = f0[i];
+            down[i] = -f0[i];
+        }
         let mut add_block = |entries: &[f64], nonzero: &[bool], cols: usize, lo: &[f64], hi: &[f64]| {
-            if !(0..cols).any(|j| nonzero[k * cols + j]) {
-                return;
-            }
-            up.fill(0.0);
-            down.fill(0.0);
             for j in (0..cols).filter(|&j| nonzero[k * cols + j]) {
                 let r = &entries[(k * cols + j) * len..][..len];
                 let (l, h) = (lo[j], hi[j]);
@@ -384,14 +390,11 @@ fn local_dissipation_row_boxes(
                     down[i] += if -a > -b { -a } else { -b };
                 }
             }
-            for i in 0..len {
-                out[i] += up[i].abs().max(down[i].abs()) * wk[i];
-            }
         };
         add_block(&rows.g, &sparsity.g, m, ul, uh);
         add_block(&rows.h, &sparsity.h, q, dl, dh);
         for i in 0..len {
-            out[i] += f0[i].abs() * wk[i];
+            out[i] += up[i].abs().max(down[i].abs()) * wk[i];
         }
     }
 }
@@ -520,11 +523,21 @@ mod tests {
     }
 
     #[test]
-    fn partial_bounds_add_the_largest_input_contributions() {
+    fn partial_bounds_are_the_largest_rate_magnitudes() {
         let u = SetShape::Box { lo: vec![-1.0], hi: vec![0.5] };
         let d = SetShape::Ball { center: vec![0.0], radius: 0.2 };
         let mut a = [0.0; 2];
         partial_bounds(&di_terms(), &u, &d, &mut a);
+        // x2' = u + d ranges over [−1.2, 0.7].
         assert!((a[0] - 2.0).abs() < 1e-12 && (a[1] - 1.2).abs() < 1e-12);
+        // Drift against the input: x2' = −3.69 + 7.47 u + d, u ∈ [0, 1], |d| ≤ 0.3 ranges over
+        // [−3.99, 4.08], not ±11.46.
+        let mut t = di_terms();
+        t.f0[1] = -3.69;
+        t.set_g(1, 0, 7.47);
+        let u = SetShape::Box { lo: vec![0.0], hi: vec![1.0] };
+        let d = SetShape::Box { lo: vec![-0.3], hi: vec![0.3] };
+        partial_bounds(&t, &u, &d, &mut a);
+        assert!((a[1] - 4.08).abs() < 1e-12, "{}", a[1]);
     }
 }

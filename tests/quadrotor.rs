@@ -113,3 +113,26 @@ fn a_control_set_that_is_not_a_product_cannot_be_decomposed() {
     let e = bad.jobs().unwrap_err();
     assert_eq!(e.key, "dynamics.control", "{e}");
 }
+
+#[test]
+fn quad2d_safe_set_matches_its_braking_closed_form() {
+    // Going down, the most upward acceleration is k_t + g + k_0 − d_max = 3.48; going up, the
+    // most downward one is −(g + k_0) − d_max = 3.39. Safe iff the quadrotor can stop in time.
+    let solved = solve_all("quad2d.toml", &[], None);
+    let (grid, v) = (&solved[0].problem.grid, solved[0].outcome.values.to_f64());
+    let (up, down) = (7.47 - 9.8 + 6.11 - 0.3, 9.8 - 6.11 - 0.3);
+    let mut x = [0.0; 2];
+    let wrong = (0..grid.len())
+        .filter(|&n| {
+            grid.node(n, &mut x);
+            let (z, vz) = (x[0], x[1]);
+            let safe = (0.35..=2.8).contains(&z)
+                && z - vz.min(0.0).powi(2) / (2.0 * up) >= 0.35
+                && z + vz.max(0.0).powi(2) / (2.0 * down) <= 2.8;
+            (v[n] <= 0.0) != safe
+        })
+        .count();
+    let share = wrong as f64 / grid.len() as f64;
+    eprintln!("quad2d: {wrong} of {} nodes misclassified", grid.len());
+    assert!(share <= 0.005, "{wrong} of {} nodes misclassified", grid.len());
+}
