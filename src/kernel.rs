@@ -81,6 +81,17 @@ fn widest_vectors_available() -> bool {
     }
 }
 
+/// Per-thread row scratch that lives for a whole solve.
+pub(crate) struct ScratchPool<T> {
+    slots: Vec<std::sync::Mutex<Option<Scratch<T>>>>,
+}
+
+impl<T> ScratchPool<T> {
+    pub fn new() -> Self {
+        ScratchPool { slots: (0..rayon::current_num_threads().max(1)).map(|_| std::sync::Mutex::new(None)).collect() }
+    }
+}
+
 struct Scratch<T> {
     padded: Vec<T>,
     ghosts: Vec<Vec<T>>,
@@ -98,7 +109,7 @@ struct Scratch<T> {
 
 impl<D: Dynamics> Operator<'_, D> {
     /// Runs one stage over the whole grid (parallel over blocks of rows).
-    pub fn stage<T: Real>(&self, stage: &Stage<T>, out: &mut [T]) {
+    pub fn stage<T: Real>(&self, stage: &Stage<T>, out: &mut [T], pool: &ScratchPool<T>) {
         let d = self.grid.ndim();
         let row_len = self.grid.shape()[d - 1];
         let rows = self.grid.len() / row_len;
@@ -106,9 +117,13 @@ impl<D: Dynamics> Operator<'_, D> {
         let rows_per_block = rows.div_ceil(blocks).max(1);
         let wide = wide_vectors_available();
         let widest = widest_vectors_available();
-        out.par_chunks_mut(rows_per_block * row_len).enumerate().for_each_init(
-            || self.scratch(row_len),
-            |scratch, (b, block)| {
+        out.par_chunks_mut(rows_per_block * row_len).enumerate().for_each(|(b, block)| {
+            // One scratch per worker thread, reused across blocks and stages: allocating it
+            // per block dominated small (2-D) grids.
+            let slot = rayon::current_thread_index().unwrap_or(0) % pool.slots.len();
+            let mut guard = pool.slots[slot].lock().unwrap_or_else(|poisoned| poisoned.into_inner());
+            let scratch = guard.get_or_insert_with(|| self.scratch(row_len));
+            {
                 for (j, out_row) in block.chunks_exact_mut(row_len).enumerate() {
                     let r = b * rows_per_block + j;
                     #[cfg(target_arch = "x86_64")]
@@ -126,8 +141,8 @@ impl<D: Dynamics> Operator<'_, D> {
                     let _ = (wide, widest);
                     self.row(r, stage, scratch, out_row);
                 }
-            },
-        );
+            }
+        });
     }
 
     /// The same row code compiled for AVX-512: eight f64 lanes and 32 vector registers.

@@ -46,7 +46,7 @@ pub fn solve_job(
     observer: &mut dyn Observer,
 ) -> Result<Solved> {
     let mut levels = Vec::with_capacity(job.levels.len());
-    let first = &job.levels[0];
+    let first = job.levels.first().ok_or_else(|| Error::input("levels", "a job needs at least one level"))?;
     let (mut start, warm_report) = match warm {
         Some(w) => {
             let (values, report) =

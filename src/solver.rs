@@ -7,7 +7,7 @@ use crate::dynamics::{AffineTerms, Dynamics};
 use crate::error::{Error, Result};
 use crate::grid::{Grid, MAX_DIM};
 use crate::hamiltonian::{partial_bounds, Sparsity};
-use crate::kernel::{Dissipation, Operator, Stage};
+use crate::kernel::{Dissipation, Operator, ScratchPool, Stage};
 use crate::problem::{Mode, Observer, Outcome, Problem, Progress, Values};
 use crate::scalar::Real;
 use crate::scheme::DissipationKind;
@@ -142,6 +142,7 @@ pub(crate) fn solve<D: Dynamics, T: Real>(
     // unstable systems, which grow like the escaping trajectories' c, from overflowing and
     // leaking into the safe set through the stencils.
     let cap = T::from_f64(problem.value_cap.unwrap_or(f64::INFINITY));
+    let pool = ScratchPool::new();
     let mut s1 = vec![T::zero(); v.len()];
     let mut s2 = vec![T::zero(); v.len()];
     let mut snapshot = v.clone();
@@ -162,9 +163,9 @@ pub(crate) fn solve<D: Dynamics, T: Real>(
             let keep = T::from_f64(keep);
             // Stage sources and targets alternate between the two scratch buffers.
             match s {
-                0 => op.stage(&Stage { src: &v, base: &v, keep, dt: dt_t, floor, cap }, &mut s1),
-                1 => op.stage(&Stage { src: &s1, base: &v, keep, dt: dt_t, floor, cap }, &mut s2),
-                _ => op.stage(&Stage { src: &s2, base: &v, keep, dt: dt_t, floor, cap }, &mut s1),
+                0 => op.stage(&Stage { src: &v, base: &v, keep, dt: dt_t, floor, cap }, &mut s1, &pool),
+                1 => op.stage(&Stage { src: &s1, base: &v, keep, dt: dt_t, floor, cap }, &mut s2, &pool),
+                _ => op.stage(&Stage { src: &s2, base: &v, keep, dt: dt_t, floor, cap }, &mut s1, &pool),
             }
         }
         stage_seconds += stage_clock.elapsed().as_secs_f64();
