@@ -117,6 +117,9 @@ pub struct ProblemReport {
     /// How a warm start was used, if any.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub warm_start: Option<crate::warm_start::WarmReport>,
+    /// The earlier problem this one was identical to (its solution is reused, seconds 0).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub same_as: Option<String>,
 }
 
 /// One level of a coarse-to-fine solve.
@@ -155,6 +158,7 @@ impl ProblemReport {
             disturbance: Some(crate::run::bound_record(problem)),
             levels: Vec::new(),
             warm_start: None,
+            same_as: None,
         }
     }
 }

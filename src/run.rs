@@ -19,6 +19,8 @@ pub struct Solved {
     /// One entry per refinement level, coarsest first (the last is `outcome`'s).
     pub levels: Vec<LevelReport>,
     pub warm_start: Option<WarmReport>,
+    /// Set when this problem was identical to an earlier one and reuses its solution.
+    pub same_as: Option<String>,
 }
 
 impl Solved {
@@ -27,6 +29,7 @@ impl Solved {
         r.seconds = self.levels.iter().map(|l| l.seconds).sum();
         r.levels = self.levels.clone();
         r.warm_start = self.warm_start.clone();
+        r.same_as = self.same_as.clone();
         r
     }
 }
@@ -73,7 +76,14 @@ pub fn solve_job(
         last = Some((outcome, problem));
     }
     let (outcome, problem) = last.expect("every job has its fine level");
-    Ok(Solved { system: job.system.clone(), problem: problem.clone(), outcome, levels, warm_start: warm_report })
+    Ok(Solved {
+        system: job.system.clone(),
+        problem: problem.clone(),
+        outcome,
+        levels,
+        warm_start: warm_report,
+        same_as: None,
+    })
 }
 
 /// Validates and solves every problem a config defines.
@@ -89,7 +99,68 @@ pub fn solve_config_from(config: &Config, previous: Option<&Path>, observer: &mu
         .iter()
         .map(|job| previous.map(|dir| load_warm_start(dir, &job.fine().name)).transpose())
         .collect::<Result<_>>()?;
-    jobs.iter().zip(&warm).map(|(job, w)| solve_job(job, w.as_ref(), config.solve.on_tighter, observer)).collect()
+    let mut solved: Vec<Solved> = Vec::with_capacity(jobs.len());
+    for (i, (job, w)) in jobs.iter().zip(&warm).enumerate() {
+        // Identical subsystems (the quadrotor's x and y) are solved once.
+        let twin = (0..i).find(|&j| same_warm_start(w.as_ref(), warm[j].as_ref()) && same_job(job, &jobs[j]));
+        let result = match twin {
+            Some(j) => {
+                let source = &solved[j];
+                let mut problem = source.problem.clone();
+                problem.name = job.fine().name.clone();
+                Solved {
+                    system: job.system.clone(),
+                    problem,
+                    outcome: source.outcome.clone(),
+                    levels: source.levels.iter().map(|l| LevelReport { seconds: 0.0, ..l.clone() }).collect(),
+                    warm_start: source.warm_start.clone(),
+                    same_as: Some(source.problem.name.clone()),
+                }
+            }
+            None => solve_job(job, w.as_ref(), config.solve.on_tighter, observer)?,
+        };
+        solved.push(result);
+    }
+    Ok(solved)
+}
+
+fn same_warm_start(a: Option<&WarmStart>, b: Option<&WarmStart>) -> bool {
+    match (a, b) {
+        (None, None) => true,
+        (Some(a), Some(b)) => a.grid == b.grid && a.values == b.values && a.bound == b.bound,
+        _ => false,
+    }
+}
+
+/// Two jobs pose the same problem: equal levels (grids, `c`, bounds, settings) and models
+/// whose control sets and control-affine terms agree at every node of every level's grid —
+/// exactly what the solver reads, so the solutions are identical.
+fn same_job(a: &Job, b: &Job) -> bool {
+    use rayon::prelude::*;
+    let same_levels = a.levels.len() == b.levels.len()
+        && a.levels.iter().zip(&b.levels).all(|(p, q)| {
+            p.grid == q.grid
+                && p.mode == q.mode
+                && p.scheme == q.scheme
+                && p.stop == q.stop
+                && p.precision == q.precision
+                && p.disturbance == q.disturbance
+                && p.set_values == q.set_values
+                && p.value_cap == q.value_cap
+        });
+    if !same_levels || a.system.dims() != b.system.dims() || a.system.control() != b.system.control() {
+        return false;
+    }
+    let dims = a.system.dims();
+    a.levels.iter().all(|level| {
+        let grid = &level.grid;
+        (0..grid.len()).into_par_iter().all(|n| {
+            let mut x = vec![0.0; grid.ndim()];
+            grid.node(n, &mut x);
+            let (mut s, mut t) = (crate::AffineTerms::new(dims), crate::AffineTerms::new(dims));
+            a.system.affine(&x, &mut s) && b.system.affine(&x, &mut t) && s.f0 == t.f0 && s.g == t.g && s.h == t.h
+        })
+    })
 }
 
 /// Reads problem `name` of an earlier solve as a warm start.

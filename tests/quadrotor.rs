@@ -136,3 +136,24 @@ fn quad2d_safe_set_matches_its_braking_closed_form() {
     eprintln!("quad2d: {wrong} of {} nodes misclassified", grid.len());
     assert!(share <= 0.005, "{wrong} of {} nodes misclassified", grid.len());
 }
+
+#[test]
+fn identical_subsystems_are_solved_once() {
+    let overrides = ["grid.shape=[9,9,9,9,9,9,9,9,11,11]".to_string(), "solve.horizon=0.3".to_string()];
+    let config = Config::from_toml(&example("quad10d_small.toml"), &overrides).unwrap();
+    let solved = hjr::run::solve_config(&config, &mut Silent).unwrap();
+    assert_eq!(solved[0].same_as, None);
+    assert_eq!(solved[1].same_as.as_deref(), Some("quad10d_small_x"));
+    assert_eq!(solved[1].problem.name, "quad10d_small_y");
+    assert_eq!(solved[2].same_as, None);
+    // It is the solution a separate solve gives.
+    let jobs = config.jobs().unwrap();
+    let y = solve_job(&jobs[1], None, OnTighter::Cold, &mut Silent).unwrap();
+    assert_eq!(y.outcome.values, solved[1].outcome.values);
+    // A y axis with another bound is not a twin.
+    let mut other = overrides.to_vec();
+    other.push("disturbance.hi=[0.3, 0.4, 0.3]".into());
+    let config = Config::from_toml(&example("quad10d_small.toml"), &other).unwrap();
+    let solved = hjr::run::solve_config(&config, &mut Silent).unwrap();
+    assert_eq!(solved[1].same_as, None);
+}

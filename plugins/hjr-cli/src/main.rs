@@ -85,6 +85,9 @@ fn run(cli: Cli) -> hjr::Result<()> {
                         };
                         println!("{}: warm start from {} {how}", p.name, w.from);
                     }
+                    if let Some(twin) = &p.same_as {
+                        println!("{}: identical to {twin}, solved once", p.name);
+                    }
                     let delta = p.max_delta_band.map_or("-".to_string(), |d| format!("{d:.2e}"));
                     println!(
                         "{}: {} {}, horizon {:.3} s, {} steps, safe fraction {:.4}, max |dV| in band {delta}, {:.2} s -> {}",
