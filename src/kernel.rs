@@ -118,11 +118,16 @@ impl<D: Dynamics> Operator<'_, D> {
         let wide = wide_vectors_available();
         let widest = widest_vectors_available();
         out.par_chunks_mut(rows_per_block * row_len).enumerate().for_each(|(b, block)| {
-            // One scratch per worker thread, reused across blocks and stages: allocating it
-            // per block dominated small (2-D) grids.
+            // One scratch per worker thread, reused across blocks and stages. `try_lock`: a
+            // model that itself uses rayon can make this thread steal another block while it
+            // holds its slot; that block then works on a scratch of its own.
             let slot = rayon::current_thread_index().unwrap_or(0) % pool.slots.len();
-            let mut guard = pool.slots[slot].lock().unwrap_or_else(|poisoned| poisoned.into_inner());
-            let scratch = guard.get_or_insert_with(|| self.scratch(row_len));
+            let mut own = None;
+            let mut guard = pool.slots[slot].try_lock().ok();
+            let scratch = match guard.as_mut() {
+                Some(g) => g.get_or_insert_with(|| self.scratch(row_len)),
+                None => own.insert(self.scratch(row_len)),
+            };
             {
                 for (j, out_row) in block.chunks_exact_mut(row_len).enumerate() {
                     let r = b * rows_per_block + j;
