@@ -91,6 +91,15 @@ pub struct Players {
     pub disturbance: Goal,
 }
 
+/// The input sets and how each player uses them: what the row kernels need besides the
+/// model's terms.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct Inputs<'a> {
+    pub control: &'a SetShape,
+    pub disturbance: &'a SetShape,
+    pub players: Players,
+}
+
 /// `Mᵀp` for a term matrix `M` (rows = states) into `out[..cols]`.
 #[inline]
 fn transpose_times(mat: &[[f64; MAX_INPUT]], cols: usize, p: &[f64], out: &mut [f64; MAX_INPUT]) {
@@ -269,14 +278,11 @@ fn input_term_row(
 
 /// `H(x_i, p_i)` for every node `i` of a row (`p` holds the `p_k` rows), into `out`.
 #[cfg(test)]
-#[allow(clippy::too_many_arguments)]
 pub(crate) fn hamiltonian_row(
     rows: &RowTerms,
     sparsity: &Sparsity,
     p: &[f64],
-    control: &SetShape,
-    disturbance: &SetShape,
-    players: Players,
+    inputs: Inputs,
     scratch: &mut RowScratch,
     out: &mut [f64],
 ) {
@@ -288,23 +294,21 @@ pub(crate) fn hamiltonian_row(
             out[i] += f[i] * pk[i];
         }
     }
-    add_input_terms_row(rows, sparsity, p, control, disturbance, players, scratch, out);
+    add_input_terms_row(rows, sparsity, p, inputs, scratch, out);
 }
 
 /// Adds the control and disturbance terms of the Hamiltonian along a row to `out` (the
 /// drift term `p·f0` is fused into the kernel's derivative loop).
 #[inline(always)]
-#[allow(clippy::too_many_arguments)]
 pub(crate) fn add_input_terms_row(
     rows: &RowTerms,
     sparsity: &Sparsity,
     p: &[f64],
-    control: &SetShape,
-    disturbance: &SetShape,
-    players: Players,
+    inputs: Inputs,
     scratch: &mut RowScratch,
     out: &mut [f64],
 ) {
+    let Inputs { control, disturbance, players } = inputs;
     let len = rows.len;
     let crate::Dims { control: m, disturbance: q, .. } = rows.dims;
     input_term_row(|k, j| (k * m + j) * len, &rows.g, &sparsity.g, m, p, control, players.control, scratch, out);
@@ -326,12 +330,12 @@ pub(crate) fn add_input_terms_row(
 pub(crate) fn local_dissipation_row(
     rows: &RowTerms,
     sparsity: &Sparsity,
-    control: &SetShape,
-    disturbance: &SetShape,
+    inputs: Inputs,
     w: &[f64],
     scratch: &mut RowScratch,
     out: &mut [f64],
 ) {
+    let Inputs { control, disturbance, .. } = inputs;
     if let (SetShape::Box { lo: ul, hi: uh }, SetShape::Box { lo: dl, hi: dh }) = (control, disturbance) {
         return local_dissipation_row_boxes(rows, sparsity, (ul, uh), (dl, dh), w, scratch, out);
     }
@@ -467,7 +471,8 @@ mod tests {
                     Players { control: Goal::Maximize, disturbance: Goal::Minimize },
                 ] {
                     let mut out = vec![0.0; len];
-                    hamiltonian_row(&rows, &sparsity, &p, u, d, players, &mut RowScratch::new(len), &mut out);
+                    let inputs = Inputs { control: u, disturbance: d, players };
+                    hamiltonian_row(&rows, &sparsity, &p, inputs, &mut RowScratch::new(len), &mut out);
                     for i in 0..len {
                         let pi: Vec<f64> = (0..3).map(|k| p[k * len + i]).collect();
                         let want = hamiltonian(&terms_at(i), &pi, u, d, players);
@@ -505,7 +510,9 @@ mod tests {
         let u = SetShape::Box { lo: vec![-1.0, 0.5], hi: vec![2.0, 1.5] };
         let d = SetShape::Box { lo: vec![-0.2], hi: vec![0.4] };
         let (mut fast, mut slow) = (vec![0.0; len], vec![0.0; len]);
-        local_dissipation_row(&rows, &sparsity, &u, &d, &w, &mut RowScratch::new(len), &mut fast);
+        let players = Players { control: Goal::Minimize, disturbance: Goal::Maximize };
+        let boxes = Inputs { control: &u, disturbance: &d, players };
+        local_dissipation_row(&rows, &sparsity, boxes, &w, &mut RowScratch::new(len), &mut fast);
         // The generic per-node path, reached through polytopes equal to the boxes.
         let as_polytope = |lo: &[f64], hi: &[f64]| {
             let dim = lo.len();
@@ -516,7 +523,8 @@ mod tests {
         };
         let (SetShape::Box { lo: ul, hi: uh }, SetShape::Box { lo: dl, hi: dh }) = (&u, &d) else { unreachable!() };
         let (pu, pd) = (as_polytope(ul, uh), as_polytope(dl, dh));
-        local_dissipation_row(&rows, &sparsity, &pu, &pd, &w, &mut RowScratch::new(len), &mut slow);
+        let polytopes = Inputs { control: &pu, disturbance: &pd, players };
+        local_dissipation_row(&rows, &sparsity, polytopes, &w, &mut RowScratch::new(len), &mut slow);
         for i in 0..len {
             assert!((fast[i] - slow[i]).abs() < 1e-12, "node {i}: {} vs {}", fast[i], slow[i]);
         }

@@ -9,7 +9,7 @@
 use crate::boundary::Boundary;
 use crate::dynamics::{Dynamics, RowTerms};
 use crate::grid::{Grid, MAX_DIM};
-use crate::hamiltonian::{add_input_terms_row, local_dissipation_row, Players, RowScratch, Sparsity};
+use crate::hamiltonian::{add_input_terms_row, local_dissipation_row, Inputs, Players, RowScratch, Sparsity};
 use crate::scalar::Real;
 use crate::sets::SetShape;
 use crate::stencil::{Spatial, Window, GHOST};
@@ -281,26 +281,10 @@ impl<D: Dynamics> Operator<'_, D> {
                 rate[i] += f0[i] * p + a * j;
             }
         }
-        add_input_terms_row(
-            &s.rows,
-            &self.sparsity,
-            &s.p,
-            self.control,
-            self.disturbance,
-            self.players,
-            &mut s.hamiltonian,
-            rate,
-        );
+        let inputs = Inputs { control: self.control, disturbance: self.disturbance, players: self.players };
+        add_input_terms_row(&s.rows, &self.sparsity, &s.p, inputs, &mut s.hamiltonian, rate);
         if global.is_none() {
-            local_dissipation_row(
-                &s.rows,
-                &self.sparsity,
-                self.control,
-                self.disturbance,
-                &s.jump,
-                &mut s.hamiltonian,
-                &mut s.dissipation,
-            );
+            local_dissipation_row(&s.rows, &self.sparsity, inputs, &s.jump, &mut s.hamiltonian, &mut s.dissipation);
             for i in 0..n {
                 rate[i] += s.dissipation[i];
             }
