@@ -36,12 +36,12 @@ impl Dynamics for Projected {
     fn affine(&self, x: &[f64], t: &mut AffineTerms) -> bool {
         // Coordinates outside the subsystem do not matter (checked when it is built); zero.
         let dims = self.full.dims();
-        let mut full_x = vec![0.0; dims.state];
+        let mut full_x = [0.0; crate::dynamics::MAX_STATE];
         for (k, &s) in self.sub.states.iter().enumerate() {
             full_x[s] = x[k];
         }
         let mut full = AffineTerms::new(dims);
-        if !self.full.affine(&full_x, &mut full) {
+        if !self.full.affine(&full_x[..dims.state], &mut full) {
             return false;
         }
         extract(&full, &self.sub, t);

@@ -287,11 +287,6 @@ impl Grid {
         Ok(target.map_nodes(|x| T::from_f64(self.interpolate(values, x))))
     }
 
-    /// True when `x` lies inside the grid's box (periodic axes always contain it).
-    pub fn contains(&self, x: &[f64]) -> bool {
-        (0..self.ndim()).all(|k| self.periodic[k] || (x[k] >= self.lo[k] && x[k] <= self.hi[k]))
-    }
-
     /// Number of nodes from the nearest non-periodic outer face (∞ when all are periodic).
     pub fn boundary_distance(&self, index: &[usize]) -> usize {
         (0..self.ndim())

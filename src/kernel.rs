@@ -66,14 +66,18 @@ fn wide_vectors_available() -> bool {
     }
 }
 
-/// Whether the AVX-512 build of the row kernel can run on this CPU.
+/// Whether the AVX-512 build of the row kernel can run on this CPU (`HJR_NO_AVX512` set
+/// forces the AVX2 build, for comparisons). Decided once per process.
 fn widest_vectors_available() -> bool {
     #[cfg(target_arch = "x86_64")]
     {
-        std::env::var_os("HJR_NO_AVX512").is_none()
-            && std::is_x86_feature_detected!("avx512f")
-            && std::is_x86_feature_detected!("avx512vl")
-            && wide_vectors_available()
+        static WIDEST: std::sync::OnceLock<bool> = std::sync::OnceLock::new();
+        *WIDEST.get_or_init(|| {
+            std::env::var_os("HJR_NO_AVX512").is_none()
+                && std::is_x86_feature_detected!("avx512f")
+                && std::is_x86_feature_detected!("avx512vl")
+                && wide_vectors_available()
+        })
     }
     #[cfg(not(target_arch = "x86_64"))]
     {

@@ -4,7 +4,6 @@ use num_traits::Float;
 
 /// A storage scalar for value functions and stencils.
 pub trait Real: Float + Send + Sync + Copy + std::fmt::Debug + std::iter::Sum + 'static {
-    const NAME: &'static str;
     /// The ε floor of WENO weights `d/(β + ε)²`: `ε²` must stay a normal number, or a
     /// linear region (β = 0) gives ∞/∞ = NaN.
     const TINY: Self;
@@ -13,10 +12,11 @@ pub trait Real: Float + Send + Sync + Copy + std::fmt::Debug + std::iter::Sum + 
     const WIDE_EXPONENT: bool;
     fn from_f64(v: f64) -> Self;
     fn to_f64_lossy(self) -> f64;
+    /// Tags a value function of this precision (a move, no copy).
+    fn into_values(v: Vec<Self>) -> crate::problem::Values;
 }
 
 impl Real for f64 {
-    const NAME: &'static str = "f64";
     const TINY: f64 = 1e-70;
     const WIDE_EXPONENT: bool = true;
     #[inline(always)]
@@ -27,10 +27,12 @@ impl Real for f64 {
     fn to_f64_lossy(self) -> f64 {
         self
     }
+    fn into_values(v: Vec<Self>) -> crate::problem::Values {
+        crate::problem::Values::F64(v)
+    }
 }
 
 impl Real for f32 {
-    const NAME: &'static str = "f32";
     const TINY: f32 = 1e-18;
     const WIDE_EXPONENT: bool = false;
     #[inline(always)]
@@ -40,5 +42,8 @@ impl Real for f32 {
     #[inline(always)]
     fn to_f64_lossy(self) -> f64 {
         self as f64
+    }
+    fn into_values(v: Vec<Self>) -> crate::problem::Values {
+        crate::problem::Values::F32(v)
     }
 }

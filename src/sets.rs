@@ -117,22 +117,6 @@ impl SetShape {
                 .fold(f64::NEG_INFINITY, f64::max),
         }
     }
-
-    /// Largest `|u_j|` over the set, per component.
-    pub fn max_magnitudes(&self) -> Vec<f64> {
-        let d = self.dim();
-        let mut e = vec![0.0; d];
-        (0..d)
-            .map(|j| {
-                e.iter_mut().for_each(|v| *v = 0.0);
-                e[j] = 1.0;
-                let up = self.support_value(&e);
-                e[j] = -1.0;
-                let down = self.support_value(&e);
-                up.abs().max(down.abs())
-            })
-            .collect()
-    }
 }
 
 /// Conic description of a set for Clarabel: variables `z` (the first `dim` are `u`),

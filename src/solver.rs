@@ -59,15 +59,6 @@ fn to_storage<T: Real>(values: &Values) -> Vec<T> {
     }
 }
 
-fn into_values<T: Real>(v: Vec<T>) -> Values {
-    // Monomorphic code knows T; the erased result carries it as a tag.
-    if T::NAME == "f32" {
-        Values::F32(v.into_iter().map(|x| x.to_f64_lossy() as f32).collect())
-    } else {
-        Values::F64(v.into_iter().map(|x| x.to_f64_lossy()).collect())
-    }
-}
-
 /// Solves `problem` for the model `D` in precision `T`, starting from `start` (a warm
 /// start on the same grid) or from `c`.
 pub(crate) fn solve<D: Dynamics, T: Real>(
@@ -200,7 +191,7 @@ pub(crate) fn solve<D: Dynamics, T: Real>(
     let safe = v.par_iter().filter(|x| **x <= T::zero()).count();
     Ok(Outcome {
         safe_fraction: safe as f64 / v.len() as f64,
-        values: into_values(v),
+        values: T::into_values(v),
         converged,
         horizon: tau,
         steps,
