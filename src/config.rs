@@ -6,7 +6,7 @@ use crate::disturbance::{DisturbanceBounds, DisturbanceModel};
 use crate::dynamics::{DynamicsSpec, System};
 use crate::error::{check, Error, Result};
 use crate::grid::Grid;
-use crate::problem::{Mode, Precision, Problem, StopRule};
+use crate::problem::{Mode, Precision, Problem, StopRule, TimeSteps};
 use crate::scheme::{LaxFriedrichs, Scheme};
 use serde::Deserialize;
 use std::path::Path;
@@ -59,6 +59,9 @@ pub struct SolveConfig {
     pub band: Option<f64>,
     #[serde(default = "two")]
     pub band_cells: usize,
+    /// Share of the nodes that may still change sides at a converged check (default 0).
+    #[serde(default)]
+    pub flip_share: f64,
     /// Viability values are clipped at this level (> 0); default: the largest `c` on the grid.
     #[serde(default)]
     pub value_cap: Option<f64>,
@@ -71,6 +74,9 @@ pub struct SolveConfig {
     /// Solve a decomposable model per subsystem (default); `false` solves it whole.
     #[serde(default = "yes")]
     pub decompose: bool,
+    /// `"uniform"` (default, time-accurate) or `"local"` (per-node pseudo-time steps).
+    #[serde(default)]
+    pub time_steps: crate::problem::TimeSteps,
 }
 
 fn yes() -> bool {
@@ -335,6 +341,9 @@ impl Config {
         if !(s.tolerance.is_finite() && s.tolerance >= 0.0) {
             return Err(Error::input("solve.tolerance", format!("expected a finite number >= 0, got {}", s.tolerance)));
         }
+        if !(0.0..1.0).contains(&s.flip_share) {
+            return Err(Error::input("solve.flip_share", format!("expected a share in [0, 1), got {}", s.flip_share)));
+        }
         let band = match s.band {
             Some(width) => {
                 check::positive("solve.band", width)?;
@@ -343,6 +352,20 @@ impl Config {
             None if s.band_cells == 0 => return Err(Error::input("solve.band_cells", "expected at least 1 cell")),
             None => crate::convergence::Band::Cells(s.band_cells),
         };
+        if s.time_steps == TimeSteps::Local {
+            if !mode.converges() || s.tolerance == 0.0 {
+                return Err(Error::input(
+                    "solve.time_steps",
+                    "\"local\" steps only reach a converged result: it needs a converging mode (not reach_set) and solve.tolerance > 0",
+                ));
+            }
+            if scheme.dissipation != crate::scheme::DissipationKind::Local {
+                return Err(Error::input(
+                    "solve.time_steps",
+                    "\"local\" steps need scheme.dissipation = \"local\" (each node's step is bounded by its own coefficients)",
+                ));
+            }
+        }
         let max_c = set_values.iter().cloned().fold(f64::NEG_INFINITY, f64::max);
         let value_cap = match (mode, s.value_cap) {
             (Mode::Viability, Some(cap)) => {
@@ -359,7 +382,14 @@ impl Config {
             grid,
             mode,
             scheme,
-            stop: StopRule { horizon: s.horizon, check_every: s.check_every, tolerance: s.tolerance, band },
+            stop: StopRule {
+                horizon: s.horizon,
+                check_every: s.check_every,
+                tolerance: s.tolerance,
+                flip_share: s.flip_share,
+                band,
+                time_steps: s.time_steps,
+            },
             precision,
             disturbance,
             set_values,

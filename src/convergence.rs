@@ -24,6 +24,9 @@ pub struct Comparison {
     pub max_delta_band: f64,
     /// Nodes (outside the boundary layer) whose `V ≤ 0` label changed.
     pub membership_changes: usize,
+    /// How many of those entered the set (`V > 0` → `V ≤ 0`). A monotone scheme only lets
+    /// viability sets shrink, so these are the scheme's oscillation, not the set's motion.
+    pub entered: usize,
 }
 
 /// Whether node `n` (multi-index `index`) lies within `cells` of a sign change of `v`.
@@ -52,19 +55,20 @@ fn near_sign_change<T: Real>(grid: &Grid, v: &[T], n: usize, index: &[usize], ce
 
 /// Compares two successive value functions; NaN anywhere is a numerical error.
 pub fn compare<T: Real>(grid: &Grid, old: &[T], new: &[T], band: Band) -> Result<Comparison> {
-    let (delta, changes, nan) = (0..new.len())
+    type Acc = (f64, usize, usize, bool);
+    let (delta, changes, entered, nan) = (0..new.len())
         .into_par_iter()
         .fold(
-            || (0.0f64, 0usize, false, [0usize; MAX_DIM]),
-            |(delta, changes, nan, mut index), n| {
+            || ((0.0f64, 0usize, 0usize, false), [0usize; MAX_DIM]),
+            |((delta, changes, entered, nan), mut index), n| {
                 let (a, b) = (old[n], new[n]);
                 if b.is_nan() {
-                    return (delta, changes, true, index);
+                    return ((delta, changes, entered, true), index);
                 }
                 let d = grid.ndim();
                 grid.unravel(n, &mut index[..d]);
                 if grid.boundary_distance(&index[..d]) < GHOST {
-                    return (delta, changes, nan, index);
+                    return ((delta, changes, entered, nan), index);
                 }
                 let flipped = (a <= T::zero()) != (b <= T::zero());
                 let in_band = match band {
@@ -72,13 +76,14 @@ pub fn compare<T: Real>(grid: &Grid, old: &[T], new: &[T], band: Band) -> Result
                     Band::Cells(c) => flipped || near_sign_change(grid, new, n, &index[..d], c),
                 };
                 let delta = if in_band { delta.max((b - a).abs().to_f64_lossy()) } else { delta };
-                (delta, changes + flipped as usize, nan, index)
+                let entered = entered + (flipped && b <= T::zero()) as usize;
+                ((delta, changes + flipped as usize, entered, nan), index)
             },
         )
-        .map(|(d, c, nan, _)| (d, c, nan))
-        .reduce(|| (0.0, 0, false), |a, b| (a.0.max(b.0), a.1 + b.1, a.2 || b.2));
+        .map(|(acc, _)| acc)
+        .reduce(|| (0.0, 0, 0, false), |a: Acc, b: Acc| (a.0.max(b.0), a.1 + b.1, a.2 + b.2, a.3 || b.3));
     if nan {
         return Err(Error::numerical("the value function became NaN (check the dynamics and the CFL number)"));
     }
-    Ok(Comparison { max_delta_band: delta, membership_changes: changes })
+    Ok(Comparison { max_delta_band: delta, membership_changes: changes, entered })
 }

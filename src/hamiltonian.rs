@@ -237,22 +237,27 @@ fn input_term_row(
 ) {
     let len = out.len();
     let n = p.len() / len;
-    let column = |j: usize, c: &mut [f64]| {
-        c.fill(0.0);
-        for k in 0..n {
-            if nonzero[k * cols + j] {
-                let m = &mat[entry(k, j)..][..len];
-                let pk = &p[k * len..][..len];
-                for i in 0..len {
-                    c[i] += m[i] * pk[i];
+    // `c = Σ_k p_k·M_kj` along the row. A macro, not a closure: closures are not inlined
+    // into the kernel's AVX builds, and this is the hot loop.
+    macro_rules! column {
+        ($j:expr, $c:expr) => {{
+            let (j, c): (usize, &mut [f64]) = ($j, $c);
+            c.fill(0.0);
+            for k in 0..n {
+                if nonzero[k * cols + j] {
+                    let m = &mat[entry(k, j)..][..len];
+                    let pk = &p[k * len..][..len];
+                    for i in 0..len {
+                        c[i] += m[i] * pk[i];
+                    }
                 }
             }
-        }
-    };
+        }};
+    }
     match set {
         SetShape::Box { lo, hi } => {
             for j in 0..cols {
-                column(j, &mut scratch.c);
+                column!(j, &mut scratch.c);
                 let (l, h) = (lo[j], hi[j]);
                 let c = &scratch.c[..len];
                 for i in 0..len {
@@ -263,7 +268,7 @@ fn input_term_row(
         _ => {
             for j in 0..cols {
                 let (head, _) = scratch.cs.split_at_mut((j + 1) * len);
-                column(j, &mut head[j * len..]);
+                column!(j, &mut head[j * len..]);
             }
             let mut c = [0.0; MAX_INPUT];
             for i in 0..len {
@@ -327,6 +332,7 @@ pub(crate) fn add_input_terms_row(
 
 /// `Σ_k α_k(x_i)·w_k(i)` along a row: local Lax–Friedrichs dissipation with the exact
 /// per-node bounds of [`partial_bounds`], weighted by `w` (the half jumps `(p⁺ − p⁻)/2`).
+#[inline(always)]
 pub(crate) fn local_dissipation_row(
     rows: &RowTerms,
     sparsity: &Sparsity,
@@ -362,6 +368,7 @@ pub(crate) fn local_dissipation_row(
 /// The same for box sets, as elementwise loops: for a row `r` of `G` (or `H`),
 /// `r·u` ranges over `[−σ(−r), σ(r)]` with `σ(r) = Σ_j max(r_j lo_j, r_j hi_j)`.
 #[allow(clippy::too_many_arguments)]
+#[inline(always)]
 fn local_dissipation_row_boxes(
     rows: &RowTerms,
     sparsity: &Sparsity,
@@ -384,8 +391,11 @@ fn local_dissipation_row_boxes(
             up[i] = f0[i];
             down[i] = -f0[i];
         }
-        let mut add_block = |entries: &[f64], nonzero: &[bool], cols: usize, lo: &[f64], hi: &[f64]| {
-            for j in (0..cols).filter(|&j| nonzero[k * cols + j]) {
+        for (entries, nonzero, cols, lo, hi) in [(&rows.g, &sparsity.g, m, ul, uh), (&rows.h, &sparsity.h, q, dl, dh)] {
+            for j in 0..cols {
+                if !nonzero[k * cols + j] {
+                    continue;
+                }
                 let r = &entries[(k * cols + j) * len..][..len];
                 let (l, h) = (lo[j], hi[j]);
                 for i in 0..len {
@@ -394,9 +404,7 @@ fn local_dissipation_row_boxes(
                     down[i] += if -a > -b { -a } else { -b };
                 }
             }
-        };
-        add_block(&rows.g, &sparsity.g, m, ul, uh);
-        add_block(&rows.h, &sparsity.h, q, dl, dh);
+        }
         for i in 0..len {
             out[i] += up[i].abs().max(down[i].abs()) * wk[i];
         }

@@ -49,6 +49,8 @@ pub(crate) struct Stage<'b, T> {
     pub base: &'b [T],
     pub keep: T,
     pub dt: T,
+    /// Local time steps: node i's step is `dt·ratios[i]`.
+    pub ratios: Option<&'b [T]>,
     pub floor: Option<&'b [T]>,
     /// Upper clip applied with the floor (viability only; see `Problem::value_cap`).
     pub cap: T,
@@ -108,6 +110,8 @@ struct Scratch<T> {
     hamiltonian: RowScratch,
     rate: Vec<f64>,
     dissipation: Vec<f64>,
+    /// `dt·L` per node.
+    step: Vec<T>,
     x: Vec<f64>,
 }
 
@@ -181,6 +185,7 @@ impl<D: Dynamics> Operator<'_, D> {
             hamiltonian: RowScratch::new(row_len),
             rate: vec![0.0; row_len],
             dissipation: vec![0.0; row_len],
+            step: vec![T::zero(); row_len],
             x: vec![0.0; d],
         }
     }
@@ -302,16 +307,27 @@ impl<D: Dynamics> Operator<'_, D> {
         }
         let one_minus_keep = T::one() - stage.keep;
         let (src, base) = (&stage.src[start..start + n], &stage.base[start..start + n]);
+        // dt·L per node; with local steps each node scales its own.
+        let step = &mut s.step[..n];
+        match stage.ratios {
+            None => step.iter_mut().zip(rate.iter()).for_each(|(s, &r)| *s = stage.dt * T::from_f64(r)),
+            Some(ratios) => {
+                let ratios = &ratios[start..start + n];
+                for i in 0..n {
+                    step[i] = stage.dt * ratios[i] * T::from_f64(rate[i]);
+                }
+            }
+        }
         match stage.floor {
             None => {
                 for i in 0..n {
-                    out[i] = stage.keep * base[i] + one_minus_keep * (src[i] + stage.dt * T::from_f64(rate[i]));
+                    out[i] = stage.keep * base[i] + one_minus_keep * (src[i] + step[i]);
                 }
             }
             Some(floor) => {
                 let floor = &floor[start..start + n];
                 for i in 0..n {
-                    let mut v = stage.keep * base[i] + one_minus_keep * (src[i] + stage.dt * T::from_f64(rate[i]));
+                    let mut v = stage.keep * base[i] + one_minus_keep * (src[i] + step[i]);
                     // `<` rather than `max`: a NaN must survive the floor so the march reports it.
                     if v < floor[i] {
                         v = floor[i];

@@ -66,6 +66,19 @@ pub enum Precision {
     F32,
 }
 
+/// How the march chooses its time steps.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum TimeSteps {
+    /// One CFL step for the whole grid: time-accurate, so a finite horizon means what it says.
+    #[default]
+    Uniform,
+    /// Each node takes the largest step its own CFL bound allows (pseudo-time). Only the
+    /// converged result is meaningful; it is the same fixed point, reached in fewer steps where
+    /// the rates vary across the grid. Needs local Lax–Friedrichs dissipation.
+    Local,
+}
+
 /// When to stop marching backward in time.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct StopRule {
@@ -73,10 +86,16 @@ pub struct StopRule {
     pub horizon: f64,
     /// Convergence is tested every `check_every` seconds of horizon.
     pub check_every: f64,
-    /// Converged when the band's max |ΔV| is below this and no node changed sides; 0 disables.
+    /// Converged when the band's max |ΔV| is below this and at most `flip_share` of the nodes
+    /// changed sides; 0 disables.
     pub tolerance: f64,
+    /// The share of the grid's nodes that may still change sides at a converged check
+    /// (default 0: none). Fine grids with WENO noise need a little slack.
+    pub flip_share: f64,
     /// The nodes near the zero level set where ΔV is measured.
     pub band: crate::convergence::Band,
+    /// Uniform or per-node steps; the horizon and the checks count the uniform (smallest) step.
+    pub time_steps: TimeSteps,
 }
 
 /// A value function in the problem's precision.
@@ -158,6 +177,8 @@ pub struct Progress {
     pub steps: usize,
     pub max_delta_band: f64,
     pub membership_changes: usize,
+    /// Of the changes, how many entered the set.
+    pub entered: usize,
 }
 
 /// Watches a solve (progress bars, logs). The default does nothing.

@@ -8,48 +8,77 @@ use crate::error::{Error, Result};
 use crate::grid::{Grid, MAX_DIM};
 use crate::hamiltonian::{partial_bounds, Sparsity};
 use crate::kernel::{Dissipation, Operator, ScratchPool, Stage};
-use crate::problem::{Mode, Observer, Outcome, Problem, Progress, Values};
+use crate::problem::{Mode, Observer, Outcome, Problem, Progress, TimeSteps, Values};
 use crate::scalar::Real;
 use crate::scheme::DissipationKind;
 use crate::sets::SetShape;
 use rayon::prelude::*;
 use std::time::Instant;
 
-/// One pass over the grid: per-axis maxima of `α_k(x)`, `max_x Σ_k α_k(x)/Δx_k`, and the
-/// structural non-zeros of `G` and `H`.
+/// What one pass over the grid learns about the model there.
+struct Probe {
+    /// Per-axis maxima of `α_k(x)`.
+    alpha: Vec<f64>,
+    /// `max_x Σ_k α_k(x)/Δx_k`.
+    max_rate: f64,
+    /// Structural non-zeros of `G` and `H`.
+    sparsity: Sparsity,
+    /// `Σ_k α_k(x)/Δx_k` at every node, when asked for (local time steps).
+    rates: Option<Vec<f64>>,
+}
+
+/// One pass over the grid: the bounds of [`Probe`], in parallel over chunks of nodes.
 fn probe_model<D: Dynamics>(
     grid: &Grid,
     model: &D,
     control: &SetShape,
     disturbance: &SetShape,
-) -> (Vec<f64>, f64, Sparsity) {
+    per_node: bool,
+) -> Probe {
     let d = grid.ndim();
     let dims = model.dims();
     type Acc = ([f64; MAX_DIM], f64, Sparsity);
     let merge = |(a, r, s): Acc, (b, q, t): Acc| (std::array::from_fn(|k| a[k].max(b[k])), r.max(q), s.union(&t));
     // Chunks with their own scratch: a per-node fold would move the terms by value.
     let chunk = 4096;
-    let (amax, rate, sparsity) = (0..grid.len().div_ceil(chunk))
-        .into_par_iter()
-        .map(|c| {
-            let (mut terms, mut x) = (AffineTerms::new(dims), vec![0.0; d]);
-            let (mut amax, mut rate, mut sparsity) = ([0.0f64; MAX_DIM], 0.0f64, Sparsity::empty(dims));
-            for n in c * chunk..((c + 1) * chunk).min(grid.len()) {
-                grid.node(n, &mut x);
-                terms.clear();
-                model.affine(&x, &mut terms);
-                sparsity.record(&terms);
-                let mut a = [0.0; MAX_DIM];
-                partial_bounds(&terms, control, disturbance, &mut a[..d]);
-                rate = rate.max((0..d).map(|k| a[k] / grid.spacing()[k]).sum::<f64>());
-                for k in 0..d {
-                    amax[k] = amax[k].max(a[k]);
-                }
+    let mut rates = vec![0.0; if per_node { grid.len() } else { 0 }];
+    let probe_chunk = |c: usize, out: &mut [f64]| {
+        let (mut terms, mut x) = (AffineTerms::new(dims), vec![0.0; d]);
+        let (mut amax, mut rate, mut sparsity) = ([0.0f64; MAX_DIM], 0.0f64, Sparsity::empty(dims));
+        for (i, n) in (c * chunk..((c + 1) * chunk).min(grid.len())).enumerate() {
+            grid.node(n, &mut x);
+            terms.clear();
+            model.affine(&x, &mut terms);
+            sparsity.record(&terms);
+            let mut a = [0.0; MAX_DIM];
+            partial_bounds(&terms, control, disturbance, &mut a[..d]);
+            let here = (0..d).map(|k| a[k] / grid.spacing()[k]).sum::<f64>();
+            if let Some(o) = out.get_mut(i) {
+                *o = here;
             }
-            (amax, rate, sparsity)
-        })
-        .reduce(|| ([0.0; MAX_DIM], 0.0, Sparsity::empty(dims)), merge);
-    (amax[..d].to_vec(), rate, sparsity)
+            rate = rate.max(here);
+            for k in 0..d {
+                amax[k] = amax[k].max(a[k]);
+            }
+        }
+        (amax, rate, sparsity)
+    };
+    let identity = || ([0.0; MAX_DIM], 0.0, Sparsity::empty(dims));
+    let (amax, max_rate, sparsity) = if per_node {
+        rates.par_chunks_mut(chunk).enumerate().map(|(c, out)| probe_chunk(c, out)).reduce(identity, merge)
+    } else {
+        (0..grid.len().div_ceil(chunk)).into_par_iter().map(|c| probe_chunk(c, &mut [])).reduce(identity, merge)
+    };
+    Probe { alpha: amax[..d].to_vec(), max_rate, sparsity, rates: per_node.then_some(rates) }
+}
+
+/// The largest ratio of a node's local step to the uniform one: a node whose bounds vanish
+/// (no motion) would otherwise get an infinite step.
+const MAX_LOCAL_STEP_RATIO: f64 = 64.0;
+
+/// Per-node step multipliers `max_rate / rate(x) ≥ 1` for local time steps.
+fn local_step_ratios<T: Real>(rates: &[f64], max_rate: f64) -> Vec<T> {
+    rates.par_iter().map(|&r| T::from_f64((max_rate / r.max(max_rate / MAX_LOCAL_STEP_RATIO)).max(1.0))).collect()
 }
 
 fn to_storage<T: Real>(values: &Values) -> Vec<T> {
@@ -91,7 +120,8 @@ pub(crate) fn solve<D: Dynamics, T: Real>(
         ));
     }
     let scheme = problem.scheme;
-    let (alpha, max_rate, sparsity) = probe_model(grid, model, control, disturbance);
+    let local_steps = problem.stop.time_steps == TimeSteps::Local;
+    let Probe { alpha, max_rate, sparsity, rates } = probe_model(grid, model, control, disturbance, local_steps);
     let time_step = match scheme.dissipation {
         DissipationKind::Global => {
             let rate: f64 = alpha.iter().zip(grid.spacing()).map(|(a, h)| a / h).sum();
@@ -99,6 +129,10 @@ pub(crate) fn solve<D: Dynamics, T: Real>(
         }
         DissipationKind::Local => scheme.cfl / max_rate,
     };
+    // Local steps: node i advances by dt·ratio_i, its own CFL step (the config check makes
+    // sure the dissipation is local, so each node's bound covers its own coefficients).
+    let ratios: Option<Vec<T>> = rates.map(|r| local_step_ratios(&r, max_rate));
+    let ratios = ratios.as_deref();
     let op = Operator {
         grid,
         model,
@@ -140,7 +174,7 @@ pub(crate) fn solve<D: Dynamics, T: Real>(
     let stop = problem.stop;
     let keeps = scheme.time.keeps();
     let (mut tau, mut steps, mut checks) = (0.0f64, 0usize, 1usize);
-    let mut last = Comparison { max_delta_band: f64::NAN, membership_changes: 0 };
+    let mut last = Comparison { max_delta_band: f64::NAN, membership_changes: 0, entered: 0 };
     let mut converged = false;
     let mut stage_seconds = 0.0;
     while tau < stop.horizon * (1.0 - 1e-12) {
@@ -154,9 +188,9 @@ pub(crate) fn solve<D: Dynamics, T: Real>(
             let keep = T::from_f64(keep);
             // Stage sources and targets alternate between the two scratch buffers.
             match s {
-                0 => op.stage(&Stage { src: &v, base: &v, keep, dt: dt_t, floor, cap }, &mut s1, &pool),
-                1 => op.stage(&Stage { src: &s1, base: &v, keep, dt: dt_t, floor, cap }, &mut s2, &pool),
-                _ => op.stage(&Stage { src: &s2, base: &v, keep, dt: dt_t, floor, cap }, &mut s1, &pool),
+                0 => op.stage(&Stage { src: &v, base: &v, keep, dt: dt_t, ratios, floor, cap }, &mut s1, &pool),
+                1 => op.stage(&Stage { src: &s1, base: &v, keep, dt: dt_t, ratios, floor, cap }, &mut s2, &pool),
+                _ => op.stage(&Stage { src: &s2, base: &v, keep, dt: dt_t, ratios, floor, cap }, &mut s1, &pool),
             }
         }
         stage_seconds += stage_clock.elapsed().as_secs_f64();
@@ -177,11 +211,13 @@ pub(crate) fn solve<D: Dynamics, T: Real>(
                 steps,
                 max_delta_band: last.max_delta_band,
                 membership_changes: last.membership_changes,
+                entered: last.entered,
             });
+            let allowed_flips = (stop.flip_share * grid.len() as f64).floor() as usize;
             if problem.mode.converges()
                 && stop.tolerance > 0.0
                 && last.max_delta_band < stop.tolerance
-                && last.membership_changes == 0
+                && last.membership_changes <= allowed_flips
             {
                 converged = true;
                 break;

@@ -6,7 +6,7 @@
 use crate::config::Config;
 use crate::error::{Error, Result};
 use crate::problem::Silent;
-use crate::run::{solve_job, Solved};
+use crate::run::{same_job, solve_job, Solved};
 use crate::warm_start::{OnTighter, WarmStart};
 use serde::{Deserialize, Serialize};
 
@@ -22,6 +22,10 @@ pub struct Row {
     /// Share of nodes whose safe/unsafe label differs from the `prior` result of the same
     /// phase (the accuracy cost of the speed); 0 for `prior` itself.
     pub label_difference: f64,
+    /// Set when this subsystem poses exactly the same problems as an earlier one (the
+    /// quadrotor's `y` and `x`): its results are that one's, at no cost (`seconds`, `steps` 0).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub same_as: Option<String>,
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -97,11 +101,28 @@ pub fn computation_table(text: &str, overrides: &[String], update: &[String]) ->
         Ok(jobs)
     };
     let policy = OnTighter::Keep;
-    let mut rows = Vec::new();
+    let mut rows: Vec<Row> = Vec::new();
     let (prior_jobs, new_jobs) = (fine(&initial, "initial")?, staged(overrides)?);
     let (prior_up_jobs, new_up_jobs) = (fine(&updated, "update")?, staged(&with_update)?);
+    let mut names: Vec<String> = Vec::new();
     for (i, job) in prior_jobs.iter().enumerate() {
         let name = job.subsystem.as_ref().map_or_else(|| job.fine().name.clone(), |s| s.name.clone());
+        names.push(name.clone());
+        // Identical subsystems are solved once: every job of the table must match.
+        let all = [&prior_jobs, &new_jobs, &prior_up_jobs, &new_up_jobs];
+        if let Some(j) = (0..i).find(|&j| all.iter().all(|jobs| same_job(&jobs[i], &jobs[j]))) {
+            let twin: Vec<Row> = rows.iter().filter(|r| r.subsystem == names[j]).cloned().collect();
+            for r in twin {
+                rows.push(Row {
+                    subsystem: name.clone(),
+                    seconds: 0.0,
+                    steps: 0,
+                    same_as: Some(names[j].clone()),
+                    ..r
+                });
+            }
+            continue;
+        }
         let prior = solve_job(job, None, policy, &mut Silent)?;
         let new = solve_job(&new_jobs[i], None, policy, &mut Silent)?;
         let prior_up = solve_job(&prior_up_jobs[i], None, policy, &mut Silent)?;
@@ -117,6 +138,7 @@ pub fn computation_table(text: &str, overrides: &[String], update: &[String]) ->
                 converged: s.outcome.converged,
                 safe_fraction: s.outcome.safe_fraction,
                 label_difference: label_difference(s, reference),
+                same_as: None,
             })
         };
         push("initial", "prior", &prior, &prior);
@@ -143,10 +165,13 @@ impl Table {
             }
         }
         let cell = |s: &str, p: &str, m: &str| {
-            self.rows
-                .iter()
-                .find(|r| r.subsystem == s && r.phase == p && r.method == m)
-                .map_or("–".to_string(), |r| format!("{:.3} ({})", r.seconds, r.steps))
+            self.rows.iter().find(|r| r.subsystem == s && r.phase == p && r.method == m).map_or(
+                "–".to_string(),
+                |r| match &r.same_as {
+                    Some(twin) => format!("= {twin}"),
+                    None => format!("{:.3} ({})", r.seconds, r.steps),
+                },
+            )
         };
         for (s, p) in &keys {
             let diff = self

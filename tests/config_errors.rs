@@ -66,6 +66,18 @@ fn bad_values_are_named() {
     assert_error(&["grid.periodic=[4]"], "grid.periodic", &["axis 4"]);
     assert_error(&["grid.shape=\"big\""], "grid.shape", &["invalid type"]);
     assert_error(&["name=\"a/b\""], "name", &["letters"]);
+    assert_error(&["solve.time_steps=fast"], "solve.time_steps", &["uniform", "local"]);
+    assert_error(&["solve.flip_share=1.5"], "solve.flip_share", &["[0, 1)"]);
+}
+
+#[test]
+fn local_time_steps_need_local_dissipation_and_a_converging_mode() {
+    assert_error(&["solve.time_steps=local"], "solve.time_steps", &["dissipation", "local"]);
+    assert_error(
+        &["solve.time_steps=local", "scheme.dissipation=local", "solve.tolerance=0"],
+        "solve.time_steps",
+        &["tolerance"],
+    );
 }
 
 #[test]

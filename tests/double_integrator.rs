@@ -44,6 +44,20 @@ fn local_dissipation_and_f32_agree_with_the_closed_form() {
 }
 
 #[test]
+fn local_time_steps_reach_the_same_set_in_fewer_steps() {
+    let local = ["scheme.dissipation=local", "solve.time_steps=local", "grid.shape=[101,101]"];
+    let share = misclassified_share(&local, 0.8);
+    assert!(share <= 0.01, "misclassified {:.3}% of nodes", 100.0 * share);
+    // The rate |x2|/Δx1 + (u_max + d_max)/Δx2 varies across the grid: nodes with small |x2|
+    // take larger steps, so the march converges in fewer (uniform-clock) steps.
+    let (_, uniform) =
+        solve(&example("double_integrator.toml"), &local[..1].iter().chain(&local[2..]).copied().collect::<Vec<_>>());
+    let (_, pseudo) = solve(&example("double_integrator.toml"), &local);
+    assert!(uniform.converged && pseudo.converged);
+    assert!(pseudo.steps < uniform.steps, "local {} steps, uniform {}", pseudo.steps, uniform.steps);
+}
+
+#[test]
 fn the_solve_converges_and_reports_it() {
     let (_, outcome) = solve(&example("double_integrator.toml"), &["grid.shape=[61,61]"]);
     assert!(outcome.converged);

@@ -34,6 +34,9 @@ enum Command {
         /// No progress output.
         #[arg(long)]
         quiet: bool,
+        /// One line per convergence check on stderr instead of a progress bar.
+        #[arg(long)]
+        log: bool,
         /// Start from the value functions in an earlier output directory (same problem
         /// names; resampled if the grids differ).
         #[arg(long, value_name = "PREV_DIR")]
@@ -71,8 +74,8 @@ enum Command {
 
 fn run(cli: Cli) -> hjr::Result<()> {
     match cli.command {
-        Command::Solve { config, out, set, quiet, warm_start } => {
-            let mut observer = progress::Bar::new(!quiet);
+        Command::Solve { config, out, set, quiet, log, warm_start } => {
+            let mut observer = progress::Bar::new(!quiet, log);
             let report = hjr::run::solve_file(&config, &set, &out, warm_start.as_deref(), &mut observer)?;
             observer.finish();
             if !quiet {

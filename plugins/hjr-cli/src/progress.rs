@@ -5,14 +5,18 @@ use hjr::{Observer, Progress};
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 use std::io::IsTerminal;
 
-pub struct Bar(Option<ProgressBar>);
+pub struct Bar {
+    bar: Option<ProgressBar>,
+    /// One line per convergence check on stderr (for logs and non-terminals).
+    log: bool,
+}
 
 const TICKS: f64 = 1000.0;
 
 impl Bar {
-    pub fn new(enabled: bool) -> Bar {
-        if !(enabled && std::io::stderr().is_terminal()) {
-            return Bar(None);
+    pub fn new(enabled: bool, log: bool) -> Bar {
+        if log || !(enabled && std::io::stderr().is_terminal()) {
+            return Bar { bar: None, log };
         }
         let bar = ProgressBar::with_draw_target(Some(TICKS as u64), ProgressDrawTarget::stderr());
         bar.set_style(
@@ -20,11 +24,11 @@ impl Bar {
                 .expect("the template is valid")
                 .progress_chars("=> "),
         );
-        Bar(Some(bar))
+        Bar { bar: Some(bar), log }
     }
 
     pub fn finish(&self) {
-        if let Some(b) = &self.0 {
+        if let Some(b) = &self.bar {
             b.finish_and_clear();
         }
     }
@@ -32,7 +36,13 @@ impl Bar {
 
 impl Observer for Bar {
     fn progress(&mut self, p: &Progress) {
-        if let Some(b) = &self.0 {
+        if self.log {
+            eprintln!(
+                "t {:.3} s, {} steps, max |dV| in band {:.3e}, flips {} ({} into the set)",
+                p.horizon_reached, p.steps, p.max_delta_band, p.membership_changes, p.entered
+            );
+        }
+        if let Some(b) = &self.bar {
             b.set_position((p.horizon_reached / p.horizon * TICKS) as u64);
             b.set_message(format!(
                 "t {:.2}/{:.2} s |dV| {:.1e} flips {}",

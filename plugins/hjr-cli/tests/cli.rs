@@ -205,3 +205,38 @@ fn warm_start_reads_an_earlier_output_directory() {
     assert_eq!(o.status.code(), Some(2));
     assert!(stderr(&o).contains("--warm-start"), "{}", stderr(&o));
 }
+
+#[test]
+fn table_prints_markdown_and_writes_every_row_once_per_identical_subsystem() {
+    let out = scratch("table_quad10d");
+    let o = hjr(&[
+        "table",
+        &example("quad10d_small.toml"),
+        "--out",
+        out.to_str().unwrap(),
+        "--set",
+        "grid.shape=[11,11,11,11,11,11,11,11,21,21]",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let text = String::from_utf8_lossy(&o.stdout);
+    assert!(text.contains("| subsystem | phase |") && text.contains("| **total** | update |"), "{text}");
+    assert!(text.contains("disturbance.hi=[0.5, 0.5, 0.5]"), "the default update widens ±0.3 to ±0.5: {text}");
+    let table: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("table.json")).unwrap()).unwrap();
+    let rows = table["rows"].as_array().unwrap();
+    // x, y, z × (initial prior/new, update prior/warm/new).
+    assert_eq!(rows.len(), 15);
+    for r in rows {
+        let d = r["label_difference"].as_f64().unwrap();
+        assert!((0.0..=1.0).contains(&d), "{r}");
+        assert!(["initial", "update"].contains(&r["phase"].as_str().unwrap()));
+        assert!(["prior", "warm", "new"].contains(&r["method"].as_str().unwrap()));
+    }
+    // y poses exactly x's problems: reported as x's, solved once.
+    let y: Vec<&serde_json::Value> = rows.iter().filter(|r| r["subsystem"] == "y").collect();
+    assert_eq!(y.len(), 5);
+    assert!(y.iter().all(|r| r["same_as"] == "x" && r["seconds"] == 0.0), "{y:?}");
+    assert!(text.contains("= x"), "{text}");
+    let bad = hjr(&["table", &example("quad10d_small.toml"), "--out", out.to_str().unwrap(), "--update-set", "nope"]);
+    assert_eq!(bad.status.code(), Some(2), "{}", stderr(&bad));
+}
