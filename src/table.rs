@@ -76,6 +76,17 @@ fn warm_from(s: &Solved) -> WarmStart {
 /// of the update. The `new` method uses `solve.refine` when given, else one level at
 /// half resolution.
 pub fn computation_table(text: &str, overrides: &[String], update: &[String]) -> Result<Table> {
+    computation_table_with(text, overrides, update, &mut |_| {})
+}
+
+/// As [`computation_table`], calling `done` with each row as soon as it is measured (the
+/// paper-grid table runs for minutes; the CLI prints these as progress).
+pub fn computation_table_with(
+    text: &str,
+    overrides: &[String],
+    update: &[String],
+    done: &mut dyn FnMut(&Row),
+) -> Result<Table> {
     let initial = Config::from_toml(text, overrides)?;
     let mut with_update = overrides.to_vec();
     with_update.extend(update.iter().cloned());
@@ -113,23 +124,14 @@ pub fn computation_table(text: &str, overrides: &[String], update: &[String]) ->
         if let Some(j) = (0..i).find(|&j| all.iter().all(|jobs| same_job(&jobs[i], &jobs[j]))) {
             let twin: Vec<Row> = rows.iter().filter(|r| r.subsystem == names[j]).cloned().collect();
             for r in twin {
-                rows.push(Row {
-                    subsystem: name.clone(),
-                    seconds: 0.0,
-                    steps: 0,
-                    same_as: Some(names[j].clone()),
-                    ..r
-                });
+                let row = Row { subsystem: name.clone(), seconds: 0.0, steps: 0, same_as: Some(names[j].clone()), ..r };
+                done(&row);
+                rows.push(row);
             }
             continue;
         }
-        let prior = solve_job(job, None, policy, &mut Silent)?;
-        let new = solve_job(&new_jobs[i], None, policy, &mut Silent)?;
-        let prior_up = solve_job(&prior_up_jobs[i], None, policy, &mut Silent)?;
-        let warm_up = solve_job(&prior_up_jobs[i], Some(&warm_from(&prior)), policy, &mut Silent)?;
-        let new_up = solve_job(&new_up_jobs[i], Some(&warm_from(&new)), policy, &mut Silent)?;
         let mut push = |phase: &str, method: &str, s: &Solved, reference: &Solved| {
-            rows.push(Row {
+            let row = Row {
                 subsystem: name.clone(),
                 phase: phase.into(),
                 method: method.into(),
@@ -139,12 +141,19 @@ pub fn computation_table(text: &str, overrides: &[String], update: &[String]) ->
                 safe_fraction: s.outcome.safe_fraction,
                 label_difference: label_difference(s, reference),
                 same_as: None,
-            })
+            };
+            done(&row);
+            rows.push(row);
         };
+        let prior = solve_job(job, None, policy, &mut Silent)?;
         push("initial", "prior", &prior, &prior);
+        let new = solve_job(&new_jobs[i], None, policy, &mut Silent)?;
         push("initial", "new", &new, &prior);
+        let prior_up = solve_job(&prior_up_jobs[i], None, policy, &mut Silent)?;
         push("update", "prior", &prior_up, &prior_up);
+        let warm_up = solve_job(&prior_up_jobs[i], Some(&warm_from(&prior)), policy, &mut Silent)?;
         push("update", "warm", &warm_up, &prior_up);
+        let new_up = solve_job(&new_up_jobs[i], Some(&warm_from(&new)), policy, &mut Silent)?;
         push("update", "new", &new_up, &prior_up);
     }
     Ok(Table { rows, update: update.to_vec() })

@@ -67,6 +67,9 @@ enum Command {
         /// The update's new setting (repeatable); default: the Box disturbance widened by 5/3.
         #[arg(long = "update-set", value_name = "KEY=VALUE")]
         update_set: Vec<String>,
+        /// No per-solve progress lines on stderr.
+        #[arg(long)]
+        quiet: bool,
     },
     /// Time the Runge–Kutta stage kernel: ns per grid node per stage.
     Bench(bench::BenchArgs),
@@ -108,7 +111,7 @@ fn run(cli: Cli) -> hjr::Result<()> {
             Ok(())
         }
         Command::Plot { dir, name, axes, at, out } => plot::plot(&dir, name.as_deref(), &axes, at.as_deref(), &out),
-        Command::Table { config, out, set, update_set } => {
+        Command::Table { config, out, set, update_set, quiet } => {
             let text = std::fs::read_to_string(&config).map_err(|e| hjr::Error::io(&config, e))?;
             let update = if update_set.is_empty() {
                 let mut table: hjr::config::TomlTable = toml_table(&text, &config)?;
@@ -120,7 +123,22 @@ fn run(cli: Cli) -> hjr::Result<()> {
             if out.exists() && !out.is_dir() {
                 return Err(hjr::Error::input("--out", format!("{} exists and is not a directory", out.display())));
             }
-            let table = hjr::table::computation_table(&text, &set, &update)?;
+            // One line per measured solve on stderr: the paper-grid table runs for minutes.
+            let mut progress = |r: &hjr::table::Row| {
+                if !quiet {
+                    let how = match &r.same_as {
+                        Some(twin) => format!("same as {twin}"),
+                        None => format!(
+                            "{:.2} s, {} steps, {}",
+                            r.seconds,
+                            r.steps,
+                            if r.converged { "converged" } else { "not converged" }
+                        ),
+                    };
+                    eprintln!("{} {} {}: {how}", r.subsystem, r.phase, r.method);
+                }
+            };
+            let table = hjr::table::computation_table_with(&text, &set, &update, &mut progress)?;
             std::fs::create_dir_all(&out).map_err(|e| hjr::Error::io(&out, e))?;
             let json = serde_json::to_string_pretty(&table).map_err(|e| hjr::Error::io(&out, e))?;
             hjr::output::write_atomically(&out.join("table.json"), |w| std::io::Write::write_all(w, json.as_bytes()))?;
