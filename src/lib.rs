@@ -16,6 +16,7 @@ pub mod decomposition;
 pub mod disturbance;
 pub mod dynamics;
 pub mod error;
+pub mod gp;
 pub mod grid;
 pub mod hamiltonian;
 mod kernel;

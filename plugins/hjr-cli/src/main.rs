@@ -7,6 +7,7 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 
 mod bench;
+mod gp;
 mod plot;
 mod progress;
 
@@ -73,6 +74,9 @@ enum Command {
     },
     /// Time the Runge–Kutta stage kernel: ns per grid node per stage.
     Bench(bench::BenchArgs),
+    /// Gaussian-process disturbance models: fit measured disturbances, predict bounds.
+    #[command(subcommand)]
+    Gp(gp::GpCommand),
 }
 
 fn run(cli: Cli) -> hjr::Result<()> {
@@ -146,6 +150,7 @@ fn run(cli: Cli) -> hjr::Result<()> {
             Ok(())
         }
         Command::Bench(args) => bench::run(&args),
+        Command::Gp(command) => gp::run(&command),
     }
 }
 

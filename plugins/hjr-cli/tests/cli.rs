@@ -240,3 +240,56 @@ fn table_prints_markdown_and_writes_every_row_once_per_identical_subsystem() {
     let bad = hjr(&["table", &example("quad10d_small.toml"), "--out", out.to_str().unwrap(), "--update-set", "nope"]);
     assert_eq!(bad.status.code(), Some(2), "{}", stderr(&bad));
 }
+
+#[test]
+fn gp_fit_writes_hyper_parameters_and_predictions() {
+    let dir = scratch("gp_fit");
+    std::fs::create_dir_all(&dir).unwrap();
+    // A wind that depends on altitude (column 1) only, with a little deterministic noise.
+    let mut csv = String::from("px,pz,d\n");
+    for j in 0..80 {
+        let (px, pz) = ((j * 7 % 13) as f64 * 0.2, j as f64 * 0.035);
+        csv.push_str(&format!("{px},{pz},{}\n", (2.0 * pz).sin() * 0.4 + 0.02 * ((j * 37 % 11) as f64 - 5.0) / 5.0));
+    }
+    let data = dir.join("data.csv");
+    std::fs::write(&data, &csv).unwrap();
+    std::fs::write(dir.join("q.csv"), "px,pz\n0.5,0.5\n0.5,1.5\n9,40\n").unwrap();
+    let out = dir.join("fit");
+    let args = ["gp", "fit", "--data", data.to_str().unwrap(), "--inputs", "1"];
+    let o =
+        hjr(&[&args[..], &["--query", dir.join("q.csv").to_str().unwrap(), "--out", out.to_str().unwrap()]].concat());
+    assert!(o.status.success(), "{}", stderr(&o));
+    let fit: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("gp.json")).unwrap()).unwrap();
+    for key in ["hyper", "log_marginal", "samples", "input_columns", "confidence"] {
+        assert!(!fit[key].is_null(), "gp.json lacks {key}: {fit}");
+    }
+    assert_eq!(fit["input_columns"][0], "pz");
+    let predict = std::fs::read_to_string(out.join("predict.csv")).unwrap();
+    let rows: Vec<Vec<f64>> =
+        predict.lines().skip(1).map(|l| l.split(',').map(|v| v.parse().unwrap()).collect()).collect();
+    assert!(predict.starts_with("mean,std,lo,hi\n") && rows.len() == 3, "{predict}");
+    for r in &rows {
+        assert!((r[2] - (r[0] - 3.0 * r[1])).abs() < 1e-9 && (r[3] - (r[0] + 3.0 * r[1])).abs() < 1e-9, "{r:?}");
+    }
+    assert!((rows[0][0] - 0.4 * 1f64.sin()).abs() < 0.05, "{rows:?}");
+    assert!(rows[2][1] > 5.0 * rows[0][1], "far from the data the band must widen: {rows:?}");
+    // Mistakes exit 2 with one line naming the flag or the file line.
+    for (extra, words) in [
+        (vec!["--inputs", "2"], "out of range"),
+        (vec!["--inputs", "a"], "--inputs"),
+        (vec!["--inputs", "1", "--covariance", "cubic"], "matern52"),
+        (vec!["--inputs", "1", "--confidence", "0"], "--confidence"),
+    ] {
+        let mut a = vec!["gp", "fit", "--data", data.to_str().unwrap(), "--out", out.to_str().unwrap()];
+        a.extend(extra);
+        let o = hjr(&a);
+        assert_eq!(o.status.code(), Some(2), "{a:?}: {}", stderr(&o));
+        assert!(stderr(&o).contains(words), "{a:?}: {}", stderr(&o));
+    }
+    std::fs::write(&data, "px,pz,d\n0,1,0.3\n0,nan,0.1\n").unwrap();
+    let o = hjr(&["gp", "fit", "--data", data.to_str().unwrap(), "--inputs", "1", "--out", out.to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(stderr(&o).contains("data.csv:3") && stderr(&o).contains("`pz`"), "{}", stderr(&o));
+    let o = hjr(&["gp", "fit", "--data", "/nonexistent.csv", "--inputs", "0", "--out", out.to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(2));
+}
