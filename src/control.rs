@@ -26,15 +26,20 @@ pub struct SafetyController<'a> {
     pub system: &'a System,
     pub grid: &'a Grid,
     pub values: &'a [f64],
-    pub disturbance: &'a SetShape,
+    pub disturbance: &'a crate::disturbance::DisturbanceBounds,
     pub players: Players,
 }
 
 impl<'a> SafetyController<'a> {
     /// The controller of a solved problem: its model, grid, disturbance bound and players.
     pub fn new(system: &'a System, problem: &'a crate::Problem, values: &'a [f64]) -> Self {
-        let crate::disturbance::DisturbanceBounds::Uniform(disturbance) = &problem.disturbance;
-        SafetyController { system, grid: &problem.grid, values, disturbance, players: problem.mode.players() }
+        SafetyController {
+            system,
+            grid: &problem.grid,
+            values,
+            disturbance: &problem.disturbance,
+            players: problem.mode.players(),
+        }
     }
 
     fn terms(&self, x: &[f64]) -> Result<(AffineTerms, Vec<f64>)> {
@@ -61,7 +66,8 @@ impl<'a> SafetyController<'a> {
         let (t, p) = self.terms(x)?;
         let dims = t.dims;
         let (mut u, mut d) = (vec![0.0; dims.control], vec![0.0; dims.disturbance]);
-        optimal_inputs(&t, &p, self.system.control(), self.disturbance, self.players, &mut u, &mut d);
+        let bound = self.disturbance.at_point(self.grid, x);
+        optimal_inputs(&t, &p, self.system.control(), &bound, self.players, &mut u, &mut d);
         Ok((u, d))
     }
 
@@ -107,7 +113,7 @@ impl<'a> SafetyController<'a> {
             let d = match policy {
                 DisturbancePolicy::WorstCase => worst,
                 DisturbancePolicy::Zero => vec![0.0; worst.len()],
-                DisturbancePolicy::Random { .. } => rng.sample(self.disturbance),
+                DisturbancePolicy::Random { .. } => rng.sample(&self.disturbance.at_point(self.grid, &x)),
             };
             for _ in 0..substeps {
                 let f = |y: &[f64], out: &mut [f64]| self.system.rate(y, &u, &d, out);

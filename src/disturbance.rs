@@ -22,12 +22,77 @@ pub trait DisturbanceModel: Debug + Send + Sync {
 pub enum DisturbanceBounds {
     /// The same set at every state.
     Uniform(SetShape),
+    /// A box at every node of the problem's grid (learned, state-dependent bounds).
+    PerNode(NodeBoxes),
+}
+
+/// Boxes `lo ≤ d ≤ hi` per grid node, component-major: component `j` at node `n` is
+/// `lo[j * nodes + n]` (nodes in C order), so a row of nodes is a contiguous slice.
+#[derive(Debug, Clone, PartialEq)]
+pub struct NodeBoxes {
+    pub dim: usize,
+    pub nodes: usize,
+    pub lo: Vec<f64>,
+    pub hi: Vec<f64>,
+}
+
+impl NodeBoxes {
+    /// Component `j` of the lower and upper bounds over `len` nodes from `start`.
+    #[inline]
+    pub fn rows(&self, j: usize, start: usize, len: usize) -> (&[f64], &[f64]) {
+        let at = j * self.nodes + start;
+        (&self.lo[at..at + len], &self.hi[at..at + len])
+    }
+
+    /// The box at node `n`.
+    pub fn at(&self, n: usize) -> SetShape {
+        SetShape::Box {
+            lo: (0..self.dim).map(|j| self.lo[j * self.nodes + n]).collect(),
+            hi: (0..self.dim).map(|j| self.hi[j * self.nodes + n]).collect(),
+        }
+    }
+
+    /// The smallest box holding the boxes of `nodes`.
+    pub fn hull(&self, nodes: impl Iterator<Item = usize> + Clone) -> SetShape {
+        SetShape::Box {
+            lo: (0..self.dim)
+                .map(|j| nodes.clone().map(|n| self.lo[j * self.nodes + n]).fold(f64::INFINITY, f64::min))
+                .collect(),
+            hi: (0..self.dim)
+                .map(|j| nodes.clone().map(|n| self.hi[j * self.nodes + n]).fold(f64::NEG_INFINITY, f64::max))
+                .collect(),
+        }
+    }
 }
 
 impl DisturbanceBounds {
     /// No disturbance at all (a model without disturbance inputs).
     pub fn none() -> Self {
         DisturbanceBounds::Uniform(SetShape::Box { lo: vec![], hi: vec![] })
+    }
+
+    pub fn dim(&self) -> usize {
+        match self {
+            DisturbanceBounds::Uniform(s) => s.dim(),
+            DisturbanceBounds::PerNode(b) => b.dim,
+        }
+    }
+
+    /// A set holding the bound at every node (the bound itself when uniform).
+    pub fn hull(&self) -> SetShape {
+        match self {
+            DisturbanceBounds::Uniform(s) => s.clone(),
+            DisturbanceBounds::PerNode(b) => b.hull(0..b.nodes),
+        }
+    }
+
+    /// The bound at a point of `grid`: per-node bounds take the hull over the corners of
+    /// the cell holding `x` (conservative between nodes).
+    pub fn at_point(&self, grid: &Grid, x: &[f64]) -> SetShape {
+        match self {
+            DisturbanceBounds::Uniform(s) => s.clone(),
+            DisturbanceBounds::PerNode(b) => b.hull(grid.cell_corners(x).into_iter()),
+        }
     }
 }
 

@@ -197,6 +197,24 @@ impl Grid {
         total
     }
 
+    /// The flat indices of the (up to 2^d) corners of the cell holding `x` (clamped).
+    pub fn cell_corners(&self, x: &[f64]) -> Vec<usize> {
+        let d = self.ndim();
+        let cells: Vec<(usize, usize, f64)> = (0..d).map(|k| self.locate(k, x[k])).collect();
+        let mut corners: Vec<usize> = (0..(1usize << d))
+            .map(|corner| {
+                cells
+                    .iter()
+                    .enumerate()
+                    .map(|(k, &(i0, i1, _))| if (corner >> k) & 1 == 1 { i1 } else { i0 } * self.strides[k])
+                    .sum()
+            })
+            .collect();
+        corners.sort_unstable();
+        corners.dedup();
+        corners
+    }
+
     /// Central-difference derivative along `axis` at a node (one-sided at non-periodic ends).
     fn node_derivative<T: Real>(&self, values: &[T], flat: usize, axis: usize) -> f64 {
         let n = self.shape[axis];

@@ -4,6 +4,7 @@
 //! With `f = f0 + G u + H d`: `H(x,p) = p·f0 + ext_{u∈U} (Gᵀp)·u + ext_{d∈D} (Hᵀp)·d`,
 //! where `max_{u∈U} c·u = σ_U(c)` and `min_{u∈U} c·u = −σ_U(−c)`.
 
+use crate::disturbance::NodeBoxes;
 use crate::dynamics::{AffineTerms, RowTerms};
 use crate::sets::SetShape;
 
@@ -96,8 +97,11 @@ pub struct Players {
 #[derive(Debug, Clone, Copy)]
 pub(crate) struct Inputs<'a> {
     pub control: &'a SetShape,
+    /// With per-node bounds: a box holding them all (what `node_boxes` refines).
     pub disturbance: &'a SetShape,
     pub players: Players,
+    /// Per-node disturbance boxes and the flat index of the row's first node.
+    pub node_boxes: Option<(&'a NodeBoxes, usize)>,
 }
 
 /// `Mᵀp` for a term matrix `M` (rows = states) into `out[..cols]`.
@@ -230,7 +234,7 @@ fn input_term_row(
     nonzero: &[bool],
     cols: usize,
     p: &[f64],
-    set: &SetShape,
+    (set, boxes): (&SetShape, Option<(&NodeBoxes, usize)>),
     goal: Goal,
     scratch: &mut RowScratch,
     out: &mut [f64],
@@ -255,6 +259,17 @@ fn input_term_row(
         }};
     }
     match set {
+        SetShape::Box { .. } if boxes.is_some() => {
+            let (boxes, start) = boxes.expect("checked by the guard");
+            for j in 0..cols {
+                column!(j, &mut scratch.c);
+                let (l, h) = boxes.rows(j, start, len);
+                let c = &scratch.c[..len];
+                for i in 0..len {
+                    out[i] += goal.pick(c[i] * l[i], c[i] * h[i]);
+                }
+            }
+        }
         SetShape::Box { lo, hi } => {
             for j in 0..cols {
                 column!(j, &mut scratch.c);
@@ -313,21 +328,13 @@ pub(crate) fn add_input_terms_row(
     scratch: &mut RowScratch,
     out: &mut [f64],
 ) {
-    let Inputs { control, disturbance, players } = inputs;
+    let Inputs { control, disturbance, players, node_boxes } = inputs;
     let len = rows.len;
     let crate::Dims { control: m, disturbance: q, .. } = rows.dims;
-    input_term_row(|k, j| (k * m + j) * len, &rows.g, &sparsity.g, m, p, control, players.control, scratch, out);
-    input_term_row(
-        |k, j| (k * q + j) * len,
-        &rows.h,
-        &sparsity.h,
-        q,
-        p,
-        disturbance,
-        players.disturbance,
-        scratch,
-        out,
-    );
+    let (g, h) = (&rows.g, &rows.h);
+    input_term_row(|k, j| (k * m + j) * len, g, &sparsity.g, m, p, (control, None), players.control, scratch, out);
+    let d = (disturbance, node_boxes);
+    input_term_row(|k, j| (k * q + j) * len, h, &sparsity.h, q, p, d, players.disturbance, scratch, out);
 }
 
 /// `Σ_k α_k(x_i)·w_k(i)` along a row: local Lax–Friedrichs dissipation with the exact
@@ -341,9 +348,9 @@ pub(crate) fn local_dissipation_row(
     scratch: &mut RowScratch,
     out: &mut [f64],
 ) {
-    let Inputs { control, disturbance, .. } = inputs;
+    let Inputs { control, disturbance, node_boxes, .. } = inputs;
     if let (SetShape::Box { lo: ul, hi: uh }, SetShape::Box { lo: dl, hi: dh }) = (control, disturbance) {
-        return local_dissipation_row_boxes(rows, sparsity, (ul, uh), (dl, dh), w, scratch, out);
+        return local_dissipation_row_boxes(rows, sparsity, (ul, uh), (dl, dh), node_boxes, w, scratch, out);
     }
     let len = rows.len;
     let dims = rows.dims;
@@ -360,7 +367,10 @@ pub(crate) fn local_dissipation_row(
                 t.h[k][j] = rows.h(k, j)[i];
             }
         }
-        partial_bounds(&t, control, disturbance, &mut a[..n]);
+        match node_boxes {
+            Some((boxes, start)) => partial_bounds(&t, control, &boxes.at(start + i), &mut a[..n]),
+            None => partial_bounds(&t, control, disturbance, &mut a[..n]),
+        }
         out[i] = (0..n).map(|k| a[k] * w[k * len + i]).sum();
     }
 }
@@ -374,6 +384,7 @@ fn local_dissipation_row_boxes(
     sparsity: &Sparsity,
     (ul, uh): (&[f64], &[f64]),
     (dl, dh): (&[f64], &[f64]),
+    node_boxes: Option<(&NodeBoxes, usize)>,
     w: &[f64],
     scratch: &mut RowScratch,
     out: &mut [f64],
@@ -391,17 +402,31 @@ fn local_dissipation_row_boxes(
             up[i] = f0[i];
             down[i] = -f0[i];
         }
-        for (entries, nonzero, cols, lo, hi) in [(&rows.g, &sparsity.g, m, ul, uh), (&rows.h, &sparsity.h, q, dl, dh)] {
+        for (entries, nonzero, cols, lo, hi, per_node) in
+            [(&rows.g, &sparsity.g, m, ul, uh, None), (&rows.h, &sparsity.h, q, dl, dh, node_boxes)]
+        {
             for j in 0..cols {
                 if !nonzero[k * cols + j] {
                     continue;
                 }
                 let r = &entries[(k * cols + j) * len..][..len];
-                let (l, h) = (lo[j], hi[j]);
-                for i in 0..len {
-                    let (a, b) = (r[i] * l, r[i] * h);
-                    up[i] += if a > b { a } else { b };
-                    down[i] += if -a > -b { -a } else { -b };
+                match per_node {
+                    None => {
+                        let (l, h) = (lo[j], hi[j]);
+                        for i in 0..len {
+                            let (a, b) = (r[i] * l, r[i] * h);
+                            up[i] += if a > b { a } else { b };
+                            down[i] += if -a > -b { -a } else { -b };
+                        }
+                    }
+                    Some((boxes, start)) => {
+                        let (l, h) = boxes.rows(j, start, len);
+                        for i in 0..len {
+                            let (a, b) = (r[i] * l[i], r[i] * h[i]);
+                            up[i] += if a > b { a } else { b };
+                            down[i] += if -a > -b { -a } else { -b };
+                        }
+                    }
                 }
             }
         }
@@ -479,7 +504,7 @@ mod tests {
                     Players { control: Goal::Maximize, disturbance: Goal::Minimize },
                 ] {
                     let mut out = vec![0.0; len];
-                    let inputs = Inputs { control: u, disturbance: d, players };
+                    let inputs = Inputs { control: u, disturbance: d, players, node_boxes: None };
                     hamiltonian_row(&rows, &sparsity, &p, inputs, &mut RowScratch::new(len), &mut out);
                     for i in 0..len {
                         let pi: Vec<f64> = (0..3).map(|k| p[k * len + i]).collect();
@@ -519,7 +544,7 @@ mod tests {
         let d = SetShape::Box { lo: vec![-0.2], hi: vec![0.4] };
         let (mut fast, mut slow) = (vec![0.0; len], vec![0.0; len]);
         let players = Players { control: Goal::Minimize, disturbance: Goal::Maximize };
-        let boxes = Inputs { control: &u, disturbance: &d, players };
+        let boxes = Inputs { control: &u, disturbance: &d, players, node_boxes: None };
         local_dissipation_row(&rows, &sparsity, boxes, &w, &mut RowScratch::new(len), &mut fast);
         // The generic per-node path, reached through polytopes equal to the boxes.
         let as_polytope = |lo: &[f64], hi: &[f64]| {
@@ -531,7 +556,7 @@ mod tests {
         };
         let (SetShape::Box { lo: ul, hi: uh }, SetShape::Box { lo: dl, hi: dh }) = (&u, &d) else { unreachable!() };
         let (pu, pd) = (as_polytope(ul, uh), as_polytope(dl, dh));
-        let polytopes = Inputs { control: &pu, disturbance: &pd, players };
+        let polytopes = Inputs { control: &pu, disturbance: &pd, players, node_boxes: None };
         local_dissipation_row(&rows, &sparsity, polytopes, &w, &mut RowScratch::new(len), &mut slow);
         for i in 0..len {
             assert!((fast[i] - slow[i]).abs() < 1e-12, "node {i}: {} vs {}", fast[i], slow[i]);

@@ -29,7 +29,10 @@ pub(crate) struct Operator<'a, D: Dynamics> {
     pub grid: &'a Grid,
     pub model: &'a D,
     pub control: &'a SetShape,
+    /// The disturbance set; with per-node bounds, a box holding them all.
     pub disturbance: &'a SetShape,
+    /// Per-node disturbance boxes, when the bound is state dependent.
+    pub node_boxes: Option<&'a crate::disturbance::NodeBoxes>,
     pub players: Players,
     pub spatial: Spatial,
     pub boundary: Boundary,
@@ -290,7 +293,12 @@ impl<D: Dynamics> Operator<'_, D> {
                 rate[i] += f0[i] * p + a * j;
             }
         }
-        let inputs = Inputs { control: self.control, disturbance: self.disturbance, players: self.players };
+        let inputs = Inputs {
+            control: self.control,
+            disturbance: self.disturbance,
+            players: self.players,
+            node_boxes: self.node_boxes.map(|b| (b, start)),
+        };
         add_input_terms_row(&s.rows, &self.sparsity, &s.p, inputs, &mut s.hamiltonian, rate);
         if global.is_none() {
             local_dissipation_row(&s.rows, &self.sparsity, inputs, &s.jump, &mut s.hamiltonian, &mut s.dissipation);

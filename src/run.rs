@@ -2,7 +2,6 @@
 //! examples call these. Coarse-to-fine levels and warm starts are driven here.
 
 use crate::config::{Config, Job};
-use crate::disturbance::DisturbanceBounds;
 use crate::dynamics::System;
 use crate::error::{Error, Result};
 use crate::output::{write_npy, LevelReport, ProblemReport, Report};
@@ -36,8 +35,7 @@ impl Solved {
 
 /// The bound a problem was solved for, as recorded in reports.
 pub fn bound_record(problem: &Problem) -> BoundRecord {
-    let DisturbanceBounds::Uniform(set) = &problem.disturbance;
-    BoundRecord::of(set)
+    BoundRecord::of_bounds(&problem.disturbance)
 }
 
 /// Solves a job: each refinement level to convergence, resampled to warm-start the next;

@@ -2,7 +2,7 @@
 //! the convergence test every `check_every` seconds of horizon.
 
 use crate::convergence::{compare, Comparison};
-use crate::disturbance::DisturbanceBounds;
+use crate::disturbance::{DisturbanceBounds, NodeBoxes};
 use crate::dynamics::{AffineTerms, Dynamics};
 use crate::error::{Error, Result};
 use crate::grid::{Grid, MAX_DIM};
@@ -33,6 +33,7 @@ fn probe_model<D: Dynamics>(
     model: &D,
     control: &SetShape,
     disturbance: &SetShape,
+    node_boxes: Option<&NodeBoxes>,
     per_node: bool,
 ) -> Probe {
     let d = grid.ndim();
@@ -51,7 +52,10 @@ fn probe_model<D: Dynamics>(
             model.affine(&x, &mut terms);
             sparsity.record(&terms);
             let mut a = [0.0; MAX_DIM];
-            partial_bounds(&terms, control, disturbance, &mut a[..d]);
+            match node_boxes {
+                Some(boxes) => partial_bounds(&terms, control, &boxes.at(n), &mut a[..d]),
+                None => partial_bounds(&terms, control, disturbance, &mut a[..d]),
+            }
             let here = (0..d).map(|k| a[k] / grid.spacing()[k]).sum::<f64>();
             if let Some(o) = out.get_mut(i) {
                 *o = here;
@@ -112,16 +116,29 @@ pub(crate) fn solve<D: Dynamics, T: Real>(
     if !model.affine(&x0, &mut probe) {
         return Err(Error::input("dynamics", "the grid solver needs the control-affine form (`Dynamics::affine`)"));
     }
-    let DisturbanceBounds::Uniform(disturbance) = &problem.disturbance;
-    if disturbance.dim() != dims.disturbance {
+    let bounds = &problem.disturbance;
+    if bounds.dim() != dims.disturbance {
         return Err(Error::input(
             "disturbance",
-            format!("expected {} components (the model's disturbances), got {}", dims.disturbance, disturbance.dim()),
+            format!("expected {} components (the model's disturbances), got {}", dims.disturbance, bounds.dim()),
         ));
     }
+    let node_boxes = match bounds {
+        DisturbanceBounds::PerNode(b) if b.nodes != grid.len() => {
+            return Err(Error::input(
+                "disturbance",
+                format!("expected bounds at {} nodes, got {}", grid.len(), b.nodes),
+            ))
+        }
+        DisturbanceBounds::PerNode(b) => Some(b),
+        DisturbanceBounds::Uniform(_) => None,
+    };
+    let hull = bounds.hull();
+    let disturbance = &hull;
     let scheme = problem.scheme;
     let local_steps = problem.stop.time_steps == TimeSteps::Local;
-    let Probe { alpha, max_rate, sparsity, rates } = probe_model(grid, model, control, disturbance, local_steps);
+    let Probe { alpha, max_rate, sparsity, rates } =
+        probe_model(grid, model, control, disturbance, node_boxes, local_steps);
     let time_step = match scheme.dissipation {
         DissipationKind::Global => {
             let rate: f64 = alpha.iter().zip(grid.spacing()).map(|(a, h)| a / h).sum();
@@ -138,6 +155,7 @@ pub(crate) fn solve<D: Dynamics, T: Real>(
         model,
         control,
         disturbance,
+        node_boxes,
         players: problem.mode.players(),
         spatial: scheme.spatial,
         boundary: scheme.boundary,

@@ -35,9 +35,25 @@ pub enum OnTighter {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(tag = "type")]
 pub enum BoundRecord {
-    Box { lo: Vec<f64>, hi: Vec<f64> },
-    Ball { center: Vec<f64>, radius: f64 },
-    Polytope { vertices: Vec<Vec<f64>> },
+    Box {
+        lo: Vec<f64>,
+        hi: Vec<f64>,
+    },
+    Ball {
+        center: Vec<f64>,
+        radius: f64,
+    },
+    Polytope {
+        vertices: Vec<Vec<f64>>,
+    },
+    /// A state-dependent box: every node's box lies inside `[hull_lo, hull_hi]` and holds
+    /// `[core_lo, core_hi]` (empty when `core_lo > core_hi` somewhere).
+    Nodes {
+        hull_lo: Vec<f64>,
+        hull_hi: Vec<f64>,
+        core_lo: Vec<f64>,
+        core_hi: Vec<f64>,
+    },
 }
 
 impl BoundRecord {
@@ -51,8 +67,47 @@ impl BoundRecord {
         }
     }
 
+    /// The record of any disturbance bound.
+    pub fn of_bounds(bounds: &crate::disturbance::DisturbanceBounds) -> Self {
+        match bounds {
+            crate::disturbance::DisturbanceBounds::Uniform(set) => BoundRecord::of(set),
+            crate::disturbance::DisturbanceBounds::PerNode(b) => {
+                let range = |j: usize| &b.lo[j * b.nodes..(j + 1) * b.nodes];
+                let upper = |j: usize| &b.hi[j * b.nodes..(j + 1) * b.nodes];
+                let fold = |v: &[f64], f: fn(f64, f64) -> f64, init: f64| v.iter().cloned().fold(init, f);
+                BoundRecord::Nodes {
+                    hull_lo: (0..b.dim).map(|j| fold(range(j), f64::min, f64::INFINITY)).collect(),
+                    hull_hi: (0..b.dim).map(|j| fold(upper(j), f64::max, f64::NEG_INFINITY)).collect(),
+                    core_lo: (0..b.dim).map(|j| fold(range(j), f64::max, f64::NEG_INFINITY)).collect(),
+                    core_hi: (0..b.dim).map(|j| fold(upper(j), f64::min, f64::INFINITY)).collect(),
+                }
+            }
+        }
+    }
+
+    /// A set every admissible disturbance of this bound lies in (the hull).
+    fn outer(&self) -> SetShape {
+        match self {
+            BoundRecord::Nodes { hull_lo, hull_hi, .. } => SetShape::Box { lo: hull_lo.clone(), hi: hull_hi.clone() },
+            _ => self.shape(),
+        }
+    }
+
+    /// A set admissible at every state (the core), or `None` when empty.
+    fn inner(&self) -> Option<SetShape> {
+        match self {
+            BoundRecord::Nodes { core_lo, core_hi, .. } => core_lo
+                .iter()
+                .zip(core_hi)
+                .all(|(l, h)| l <= h)
+                .then(|| SetShape::Box { lo: core_lo.clone(), hi: core_hi.clone() }),
+            _ => Some(self.shape()),
+        }
+    }
+
     fn shape(&self) -> SetShape {
         match self {
+            BoundRecord::Nodes { .. } => self.outer(),
             BoundRecord::Box { lo, hi } => SetShape::Box { lo: lo.clone(), hi: hi.clone() },
             BoundRecord::Ball { center, radius } => SetShape::Ball { center: center.clone(), radius: *radius },
             BoundRecord::Polytope { vertices } => {
@@ -75,8 +130,13 @@ pub enum BoundChange {
 /// `new ⊇ old`? Exact for boxes and balls (in any combination) and for polytopes inside
 /// boxes or balls; a polytope container is checked on its own vertices' support directions
 /// only, so it answers `Tighter` unless containment is certain.
+///
+/// State-dependent bounds are compared through their hull (old) and core (new): wider when
+/// the new core holds the old hull. That is sufficient, not necessary — a per-node comparison
+/// would find more warm starts exact.
 pub fn compare_bounds(old: &BoundRecord, new: &BoundRecord) -> BoundChange {
-    let (old, new) = (old.shape(), new.shape());
+    let Some(new) = new.inner() else { return BoundChange::Tighter };
+    let old = old.outer();
     if old.dim() != new.dim() {
         return BoundChange::Tighter;
     }
@@ -206,5 +266,25 @@ mod tests {
         assert_eq!(compare_bounds(&square(1.0), &ball(1.0)), BoundChange::Tighter);
         assert_eq!(compare_bounds(&square(1.0), &ball(1.5)), BoundChange::Wider);
         assert_eq!(compare_bounds(&ball(1.0), &ball(1.2)), BoundChange::Wider);
+    }
+
+    #[test]
+    fn state_dependent_bounds_compare_by_hull_and_core() {
+        use crate::disturbance::{DisturbanceBounds, NodeBoxes};
+        // Two nodes: [-0.2, 0.1] and [-0.4, 0.3]; hull [-0.4, 0.3], core [-0.2, 0.1].
+        let nodes = BoundRecord::of_bounds(&DisturbanceBounds::PerNode(NodeBoxes {
+            dim: 1,
+            nodes: 2,
+            lo: vec![-0.2, -0.4],
+            hi: vec![0.1, 0.3],
+        }));
+        assert_eq!(compare_bounds(&boxed(-0.2, 0.1), &nodes), BoundChange::Wider);
+        assert_eq!(compare_bounds(&boxed(-0.3, 0.1), &nodes), BoundChange::Tighter);
+        assert_eq!(compare_bounds(&nodes, &boxed(-0.4, 0.3)), BoundChange::Wider);
+        assert_eq!(compare_bounds(&nodes, &boxed(-0.4, 0.2)), BoundChange::Tighter);
+        assert_eq!(compare_bounds(&nodes, &nodes), BoundChange::Tighter, "sufficient, not necessary");
+        let disjoint =
+            BoundRecord::Nodes { hull_lo: vec![-1.0], hull_hi: vec![1.0], core_lo: vec![0.5], core_hi: vec![-0.5] };
+        assert_eq!(compare_bounds(&boxed(0.0, 0.0), &disjoint), BoundChange::Tighter);
     }
 }

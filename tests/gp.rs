@@ -124,3 +124,53 @@ fn fits_are_reproducible_and_empty_data_is_an_error() {
     let e = GaussianProcess::fit(&s, Settings { confidence: -1.0, ..Settings::default() }).unwrap_err();
     assert_eq!(e.key, "confidence");
 }
+
+/// The learned bound drives the solver: quad2d under the GP fitted to
+/// examples/data/wind_altitude.csv (a downdraft around z = 1.65) against the braking
+/// oracle for altitude-dependent bounds. Falling at speed v from z, full thrust and the
+/// worst (lowest) disturbance give the upward deceleration 3.78 + lo(s), so the state is
+/// safe iff v²/2 ≤ ∫_{0.35}^{z} (3.78 + lo(s)) ds; rising, zero thrust and the highest
+/// disturbance give 3.69 − hi(s), safe iff v²/2 ≤ ∫_{z}^{2.8} (3.69 − hi(s)) ds.
+#[test]
+fn a_gp_bound_moves_the_safe_set_where_the_wind_blows() {
+    use hjr::disturbance::DisturbanceBounds;
+    let text = common::example("quad2d_gp.toml");
+    let (problem, outcome) = common::solve(&text, &[]);
+    let DisturbanceBounds::PerNode(bounds) = &problem.disturbance else { panic!("expected per-node bounds") };
+    let grid = &problem.grid;
+    let (nz, nv) = (grid.shape()[0], grid.shape()[1]);
+    // The bound depends on z only: read it along the first column.
+    let z: Vec<f64> = grid.axis_coordinates(0);
+    let lo: Vec<f64> = (0..nz).map(|i| bounds.lo[i * nv]).collect();
+    let hi: Vec<f64> = (0..nz).map(|i| bounds.hi[i * nv]).collect();
+    let at = |v: &[f64], s: f64| {
+        let t = ((s - z[0]) / (z[1] - z[0])).clamp(0.0, (nz - 1) as f64 - 1e-9);
+        let i = t.floor() as usize;
+        v[i] + (v[i + 1] - v[i]) * (t - i as f64)
+    };
+    let integral = |f: &dyn Fn(f64) -> f64, a: f64, b: f64| {
+        let n = 2000;
+        (0..n).map(|k| f(a + (b - a) * (k as f64 + 0.5) / n as f64)).sum::<f64>() * (b - a) / n as f64
+    };
+    // In the downdraft the bound sits well below zero; far from it, near ±3·0.05.
+    let (k, far) = ((1.65 - z[0]) / (z[1] - z[0]), (0.8 - z[0]) / (z[1] - z[0]));
+    assert!(hi[k.round() as usize] < -0.4, "downdraft bound {:?}", (lo[k.round() as usize], hi[k.round() as usize]));
+    assert!(hi[far.round() as usize] - lo[far.round() as usize] < 0.5);
+    let v = outcome.values.to_f64();
+    let mut x = [0.0; 2];
+    let (mut wrong, mut boundary_shift) = (0, 0);
+    let (_, boxed) = common::solve(&common::example("quad2d.toml"), &[]);
+    let vb = boxed.values.to_f64();
+    for n in 0..grid.len() {
+        grid.node(n, &mut x);
+        let (zz, vz) = (x[0], x[1]);
+        let safe = (0.35..=2.8).contains(&zz)
+            && (vz >= 0.0 || 0.5 * vz * vz <= integral(&|s| 3.78 + at(&lo, s), 0.35, zz))
+            && (vz <= 0.0 || 0.5 * vz * vz <= integral(&|s| 3.69 - at(&hi, s), zz, 2.8));
+        wrong += ((v[n] <= 0.0) != safe) as usize;
+        boundary_shift += ((v[n] <= 0.0) != (vb[n] <= 0.0)) as usize;
+    }
+    eprintln!("GP quad2d: {wrong} of {} nodes misclassified; {boundary_shift} differ from the ±0.3 box", grid.len());
+    assert!(wrong as f64 <= 0.005 * grid.len() as f64, "{wrong} misclassified");
+    assert!(boundary_shift > 50, "the learned bound must move the set: {boundary_shift} nodes");
+}

@@ -14,6 +14,7 @@
 pub mod covariance;
 pub mod data;
 mod fit;
+pub mod model;
 
 pub use covariance::Covariance;
 pub use data::{Samples, Table};
