@@ -278,7 +278,12 @@ impl Config {
             .map(|(sub, sub_system)| {
                 let sub_set = set.project(&sub.states).map_err(|e| e.under(set_key))?;
                 let sub_disturbance = match &self.disturbance {
-                    Some(d) => Some(d.project(&sub.disturbances, &sub.states).map_err(|e| e.under("disturbance"))?),
+                    Some(d) => {
+                        // The full grid's extent: where the coordinates a subsystem lacks can be.
+                        let ranges: Vec<(f64, f64)> =
+                            self.grid.lo.iter().zip(&self.grid.hi).map(|(&l, &h)| (l, h)).collect();
+                        Some(d.project(&sub.disturbances, &sub.states, &ranges).map_err(|e| e.under("disturbance"))?)
+                    }
                     None => None,
                 };
                 let name = format!("{}_{}", self.name, sub.name);

@@ -13,8 +13,14 @@ pub trait DisturbanceModel: Debug + Send + Sync {
     /// The bound on `grid` (keys in errors are relative to the model's table).
     fn bounds(&self, grid: &Grid) -> Result<DisturbanceBounds>;
     /// The model of the `components` seen by a subsystem with `states` (a state-dependent
-    /// bound takes the worst case over the coordinates the subsystem does not have).
-    fn project(&self, components: &[usize], states: &[usize]) -> Result<Box<dyn DisturbanceModel>>;
+    /// bound takes the worst case over the coordinates the subsystem does not have, which
+    /// range over `ranges`: `(lo, hi)` of every state of the full model).
+    fn project(
+        &self,
+        components: &[usize],
+        states: &[usize],
+        ranges: &[(f64, f64)],
+    ) -> Result<Box<dyn DisturbanceModel>>;
 }
 
 /// The disturbance set the kernels see.
@@ -109,7 +115,12 @@ impl DisturbanceModel for BoxDisturbance {
     fn dim(&self) -> usize {
         self.lo.len()
     }
-    fn project(&self, components: &[usize], _states: &[usize]) -> Result<Box<dyn DisturbanceModel>> {
+    fn project(
+        &self,
+        components: &[usize],
+        _states: &[usize],
+        _ranges: &[(f64, f64)],
+    ) -> Result<Box<dyn DisturbanceModel>> {
         crate::error::check::len("hi", self.hi.len(), self.lo.len(), "as many as `lo`")?;
         Ok(Box::new(BoxDisturbance {
             lo: components.iter().map(|&j| self.lo[j]).collect(),

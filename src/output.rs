@@ -120,6 +120,10 @@ pub struct ProblemReport {
     /// The earlier problem this one was identical to (its solution is reused, seconds 0).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub same_as: Option<String>,
+    /// State-dependent bounds: `<name>.bounds.npy`, shape `[2, components, grid...]`
+    /// (lower, then upper), read back by warm starts.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub bounds_file: Option<String>,
 }
 
 /// One level of a coarse-to-fine solve.
@@ -159,6 +163,7 @@ impl ProblemReport {
             levels: Vec::new(),
             warm_start: None,
             same_as: None,
+            bounds_file: None,
         }
     }
 }

@@ -2,6 +2,7 @@
 //! examples call these. Coarse-to-fine levels and warm starts are driven here.
 
 use crate::config::{Config, Job};
+use crate::disturbance::{DisturbanceBounds, NodeBoxes};
 use crate::dynamics::System;
 use crate::error::{Error, Result};
 use crate::output::{write_npy, LevelReport, ProblemReport, Report};
@@ -50,8 +51,7 @@ pub fn solve_job(
     let first = job.levels.first().ok_or_else(|| Error::input("levels", "a job needs at least one level"))?;
     let (mut start, warm_report) = match warm {
         Some(w) => {
-            let (values, report) =
-                prepare(w, &first.grid, first.mode, &bound_record(first), policy, &first.set_values)?;
+            let (values, report) = prepare(w, &first.grid, first.mode, &first.disturbance, policy, &first.set_values)?;
             (values, Some(report))
         }
         None => (None, None),
@@ -170,16 +170,44 @@ pub fn load_warm_start(dir: &Path, name: &str) -> Result<WarmStart> {
             e
         }
     })?;
-    Ok(WarmStart { grid, values, bound: entry.disturbance, source: dir.join(&entry.value_file).display().to_string() })
+    let node_bounds = match &entry.bounds_file {
+        None => None,
+        Some(file) => {
+            let path = dir.join(file);
+            let (shape, v) = crate::output::read_npy(&path)?;
+            let dim = shape.get(1).copied().unwrap_or(0);
+            if shape.len() != grid.ndim() + 2 || shape[0] != 2 || shape[2..] != *grid.shape() {
+                return Err(Error::input(
+                    path.display().to_string(),
+                    format!("expected bounds of shape [2, components, {:?}], got {shape:?}", grid.shape()),
+                ));
+            }
+            let v = v.to_f64();
+            let half = v.len() / 2;
+            Some(NodeBoxes { dim, nodes: grid.len(), lo: v[..half].to_vec(), hi: v[half..].to_vec() })
+        }
+    };
+    let source = dir.join(&entry.value_file).display().to_string();
+    Ok(WarmStart { grid, values, bound: entry.disturbance, node_bounds, source })
 }
 
 /// Writes `DIR/<name>.npy` per problem and `DIR/report.json`.
 pub fn write_outputs(dir: &Path, solved: &[Solved], seconds: f64) -> Result<Report> {
     std::fs::create_dir_all(dir).map_err(|e| Error::io(dir, e))?;
+    let mut problems = Vec::with_capacity(solved.len());
     for s in solved {
-        write_npy(&dir.join(format!("{}.npy", s.problem.name)), s.problem.grid.shape(), &s.outcome.values)?;
+        let grid = &s.problem.grid;
+        write_npy(&dir.join(format!("{}.npy", s.problem.name)), grid.shape(), &s.outcome.values)?;
+        let mut report = s.report();
+        if let DisturbanceBounds::PerNode(b) = &s.problem.disturbance {
+            let file = format!("{}.bounds.npy", s.problem.name);
+            let shape: Vec<usize> = [2, b.dim].into_iter().chain(grid.shape().iter().copied()).collect();
+            write_npy(&dir.join(&file), &shape, &Values::F64([b.lo.as_slice(), b.hi.as_slice()].concat()))?;
+            report.bounds_file = Some(file);
+        }
+        problems.push(report);
     }
-    let report = Report { problems: solved.iter().map(Solved::report).collect(), seconds };
+    let report = Report { problems, seconds };
     report.write(dir)?;
     Ok(report)
 }

@@ -64,12 +64,8 @@ fn label_difference(a: &Solved, b: &Solved) -> f64 {
 }
 
 fn warm_from(s: &Solved) -> WarmStart {
-    WarmStart {
-        grid: s.problem.grid.clone(),
-        values: s.outcome.values.clone(),
-        bound: Some(crate::run::bound_record(&s.problem)),
-        source: format!("the initial {} solve", s.problem.name),
-    }
+    let source = format!("the initial {} solve", s.problem.name);
+    WarmStart::of(&s.problem.grid, &s.outcome.values, &s.problem.disturbance, source)
 }
 
 /// Builds the table. `text` is the config, `overrides` its `--set`s, `update` the `--set`s

@@ -8,6 +8,7 @@
 //! `w` and the march can stall at the old, smaller safe set: still safe, not tight. The
 //! [`OnTighter`] policy decides what to do then.
 
+use crate::disturbance::{DisturbanceBounds, NodeBoxes};
 use crate::error::{Error, Result};
 use crate::grid::Grid;
 use crate::problem::{Mode, Values};
@@ -86,7 +87,7 @@ impl BoundRecord {
     }
 
     /// A set every admissible disturbance of this bound lies in (the hull).
-    fn outer(&self) -> SetShape {
+    pub(crate) fn outer(&self) -> SetShape {
         match self {
             BoundRecord::Nodes { hull_lo, hull_hi, .. } => SetShape::Box { lo: hull_lo.clone(), hi: hull_hi.clone() },
             _ => self.shape(),
@@ -178,8 +179,98 @@ pub struct WarmStart {
     pub values: Values,
     /// The bound it was computed for (`None`: unknown, treated as tighter).
     pub bound: Option<BoundRecord>,
+    /// Its per-node bounds on `grid`, when they were state dependent: lets a warm start
+    /// find the nodes where the bound got tighter.
+    pub node_bounds: Option<NodeBoxes>,
     /// Where it came from, for the report.
     pub source: String,
+}
+
+impl WarmStart {
+    /// The warm start a solution gives: its grid, values and bound.
+    pub fn of(grid: &Grid, values: &Values, bounds: &DisturbanceBounds, source: impl Into<String>) -> Self {
+        WarmStart {
+            grid: grid.clone(),
+            values: values.clone(),
+            bound: Some(BoundRecord::of_bounds(bounds)),
+            node_bounds: match bounds {
+                DisturbanceBounds::PerNode(b) => Some(b.clone()),
+                DisturbanceBounds::Uniform(_) => None,
+            },
+            source: source.into(),
+        }
+    }
+
+    /// The old bound at node `n` of `grid` (the hull over the old cell's corners when the
+    /// grids differ: never smaller than the old bound there), when it is a box.
+    fn old_box_at(&self, grid: &Grid, n: usize, x: &mut [f64]) -> Option<(Vec<f64>, Vec<f64>)> {
+        let shape = match (&self.node_bounds, &self.bound) {
+            (Some(b), _) if self.grid == *grid => b.at(n),
+            (Some(b), _) => {
+                grid.node(n, x);
+                b.hull(self.grid.cell_corners(x).into_iter())
+            }
+            (None, Some(record)) => record.outer(),
+            (None, None) => return None,
+        };
+        match shape {
+            SetShape::Box { lo, hi } => Some((lo, hi)),
+            _ => None,
+        }
+    }
+}
+
+/// Per node of `grid`: is the new bound tighter there (does it fail to contain the old
+/// one)? `None` when the bounds are not boxes or the old one is unknown.
+fn tighter_nodes(warm: &WarmStart, grid: &Grid, new: &DisturbanceBounds) -> Option<Vec<bool>> {
+    use rayon::prelude::*;
+    (0..grid.len())
+        .into_par_iter()
+        .map_init(
+            || vec![0.0; grid.ndim()],
+            |x, n| {
+                let (lo, hi) = warm.old_box_at(grid, n, x)?;
+                let (nl, nh) = match new {
+                    DisturbanceBounds::PerNode(b) => (
+                        (0..b.dim).map(|j| b.lo[j * b.nodes + n]).collect(),
+                        (0..b.dim).map(|j| b.hi[j * b.nodes + n]).collect(),
+                    ),
+                    DisturbanceBounds::Uniform(SetShape::Box { lo, hi }) => (lo.clone(), hi.clone()),
+                    DisturbanceBounds::Uniform(_) => return None,
+                };
+                let tol = 1e-12;
+                Some(lo.len() != nl.len() || (0..lo.len()).any(|j| nl[j] > lo[j] + tol || nh[j] < hi[j] - tol))
+            },
+        )
+        .collect()
+}
+
+/// `mask` grown by `cells` along every axis (a box dilation, periodic axes wrapping).
+fn dilate(grid: &Grid, mask: &[bool], cells: usize) -> Vec<bool> {
+    let mut out = mask.to_vec();
+    for k in 0..grid.ndim() {
+        let (len, stride) = (grid.shape()[k], grid.strides()[k]);
+        let current = out.clone();
+        for n in 0..mask.len() {
+            if !current[n] {
+                continue;
+            }
+            let i = (n / stride) % len;
+            for o in 1..=cells as isize {
+                for j in [i as isize - o, i as isize + o] {
+                    let j = if grid.is_periodic(k) {
+                        j.rem_euclid(len as isize)
+                    } else if (0..len as isize).contains(&j) {
+                        j
+                    } else {
+                        continue;
+                    };
+                    out[n - i * stride + j as usize * stride] = true;
+                }
+            }
+        }
+    }
+    out
 }
 
 /// What the report says about a warm start.
@@ -204,19 +295,24 @@ pub fn prepare(
     warm: &WarmStart,
     grid: &Grid,
     mode: Mode,
-    new_bound: &BoundRecord,
+    new_bounds: &DisturbanceBounds,
     policy: OnTighter,
     set_values: &[f64],
 ) -> Result<(Option<Values>, WarmReport)> {
+    let new_bound = &BoundRecord::of_bounds(new_bounds);
     if warm.grid.ndim() != grid.ndim() {
         return Err(Error::input(
             "--warm-start",
             format!("{} holds a {}-D value function; this problem is {}-D", warm.source, warm.grid.ndim(), grid.ndim()),
         ));
     }
-    let change = match &warm.bound {
-        Some(old) => compare_bounds(old, new_bound),
-        None => BoundChange::Tighter,
+    // State-dependent bounds are compared node by node (uniform ones by their sets).
+    let per_node = matches!(new_bounds, DisturbanceBounds::PerNode(_)) || warm.node_bounds.is_some();
+    let tighter_at = if per_node { tighter_nodes(warm, grid, new_bounds) } else { None };
+    let change = match (&tighter_at, &warm.bound) {
+        (Some(mask), _) if !mask.contains(&true) => BoundChange::Wider,
+        (Some(_), _) | (None, None) => BoundChange::Tighter,
+        (None, Some(old)) => compare_bounds(old, new_bound),
     };
     let resampled = warm.grid != *grid;
     let on_grid = || -> Result<Vec<f64>> {
@@ -242,8 +338,19 @@ pub fn prepare(
         (false, _) => return Ok((Some(Values::F64(on_grid()?)), report(true, false))),
         (true, OnTighter::Cold) => return Ok((None, report(false, false))),
         (true, OnTighter::Keep) => return Ok((Some(Values::F64(on_grid()?)), report(true, true))),
-        // A uniform bound is tighter at every node: the reset region is the whole grid.
-        (true, OnTighter::Relax) => set_values.to_vec(),
+        (true, OnTighter::Relax) => match &tighter_at {
+            // Reset to c where the bound tightened, grown by the stencil reach; keep the rest.
+            // Starting from any w ≥ c stays conservative; c ≤ V*_new where reset.
+            Some(mask) => {
+                let reset = dilate(grid, mask, crate::stencil::GHOST);
+                let everywhere = !reset.contains(&false);
+                let mut v = on_grid()?;
+                v.iter_mut().zip(&reset).zip(set_values).filter(|((_, r), _)| **r).for_each(|((v, _), c)| *v = *c);
+                return Ok((Some(Values::F64(v)), report(true, !everywhere)));
+            }
+            // A uniform bound is tighter at every node: the reset region is the whole grid.
+            None => set_values.to_vec(),
+        },
     };
     Ok((Some(Values::F64(values)), report(true, false)))
 }

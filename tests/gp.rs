@@ -174,3 +174,142 @@ fn a_gp_bound_moves_the_safe_set_where_the_wind_blows() {
     assert!(wrong as f64 <= 0.005 * grid.len() as f64, "{wrong} misclassified");
     assert!(boundary_shift > 50, "the learned bound must move the set: {boundary_shift} nodes");
 }
+
+/// `on_tighter = "relax"` with state-dependent bounds resets the warm start to `c` only
+/// where the bound got tighter (grown by the stencil reach) and keeps it elsewhere. Shown on
+/// quad2d: an old solve under the ±0.3 box, then a GP that has learned the disturbance is
+/// small above z = 2.2 (the prior ±0.3 below, outside the data). The relaxed start is `c`
+/// up there and the old values below; the solve from it stays inside the cold result.
+#[test]
+fn relax_resets_only_where_the_bound_tightened_and_stays_conservative() {
+    use hjr::run::solve_job;
+    use hjr::warm_start::{prepare, BoundChange, OnTighter, WarmStart};
+    let dir = std::path::Path::new(env!("CARGO_TARGET_TMPDIR")).join("gp_relax");
+    std::fs::create_dir_all(&dir).unwrap();
+    let mut rng = Lcg(11);
+    let mut csv = String::from("z,vz,d\n");
+    for _ in 0..120 {
+        let z = rng.uniform(2.2, 3.0);
+        csv.push_str(&format!("{z},{},{}\n", rng.uniform(-2.0, 2.0), 0.03 * rng.normal()));
+    }
+    let data = dir.join("calm_above.csv");
+    std::fs::write(&data, csv).unwrap();
+    let base = common::example("quad2d.toml");
+    let old_config = hjr::config::Config::from_toml(&base, &[]).unwrap();
+    let old = solve_job(&old_config.jobs().unwrap()[0], None, OnTighter::Cold, &mut hjr::Silent).unwrap();
+    let gp: Vec<String> = vec![
+        "disturbance.type=\"GaussianProcess\"".into(),
+        format!("disturbance.data=\"{}\"", data.display()),
+        "disturbance.inputs=[0]".into(),
+        "disturbance.prior={lo=[-0.3], hi=[0.3]}".into(),
+        "disturbance.min_width=0.1".into(),
+    ];
+    // Drop the Box's keys: the GP table replaces them.
+    let text = base.replace("type = \"Box\"\nlo = [-0.3]\nhi = [0.3]", "");
+    let config = hjr::config::Config::from_toml(&text, &gp).unwrap();
+    let job = &config.jobs().unwrap()[0];
+    let problem = job.fine();
+    let warm = WarmStart::of(&old.problem.grid, &old.outcome.values, &old.problem.disturbance, "old");
+    let (start, report) =
+        prepare(&warm, &problem.grid, problem.mode, &problem.disturbance, OnTighter::Relax, &problem.set_values)
+            .unwrap();
+    assert_eq!(report.bound_change, BoundChange::Tighter);
+    assert!(report.used && report.conservative, "{report:?}");
+    let (start, old_v) = (start.unwrap().to_f64(), old.outcome.values.to_f64());
+    let grid = &problem.grid;
+    let mut x = [0.0; 2];
+    let (mut reset, mut kept) = (0, 0);
+    for n in 0..grid.len() {
+        grid.node(n, &mut x);
+        if (2.25..=2.95).contains(&x[0]) {
+            assert_eq!(start[n], problem.set_values[n], "reset where the bound tightened (z = {})", x[0]);
+            reset += 1;
+        } else if x[0] <= 2.0 {
+            assert_eq!(start[n], old_v[n], "kept where it did not (z = {})", x[0]);
+            kept += 1;
+        }
+    }
+    assert!(reset > 1000 && kept > 5000, "{reset} reset, {kept} kept");
+    let cold = solve_job(job, None, OnTighter::Cold, &mut hjr::Silent).unwrap();
+    let relax = solve_job(job, Some(&warm), OnTighter::Relax, &mut hjr::Silent).unwrap();
+    let safe = |s: &hjr::run::Solved| s.outcome.values.to_f64().iter().map(|v| *v <= 0.0).collect::<Vec<bool>>();
+    let (c, r) = (safe(&cold), safe(&relax));
+    let outside = (0..c.len()).filter(|&n| r[n] && !c[n]).count();
+    let missed = (0..c.len()).filter(|&n| c[n] && !r[n]).count();
+    eprintln!("relax: {reset} nodes reset, {kept} kept; {outside} safe outside the cold set, {missed} missed");
+    assert!(outside <= 3, "relax must stay inside the cold set: {outside} nodes outside");
+    assert!(missed <= c.len() / 100, "{missed} cold-safe nodes missed");
+}
+
+/// A decomposed model whose GP reads a coordinate the subsystem lacks: the 10-D quadrotor's
+/// `dz` learned over `(px, pz)`. The `z` subsystem's bound at each altitude is the hull over
+/// `px` sampled at `projection_samples` points of the full grid's extent — checked against
+/// the same GP's predictions directly.
+#[test]
+fn projection_takes_the_worst_case_over_missing_coordinates() {
+    use hjr::disturbance::DisturbanceBounds;
+    let dir = std::path::Path::new(env!("CARGO_TARGET_TMPDIR")).join("gp_projection");
+    std::fs::create_dir_all(&dir).unwrap();
+    let mut rng = Lcg(21);
+    let names = ["px", "vx", "thx", "wx", "py", "vy", "thy", "wy", "pz", "vz"];
+    let mut csv = format!("{},d\n", names.join(","));
+    let mut samples = Samples::new(2);
+    for _ in 0..150 {
+        let (px, pz) = (rng.uniform(-3.0, 3.0), rng.uniform(0.0, 3.2));
+        let d = 0.1 * px + 0.3 * (2.0 * pz).sin() + 0.02 * rng.normal();
+        let mut row = [0.0; 10];
+        row[0] = px;
+        row[8] = pz;
+        csv.push_str(&format!("{},{d}\n", row.iter().map(f64::to_string).collect::<Vec<_>>().join(",")));
+        samples.push(&[px, pz], d, 0.0).unwrap();
+    }
+    let data = dir.join("dz.csv");
+    std::fs::write(&data, csv).unwrap();
+    let text = common::example("quad10d_small.toml").replace(
+        "type = \"Box\"\nlo = [-0.3, -0.3, -0.3]\nhi = [0.3, 0.3, 0.3]",
+        &format!(
+            "type = \"GaussianProcess\"\nprior = {{ lo = [-0.3, -0.3, -0.6], hi = [0.3, 0.3, 0.6] }}\n\
+             components = [{{ component = 2, data = \"{}\", inputs = [0, 8] }}]\nprojection_samples = 5",
+            data.display()
+        ),
+    );
+    let config = hjr::config::Config::from_toml(&text, &[]).unwrap();
+    let jobs = config.jobs().unwrap();
+    let z = jobs.iter().find(|j| j.subsystem.as_ref().unwrap().name == "z").unwrap().fine();
+    let x = jobs.iter().find(|j| j.subsystem.as_ref().unwrap().name == "x").unwrap().fine();
+    // x sees only dx: the prior, uniform in value.
+    let DisturbanceBounds::PerNode(bx) = &x.disturbance else { panic!("per-node bounds expected") };
+    assert!(bx.lo.iter().all(|&l| l == -0.3) && bx.hi.iter().all(|&h| h == 0.3));
+    let DisturbanceBounds::PerNode(bz) = &z.disturbance else { panic!("per-node bounds expected") };
+    let gp = GaussianProcess::fit(&samples, Settings::default()).unwrap();
+    let (grid, nv) = (&z.grid, z.grid.shape()[1]);
+    // The support: the data's box padded by half a length scale.
+    let range = |k: usize| {
+        let v: Vec<f64> = (0..samples.len()).map(|j| samples.input(j)[k]).collect();
+        let pad = 0.5 * gp.hyper.lengths[k];
+        (
+            v.iter().cloned().fold(f64::INFINITY, f64::min) - pad,
+            v.iter().cloned().fold(f64::NEG_INFINITY, f64::max) + pad,
+        )
+    };
+    let (rx, rz) = (range(0), range(1));
+    assert!(rx.0 < -3.0 && rx.1 > 3.0, "the padded data span px: {rx:?}");
+    let mut learned = 0;
+    for (i, &pz) in grid.axis_coordinates(0).iter().enumerate() {
+        let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
+        for px in [-3.0, -1.5, 0.0, 1.5, 3.0] {
+            let (l, h) = if (rz.0..=rz.1).contains(&pz) { gp.predict(&[px, pz]).bounds(3.0) } else { (-0.6, 0.6) };
+            lo = lo.min(l);
+            hi = hi.max(h);
+        }
+        learned += (hi - lo < 1.0) as usize;
+        let n = i * nv;
+        assert!(
+            (bz.lo[n] - lo).abs() < 1e-9 && (bz.hi[n] - hi).abs() < 1e-9,
+            "pz {pz}: {:?} vs {:?}",
+            (bz.lo[n], bz.hi[n]),
+            (lo, hi)
+        );
+    }
+    assert!(learned > grid.shape()[0] / 2, "most altitudes carry a learned bound: {learned}");
+}

@@ -5,7 +5,7 @@ mod common;
 use common::{example, Lcg};
 use hjr::config::Config;
 use hjr::decomposition::combined_value;
-use hjr::run::{bound_record, solve_job, Solved};
+use hjr::run::{solve_job, Solved};
 use hjr::warm_start::{OnTighter, WarmStart};
 use hjr::Silent;
 
@@ -17,11 +17,9 @@ fn solve_all(name: &str, overrides: &[String], warm: Option<&[Solved]>) -> Vec<S
         .iter()
         .enumerate()
         .map(|(i, job)| {
-            let w = warm.map(|prev| WarmStart {
-                grid: prev[i].problem.grid.clone(),
-                values: prev[i].outcome.values.clone(),
-                bound: Some(bound_record(&prev[i].problem)),
-                source: "initial".into(),
+            let w = warm.map(|prev| {
+                let p = &prev[i];
+                WarmStart::of(&p.problem.grid, &p.outcome.values, &p.problem.disturbance, "initial")
             });
             solve_job(job, w.as_ref(), OnTighter::Cold, &mut Silent).unwrap()
         })

@@ -3,7 +3,7 @@
 mod common;
 use common::example;
 use hjr::config::Config;
-use hjr::run::{bound_record, solve_job, Solved};
+use hjr::run::{solve_job, Solved};
 use hjr::warm_start::{BoundChange, OnTighter, WarmStart};
 use hjr::{Grid, Silent};
 
@@ -24,12 +24,7 @@ fn refs(v: &[String]) -> Vec<&str> {
 }
 
 fn warm_from(s: &Solved) -> WarmStart {
-    WarmStart {
-        grid: s.problem.grid.clone(),
-        values: s.outcome.values.clone(),
-        bound: Some(bound_record(&s.problem)),
-        source: "test".into(),
-    }
+    WarmStart::of(&s.problem.grid, &s.outcome.values, &s.problem.disturbance, "test")
 }
 
 /// Nodes whose labels differ and that are not within one cell of `reference`'s boundary.

@@ -1,10 +1,10 @@
 //! The `GaussianProcess` disturbance model: learned, state-dependent bounds per grid node.
 //!
 //! Each disturbance component with data gets its own GP over chosen state coordinates; its
-//! bound at a state is `mean ± confidence·std` (std of a new measurement) where the data
-//! support it, never narrower than `min_width`, and the `prior` bound where they do not (the
-//! posterior's latent std is at least `support` times the prior's). Components without data
-//! keep the prior bound.
+//! bound at a state is `mean ± confidence·std` (std of a new measurement) inside the data's
+//! support — the box spanned by the samples' inputs, padded by `support_margin` length
+//! scales — never narrower than `min_width`, and the `prior` bound outside it. Components
+//! without data keep the prior bound.
 //!
 //! A grid is evaluated once per distinct tuple of input coordinates (a GP over altitude on a
 //! 101 × 101 grid predicts 101 points), and fitted GPs and grid evaluations are cached for
@@ -32,9 +32,13 @@ pub struct Component {
     /// The state coordinates the GP reads (columns of the data file).
     pub inputs: Vec<usize>,
     /// The grid axes holding those coordinates (set when projected onto a subsystem,
-    /// whose grid has only its own states; otherwise the same as `inputs`).
+    /// whose grid has only its own states; otherwise the same as `inputs`). `None` entries
+    /// are coordinates the subsystem lacks: the bound is the worst case over `missing`.
     #[serde(skip)]
-    pub axes: Option<Vec<usize>>,
+    pub axes: Option<Vec<Option<usize>>>,
+    /// Sample values of each missing coordinate (in `axes` order of the `None` entries).
+    #[serde(skip)]
+    pub missing: Vec<Vec<f64>>,
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -59,15 +63,24 @@ pub struct GaussianProcessModel {
     /// The learned interval is widened to at least this (about its centre).
     #[serde(default)]
     pub min_width: f64,
-    /// Where latent std ≥ support · prior std, the data say nothing: the prior applies.
-    #[serde(default = "support")]
-    pub support: f64,
+    /// The data's support is the box of their inputs padded by this many length scales
+    /// (near the edge of the data the GP's own band widens).
+    #[serde(default = "half")]
+    pub support_margin: f64,
+    /// Projected onto a subsystem, a coordinate it lacks is sampled at this many evenly
+    /// spaced values over the full grid's extent; the bound is the hull over them.
+    #[serde(default = "nine")]
+    pub projection_samples: usize,
     #[serde(flatten)]
     pub settings: Settings,
 }
 
-fn support() -> f64 {
-    0.9
+fn half() -> f64 {
+    0.5
+}
+
+fn nine() -> usize {
+    9
 }
 
 type FitCache = Mutex<HashMap<String, Arc<GaussianProcess>>>;
@@ -92,18 +105,25 @@ impl GaussianProcessModel {
                 return Err(Error::input(format!("prior.lo[{j}]"), "expected finite bounds with lo <= hi"));
             }
         }
+        if !(self.support_margin.is_finite() && self.support_margin >= 0.0) {
+            return Err(Error::input("support_margin", "expected a finite number of length scales >= 0"));
+        }
         if !(self.min_width.is_finite() && self.min_width >= 0.0) {
             return Err(Error::input("min_width", "expected a finite width >= 0"));
-        }
-        if !(self.support > 0.0 && self.support <= 1.0) {
-            return Err(Error::input("support", "expected a share in (0, 1]"));
         }
         self.settings.validate()?;
         let mut out: Vec<(usize, Component)> = Vec::new();
         match (&self.data, &self.inputs) {
-            (Some(data), Some(inputs)) => {
-                out.push((0, Component { component: Some(0), data: data.clone(), inputs: inputs.clone(), axes: None }))
-            }
+            (Some(data), Some(inputs)) => out.push((
+                0,
+                Component {
+                    component: Some(0),
+                    data: data.clone(),
+                    inputs: inputs.clone(),
+                    axes: None,
+                    missing: Vec::new(),
+                },
+            )),
             (None, None) => {}
             _ => return Err(Error::input("data", "give `data` and `inputs` together (or use `components`)")),
         }
@@ -143,9 +163,10 @@ impl GaussianProcessModel {
         self.prior.lo.len()
     }
 
-    /// The bound of component `j` from prediction `p`.
-    fn bound(&self, j: usize, gp: &GaussianProcess, p: &super::Prediction) -> (f64, f64) {
-        if p.latent_std >= self.support * gp.hyper.signal.sqrt() {
+    /// The bound of component `j` at input `x` from prediction `p`; `support` is the box
+    /// of the data's inputs.
+    fn bound(&self, j: usize, x: &[f64], support: &[(f64, f64)], p: &super::Prediction) -> (f64, f64) {
+        if x.iter().zip(support).any(|(v, (a, b))| v < a || v > b) {
             return (self.prior.lo[j], self.prior.hi[j]);
         }
         let (lo, hi) = p.bounds(self.settings.confidence);
@@ -168,7 +189,9 @@ impl DisturbanceModel for GaussianProcessModel {
         let mut hi: Vec<f64> = self.prior.hi.iter().flat_map(|&h| std::iter::repeat(h).take(nodes)).collect();
         for (i, (j, c)) in learned.iter().enumerate() {
             let key = if self.data.is_some() && i == 0 { "data".to_string() } else { format!("components[{i}]") };
-            let on_grid = c.axes.clone().unwrap_or_else(|| c.inputs.clone());
+            let slots: Vec<Option<usize>> =
+                c.axes.clone().unwrap_or_else(|| c.inputs.iter().map(|&k| Some(k)).collect());
+            let on_grid: Vec<usize> = slots.iter().flatten().copied().collect();
             if let Some(&bad) = on_grid.iter().find(|&&k| k >= grid.ndim()) {
                 return Err(Error::input(
                     format!("{key}.inputs"),
@@ -178,32 +201,74 @@ impl DisturbanceModel for GaussianProcessModel {
             let gp = self.fitted(c, &key)?;
             // The distinct input tuples: the product of the input axes' coordinates.
             let axes: Vec<Vec<f64>> = on_grid.iter().map(|&k| grid.axis_coordinates(k)).collect();
+            // Fitted GPs live in the fit cache for the process, so the pointer names the data
+            // and settings.
             let id = format!(
-                "{:?}|{:?}|{}|{:?}|{}|{}",
-                gp.hyper,
-                c.inputs,
-                c.data.display(),
+                "{:p}|{:?}|{:?}|{:?}|{:?}|{}|{}",
+                Arc::as_ptr(&gp),
+                c.component,
                 axes,
-                self.support,
-                self.min_width
+                c.missing,
+                self.prior,
+                self.min_width,
+                self.support_margin
             );
             let cached = evaluations().lock().expect("no panics while holding the cache").get(&id).cloned();
             let table = match cached {
                 Some(t) => t,
                 None => {
+                    // Every GP input tuple: the grid's tuples × the missing coordinates' samples.
                     let count: usize = axes.iter().map(Vec::len).product();
-                    let mut points = Vec::with_capacity(count * axes.len());
+                    let combos: usize = c.missing.iter().map(Vec::len).product();
+                    let mut points = Vec::with_capacity(count * combos * slots.len());
                     for t in 0..count {
+                        let mut present = vec![0.0; axes.len()];
                         let mut rest = t;
-                        let mut tuple = vec![0.0; axes.len()];
                         for a in (0..axes.len()).rev() {
-                            tuple[a] = axes[a][rest % axes[a].len()];
+                            present[a] = axes[a][rest % axes[a].len()];
                             rest /= axes[a].len();
                         }
-                        points.extend(tuple);
+                        for m in 0..combos {
+                            let (mut rest, mut next_present, mut next_missing) = (m, 0, 0);
+                            let mut tuple = vec![0.0; slots.len()];
+                            for (slot, axis) in slots.iter().enumerate() {
+                                if axis.is_some() {
+                                    tuple[slot] = present[next_present];
+                                    next_present += 1;
+                                } else {
+                                    let values = &c.missing[next_missing];
+                                    tuple[slot] = values[rest % values.len()];
+                                    rest /= values.len();
+                                    next_missing += 1;
+                                }
+                            }
+                            points.extend(tuple);
+                        }
                     }
-                    let (tl, th): (Vec<f64>, Vec<f64>) =
-                        gp.predict_batch(&points).iter().map(|p| self.bound(*j, &gp, p)).unzip();
+                    let samples = gp.samples();
+                    let support: Vec<(f64, f64)> = (0..samples.dim)
+                        .map(|k| {
+                            let pad = self.support_margin * gp.hyper.lengths[k];
+                            let (a, b) = (0..samples.len())
+                                .map(|i| samples.input(i)[k])
+                                .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| (a.min(v), b.max(v)));
+                            (a - pad, b + pad)
+                        })
+                        .collect();
+                    let d = samples.dim;
+                    let each: Vec<(f64, f64)> = gp
+                        .predict_batch(&points)
+                        .iter()
+                        .enumerate()
+                        .map(|(t, p)| self.bound(*j, &points[t * d..(t + 1) * d], &support, p))
+                        .collect();
+                    // The worst case over the missing coordinates: the hull of their bounds.
+                    let (tl, th): (Vec<f64>, Vec<f64>) = each
+                        .chunks(combos)
+                        .map(|b| {
+                            b.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), &(a, z)| (l.min(a), h.max(z)))
+                        })
+                        .unzip();
                     let t = Arc::new((tl, th));
                     evaluations().lock().expect("no panics while holding the cache").insert(id, t.clone());
                     t
@@ -220,8 +285,16 @@ impl DisturbanceModel for GaussianProcessModel {
         Ok(DisturbanceBounds::PerNode(NodeBoxes { dim: d, nodes, lo, hi }))
     }
 
-    fn project(&self, components: &[usize], states: &[usize]) -> Result<Box<dyn DisturbanceModel>> {
+    fn project(
+        &self,
+        components: &[usize],
+        states: &[usize],
+        ranges: &[(f64, f64)],
+    ) -> Result<Box<dyn DisturbanceModel>> {
         let learned = self.learned()?;
+        if self.projection_samples < 2 {
+            return Err(Error::input("projection_samples", "expected at least 2 samples per missing coordinate"));
+        }
         let mut out = GaussianProcessModel {
             prior: Prior {
                 lo: components.iter().map(|&j| self.prior.lo[j]).collect(),
@@ -234,24 +307,24 @@ impl DisturbanceModel for GaussianProcessModel {
         };
         for (j, c) in learned {
             let Some(position) = components.iter().position(|&k| k == j) else { continue };
-            let inputs = c
-                .inputs
-                .iter()
-                .map(|k| states.iter().position(|s| s == k))
-                .collect::<Option<Vec<usize>>>()
-                .ok_or_else(|| {
-                    Error::input(
-                        "inputs",
-                        format!(
-                            "component {j} reads states {:?}, not all in the subsystem's {states:?}: the worst case over \
-                             missing coordinates is not implemented yet; solve with solve.decompose = false",
-                            c.inputs
-                        ),
-                    )
-                })?;
             // Subsystem grids hold the subsystem's states only; the data file keeps the full
-            // model's columns, so the GP reads the same columns from other axes.
-            out.components.push(Component { component: Some(position), axes: Some(inputs), ..c });
+            // model's columns, so the GP reads the same columns from other axes, and the
+            // coordinates the subsystem lacks are sampled over the full grid's extent.
+            let axes: Vec<Option<usize>> = c.inputs.iter().map(|k| states.iter().position(|s| s == k)).collect();
+            let mut missing = Vec::new();
+            for (&k, axis) in c.inputs.iter().zip(&axes) {
+                if axis.is_none() {
+                    let &(lo, hi) = ranges.get(k).ok_or_else(|| {
+                        Error::input(
+                            "inputs",
+                            format!("state {k} is out of range: the model has {} states", ranges.len()),
+                        )
+                    })?;
+                    let n = self.projection_samples;
+                    missing.push((0..n).map(|i| lo + (hi - lo) * i as f64 / (n - 1) as f64).collect());
+                }
+            }
+            out.components.push(Component { component: Some(position), axes: Some(axes), missing, ..c });
         }
         Ok(Box::new(out))
     }

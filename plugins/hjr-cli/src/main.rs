@@ -88,10 +88,13 @@ fn run(cli: Cli) -> hjr::Result<()> {
             if !quiet {
                 for p in &report.problems {
                     if let Some(w) = &p.warm_start {
-                        let how = match (w.used, w.conservative) {
-                            (false, _) => "dropped (bound tighter, on_tighter = cold)",
-                            (true, true) => "kept although the bound is tighter: result is conservative",
-                            (true, false) => "used",
+                        let how = match (w.used, w.conservative, w.policy) {
+                            (false, _, _) => "dropped (bound tighter, on_tighter = cold)",
+                            (true, true, hjr::warm_start::OnTighter::Relax) => {
+                                "reset to c where the bound got tighter, kept elsewhere: result is conservative"
+                            }
+                            (true, true, _) => "kept although the bound is tighter: result is conservative",
+                            (true, false, _) => "used",
                         };
                         println!("{}: warm start from {} {how}", p.name, w.from);
                     }

@@ -293,3 +293,23 @@ fn gp_fit_writes_hyper_parameters_and_predictions() {
     let o = hjr(&["gp", "fit", "--data", "/nonexistent.csv", "--inputs", "0", "--out", out.to_str().unwrap()]);
     assert_eq!(o.status.code(), Some(2));
 }
+
+#[test]
+fn a_learned_bound_is_saved_and_compared_node_by_node_by_a_warm_start() {
+    let (first, second) = (scratch("gp_solve_a"), scratch("gp_solve_b"));
+    let config = example("quad2d_gp.toml");
+    // The config's data path is relative to the repository root.
+    let root = format!("{}/../..", env!("CARGO_MANIFEST_DIR"));
+    let run = |args: &[&str]| Command::new(env!("CARGO_BIN_EXE_hjr")).current_dir(&root).args(args).output().unwrap();
+    let o = run(&["solve", &config, "--out", first.to_str().unwrap(), "--quiet"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(npy_header(&first.join("quad2d_gp.bounds.npy")).contains("(2, 1, 101, 101)"));
+    let o = run(&["solve", &config, "--out", second.to_str().unwrap(), "--warm-start", first.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let report: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(second.join("report.json")).unwrap()).unwrap();
+    let p = &report["problems"][0];
+    assert_eq!(p["warm_start"]["bound_change"], "wider", "the same bound at every node: exact: {p}");
+    assert_eq!(p["warm_start"]["conservative"], false);
+    assert_eq!(p["bounds_file"], "quad2d_gp.bounds.npy");
+}
