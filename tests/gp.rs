@@ -126,7 +126,7 @@ fn fits_are_reproducible_and_empty_data_is_an_error() {
 }
 
 /// The learned bound drives the solver: quad2d under the GP fitted to
-/// examples/data/wind_altitude.csv (a downdraft around z = 1.65) against the braking
+/// examples/data/wind_altitude.csv (a downdraft around z = 1.5) against the braking
 /// oracle for altitude-dependent bounds. Falling at speed v from z, full thrust and the
 /// worst (lowest) disturbance give the upward deceleration 3.78 + lo(s), so the state is
 /// safe iff v²/2 ≤ ∫_{0.35}^{z} (3.78 + lo(s)) ds; rising, zero thrust and the highest
@@ -153,7 +153,7 @@ fn a_gp_bound_moves_the_safe_set_where_the_wind_blows() {
         (0..n).map(|k| f(a + (b - a) * (k as f64 + 0.5) / n as f64)).sum::<f64>() * (b - a) / n as f64
     };
     // In the downdraft the bound sits well below zero; far from it, near ±3·0.05.
-    let (k, far) = ((1.65 - z[0]) / (z[1] - z[0]), (0.8 - z[0]) / (z[1] - z[0]));
+    let (k, far) = ((1.5 - z[0]) / (z[1] - z[0]), (0.8 - z[0]) / (z[1] - z[0]));
     assert!(hi[k.round() as usize] < -0.4, "downdraft bound {:?}", (lo[k.round() as usize], hi[k.round() as usize]));
     assert!(hi[far.round() as usize] - lo[far.round() as usize] < 0.5);
     let v = outcome.values.to_f64();
