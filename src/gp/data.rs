@@ -114,13 +114,7 @@ impl Table {
         }
         let mut table = Table { state_columns: names[..d_at].to_vec(), states: Vec::new(), d: Vec::new(), d_var: None };
         for (i, line) in lines {
-            let fields: Vec<&str> = line.split(',').map(str::trim).collect();
-            if fields.len() != names.len() {
-                return Err(Error::input(
-                    format!("{what}:{}", i + 1),
-                    format!("expected {} columns like the header, got {}", names.len(), fields.len()),
-                ));
-            }
+            let fields = split_row(line, names.len(), what, i + 1)?;
             let values: Vec<f64> =
                 fields.iter().zip(&names).map(|(f, name)| number(f, name, what, i + 1)).collect::<Result<_>>()?;
             if with_var {
@@ -170,6 +164,18 @@ impl Table {
     }
 }
 
+/// The fields of a data row, which must have as many as the header.
+fn split_row<'a>(line: &'a str, columns: usize, what: &str, line_number: usize) -> Result<Vec<&'a str>> {
+    let fields: Vec<&str> = line.split(',').map(str::trim).collect();
+    if fields.len() != columns {
+        return Err(Error::input(
+            format!("{what}:{line_number}"),
+            format!("expected {columns} columns like the header, got {}", fields.len()),
+        ));
+    }
+    Ok(fields)
+}
+
 /// A finite number from field `f` of column `name` on line `line` of `what`.
 fn number(f: &str, name: &str, what: &str, line: usize) -> Result<f64> {
     match f.parse::<f64>() {
@@ -194,13 +200,7 @@ pub fn read_points(path: &Path) -> Result<(Vec<String>, Vec<Vec<f64>>)> {
     }
     let mut rows = Vec::new();
     for (i, line) in lines {
-        let fields: Vec<&str> = line.split(',').map(str::trim).collect();
-        if fields.len() != names.len() {
-            return Err(Error::input(
-                format!("{what}:{}", i + 1),
-                format!("expected {} columns like the header, got {}", names.len(), fields.len()),
-            ));
-        }
+        let fields = split_row(line, names.len(), &what, i + 1)?;
         let row = fields[..states]
             .iter()
             .zip(&names)
