@@ -154,6 +154,14 @@ impl Config {
         })
     }
 
+    /// The config text with `overrides` applied, as TOML (what `hjr solve` saves beside
+    /// its outputs, so that later commands see exactly what was solved).
+    pub fn effective_toml(text: &str, overrides: &[String]) -> Result<String> {
+        let mut table = parse_table(text)?;
+        apply_overrides(&mut table, overrides)?;
+        toml::to_string(&table).map_err(|e| Error::input("", format!("the config cannot be written back: {e}")))
+    }
+
     /// Parses TOML text with overrides.
     pub fn from_toml(text: &str, overrides: &[String]) -> Result<Config> {
         let mut table = parse_table(text)?;

@@ -133,10 +133,10 @@ impl<'a> SafetyController<'a> {
 }
 
 /// A small, seeded, reproducible generator (SplitMix64).
-struct SplitMix(u64);
+pub(crate) struct SplitMix(pub(crate) u64);
 
 impl SplitMix {
-    fn next_f64(&mut self) -> f64 {
+    pub(crate) fn next_f64(&mut self) -> f64 {
         self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
         let mut z = self.0;
         z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
@@ -144,7 +144,7 @@ impl SplitMix {
         ((z ^ (z >> 31)) >> 11) as f64 / (1u64 << 53) as f64
     }
 
-    fn sample(&mut self, set: &SetShape) -> Vec<f64> {
+    pub(crate) fn sample(&mut self, set: &SetShape) -> Vec<f64> {
         match set {
             SetShape::Box { lo, hi } => lo.iter().zip(hi).map(|(l, h)| l + (h - l) * self.next_f64()).collect(),
             SetShape::Ball { center, radius } => loop {

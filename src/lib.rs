@@ -30,6 +30,7 @@ mod solver;
 pub mod stencil;
 pub mod table;
 pub mod time_integration;
+pub mod verify;
 pub mod warm_start;
 
 pub use dynamics::{AffineTerms, Dims, Dynamics, DynamicsSpec, System};

@@ -226,6 +226,10 @@ pub fn solve_file(
     if out.exists() && !out.is_dir() {
         return Err(Error::input("--out", format!("{} exists and is not a directory", out.display())));
     }
+    let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
+    let effective = Config::effective_toml(&text, overrides)?;
     let solved = solve_config_from(&config, warm_start, observer)?;
-    write_outputs(out, &solved, clock.elapsed().as_secs_f64())
+    let report = write_outputs(out, &solved, clock.elapsed().as_secs_f64())?;
+    crate::output::write_atomically(&out.join("config.toml"), |w| std::io::Write::write_all(w, effective.as_bytes()))?;
+    Ok(report)
 }

@@ -277,9 +277,8 @@ fn projection_takes_the_worst_case_over_missing_coordinates() {
     let jobs = config.jobs().unwrap();
     let z = jobs.iter().find(|j| j.subsystem.as_ref().unwrap().name == "z").unwrap().fine();
     let x = jobs.iter().find(|j| j.subsystem.as_ref().unwrap().name == "x").unwrap().fine();
-    // x sees only dx: the prior, uniform in value.
-    let DisturbanceBounds::PerNode(bx) = &x.disturbance else { panic!("per-node bounds expected") };
-    assert!(bx.lo.iter().all(|&l| l == -0.3) && bx.hi.iter().all(|&h| h == 0.3));
+    // x sees only dx, which has no data: the prior, uniform.
+    assert!(matches!(&x.disturbance, DisturbanceBounds::Uniform(_)), "{:?}", x.disturbance);
     let DisturbanceBounds::PerNode(bz) = &z.disturbance else { panic!("per-node bounds expected") };
     let gp = GaussianProcess::fit(&samples, Settings::default()).unwrap();
     let (grid, nv) = (&z.grid, z.grid.shape()[1]);

@@ -183,6 +183,11 @@ impl DisturbanceModel for GaussianProcessModel {
 
     fn bounds(&self, grid: &Grid) -> Result<DisturbanceBounds> {
         let learned = self.learned()?;
+        if learned.is_empty() {
+            // Nothing learned (e.g. a subsystem whose components have no data): the prior.
+            let prior = crate::sets::BoxSet { lo: self.prior.lo.clone(), hi: self.prior.hi.clone() };
+            return Ok(DisturbanceBounds::Uniform(crate::sets::InputSet::compile(&prior)?));
+        }
         let nodes = grid.len();
         let d = self.dim();
         let mut lo: Vec<f64> = self.prior.lo.iter().flat_map(|&l| std::iter::repeat(l).take(nodes)).collect();

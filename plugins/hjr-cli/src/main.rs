@@ -74,6 +74,33 @@ enum Command {
     },
     /// Time the Runge–Kutta stage kernel: ns per grid node per stage.
     Bench(bench::BenchArgs),
+    /// Check solved safe sets by simulation: roll out the safety controller from sampled
+    /// safe states (and from unsafe ones inside the constraint set); writes DIR/verify.json.
+    Verify {
+        dir: PathBuf,
+        #[arg(long)]
+        name: Option<String>,
+        #[arg(long, default_value_t = 1000)]
+        samples: usize,
+        /// Seconds per rollout.
+        #[arg(long, default_value_t = 10.0)]
+        horizon: f64,
+        /// worst (argmax_d of the Hamiltonian), random (uniform in the bound) or zero.
+        #[arg(long, default_value = "worst")]
+        disturbance: String,
+        /// Sample from {V <= -margin}.
+        #[arg(long, default_value_t = 0.0)]
+        margin: f64,
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+        /// Seconds the controller holds each input.
+        #[arg(long, default_value_t = 0.01)]
+        control_period: f64,
+        /// Also draw a few rollouts over the value slice (axes 0,1; the problem of --name or
+        /// the first) into this PNG.
+        #[arg(long, value_name = "FILE.png")]
+        plot: Option<PathBuf>,
+    },
     /// Gaussian-process disturbance models: fit measured disturbances, predict bounds.
     #[command(subcommand)]
     Gp(gp::GpCommand),
@@ -154,6 +181,57 @@ fn run(cli: Cli) -> hjr::Result<()> {
         }
         Command::Bench(args) => bench::run(&args),
         Command::Gp(command) => gp::run(&command),
+        Command::Verify { dir, name, samples, horizon, disturbance, margin, seed, control_period, plot } => {
+            let policy = match disturbance.as_str() {
+                "worst" => hjr::control::DisturbancePolicy::WorstCase,
+                "random" => hjr::control::DisturbancePolicy::Random { seed },
+                "zero" => hjr::control::DisturbancePolicy::Zero,
+                other => {
+                    return Err(hjr::Error::input(
+                        "--disturbance",
+                        format!("expected worst, random or zero, got `{other}`"),
+                    ))
+                }
+            };
+            if !(horizon.is_finite() && horizon >= 0.0) {
+                return Err(hjr::Error::input("--horizon", format!("expected seconds >= 0, got {horizon}")));
+            }
+            if !(margin.is_finite() && margin >= 0.0) {
+                return Err(hjr::Error::input("--margin", format!("expected a value >= 0, got {margin}")));
+            }
+            if !(control_period.is_finite() && control_period > 0.0) {
+                return Err(hjr::Error::input(
+                    "--control-period",
+                    format!("expected seconds > 0, got {control_period}"),
+                ));
+            }
+            let settings =
+                hjr::verify::Settings { samples, horizon, policy, margin, seed, control_period, ..Default::default() };
+            let report = hjr::verify::verify_dir(&dir, name.as_deref(), &settings)?;
+            for p in &report.problems {
+                println!(
+                    "{}: {} of {} rollouts from {{V <= -{}}} left the constraint set ({} disturbance, {} s); \
+                     {:.1}% of {} unsafe-labelled states inside it were kept safe; {:.2} s",
+                    p.name,
+                    p.violations,
+                    p.samples,
+                    p.margin,
+                    p.policy,
+                    p.horizon,
+                    100.0 * p.kept_safe_outside,
+                    p.outside_samples,
+                    p.seconds
+                );
+            }
+            println!("-> {}", dir.join("verify.json").display());
+            if let Some(file) = plot {
+                let first =
+                    report.problems.first().ok_or_else(|| hjr::Error::input("--plot", "nothing was verified"))?;
+                plot::plot_with_paths(&dir, Some(&first.name), "0,1", None, &file, &first.example_paths)?;
+                println!("-> {}", file.display());
+            }
+            Ok(())
+        }
     }
 }
 

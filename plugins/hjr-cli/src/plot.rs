@@ -122,6 +122,18 @@ fn color(v: f64, (neg, pos): (f64, f64)) -> RGBColor {
 }
 
 pub fn plot(dir: &Path, name: Option<&str>, axes: &str, at: Option<&str>, out: &Path) -> Result<()> {
+    plot_with_paths(dir, name, axes, at, out, &[])
+}
+
+/// The slice plot with state trajectories (full states per step) projected onto its axes.
+pub fn plot_with_paths(
+    dir: &Path,
+    name: Option<&str>,
+    axes: &str,
+    at: Option<&str>,
+    out: &Path,
+    paths: &[Vec<Vec<f64>>],
+) -> Result<()> {
     let (entry, grid, values) = Report::load(dir, name)?;
     if grid.ndim() < 2 {
         return Err(Error::input("--axes", "plots need a value function of at least 2 dimensions"));
@@ -193,6 +205,14 @@ pub fn plot(dir: &Path, name: Option<&str>, axes: &str, at: Option<&str>, out: &
         chart.draw_series(
             zero_segments(&xs, &ys, &field).into_iter().map(|s| PathElement::new(s.to_vec(), BLACK.stroke_width(2))),
         )?;
+        let trace = RGBColor(230, 140, 0);
+        for path in paths {
+            let points: Vec<(f64, f64)> = path.iter().map(|x| (x[a], x[b])).collect();
+            chart.draw_series(std::iter::once(PathElement::new(points.clone(), trace.stroke_width(2))))?;
+            if let Some(&start) = points.first() {
+                chart.draw_series(std::iter::once(Circle::new(start, 4, trace.filled())))?;
+            }
+        }
         root.present()?;
         Ok(())
     };

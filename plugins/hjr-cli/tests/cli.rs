@@ -313,3 +313,62 @@ fn a_learned_bound_is_saved_and_compared_node_by_node_by_a_warm_start() {
     assert_eq!(p["warm_start"]["conservative"], false);
     assert_eq!(p["bounds_file"], "quad2d_gp.bounds.npy");
 }
+
+#[test]
+fn verify_checks_a_solve_and_writes_verify_json() {
+    let out = scratch("verify_cli");
+    let o = hjr(&[
+        "solve",
+        &example("double_integrator.toml"),
+        "--out",
+        out.to_str().unwrap(),
+        "--set",
+        "grid.shape=[61,61]",
+        "--quiet",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(out.join("config.toml").exists(), "solve saves the effective config");
+    let png = out.join("rollouts.png");
+    let o = hjr(&[
+        "verify",
+        out.to_str().unwrap(),
+        "--samples",
+        "100",
+        "--horizon",
+        "3",
+        "--margin",
+        "0.05",
+        "--plot",
+        png.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(std::fs::read(&png).unwrap().starts_with(b"\x89PNG"));
+    assert!(String::from_utf8_lossy(&o.stdout).contains("0 of 100 rollouts"), "{}", String::from_utf8_lossy(&o.stdout));
+    let v: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("verify.json")).unwrap()).unwrap();
+    let p = &v["problems"][0];
+    for key in [
+        "name",
+        "samples",
+        "horizon",
+        "policy",
+        "violations",
+        "first_violation_times",
+        "worst_state",
+        "kept_safe_outside",
+        "seconds",
+    ] {
+        assert!(!p[key].is_null(), "verify.json lacks {key}: {p}");
+    }
+    for (args, words) in [
+        (vec!["--disturbance", "gusty"], "worst, random or zero"),
+        (vec!["--name", "nope"], "double_integrator"),
+        (vec!["--horizon=-1"], "--horizon"),
+    ] {
+        let mut a = vec!["verify", out.to_str().unwrap()];
+        a.extend(args);
+        let o = hjr(&a);
+        assert_eq!(o.status.code(), Some(2), "{a:?}");
+        assert!(stderr(&o).contains(words), "{a:?}: {}", stderr(&o));
+    }
+}

@@ -1,0 +1,393 @@
+//! An independent, simulation-based check of a computed safe set: sample states from
+//! `{V ≤ −margin}`, roll each out under the value function's safety controller against a
+//! disturbance policy, and count the trajectories that leave the constraint set. Samples from
+//! outside the safe set but inside the constraint set measure the other error: how many
+//! states labelled unsafe the controller keeps safe anyway (conservativeness).
+//!
+//! Sampling is rejection sampling: points uniform in the grid's box, kept when the
+//! interpolated `V` is `≤ −margin` (or, for the outside set, `V > 0` and `c ≤ 0`). The draws
+//! are uniform over the set, up to the interpolation of `V`.
+
+use crate::constraint::Shape;
+use crate::control::{DisturbancePolicy, SafetyController};
+use crate::dynamics::System;
+use crate::error::{Error, Result};
+use crate::problem::Problem;
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+use std::time::Instant;
+
+/// How to check.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Settings {
+    pub samples: usize,
+    /// Seconds each rollout runs.
+    pub horizon: f64,
+    pub policy: DisturbancePolicy,
+    /// Samples come from `{V ≤ −margin}`.
+    pub margin: f64,
+    pub seed: u64,
+    /// The controller holds `u*` this long; RK4 integrates each period in `substeps` steps.
+    pub control_period: f64,
+    pub substeps: usize,
+}
+
+impl Default for Settings {
+    fn default() -> Self {
+        Settings {
+            samples: 1000,
+            horizon: 10.0,
+            policy: DisturbancePolicy::WorstCase,
+            margin: 0.0,
+            seed: 0,
+            control_period: 0.01,
+            substeps: 2,
+        }
+    }
+}
+
+/// What the check found for one problem.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Verification {
+    pub name: String,
+    pub samples: usize,
+    pub horizon: f64,
+    pub policy: String,
+    pub margin: f64,
+    /// Rollouts from the safe set that left the constraint set.
+    pub violations: usize,
+    /// When each violating rollout first left it (seconds), in sample order.
+    pub first_violation_times: Vec<f64>,
+    /// The sample whose rollout came closest to (or went furthest past) the boundary: the
+    /// largest `max_t c(x(t))`, and that value.
+    pub worst_state: Vec<f64>,
+    pub worst_constraint: f64,
+    /// Of `outside_samples` states with `V > 0` inside the constraint set, the share the
+    /// controller kept inside it for the horizon.
+    pub outside_samples: usize,
+    pub kept_safe_outside: f64,
+    pub seconds: f64,
+    /// The first few rollouts from the safe set (states per control period), for plots.
+    #[serde(skip)]
+    pub example_paths: Vec<Vec<Vec<f64>>>,
+}
+
+/// How many rollouts a verification keeps for plotting.
+const EXAMPLE_PATHS: usize = 8;
+
+/// Uniform draws in the grid's box accepted by `keep`, from the seeded stream `seed`.
+fn draw(grid: &crate::Grid, n: usize, seed: u64, keep: &(dyn Fn(&[f64]) -> bool + Sync)) -> Result<Vec<Vec<f64>>> {
+    let d = grid.ndim();
+    // Enough tries for sets down to 0.1 % of the box.
+    let tries = 1000 * n.max(1);
+    let mut rng = crate::control::SplitMix(seed);
+    let mut out = Vec::with_capacity(n);
+    let mut x = vec![0.0; d];
+    for _ in 0..tries {
+        if out.len() == n {
+            break;
+        }
+        for k in 0..d {
+            x[k] = grid.lo()[k] + (grid.hi()[k] - grid.lo()[k]) * rng.next_f64();
+        }
+        if keep(&x) {
+            out.push(x.clone());
+        }
+    }
+    Ok(out)
+}
+
+fn policy_name(p: DisturbancePolicy) -> String {
+    match p {
+        DisturbancePolicy::WorstCase => "worst".into(),
+        DisturbancePolicy::Zero => "zero".into(),
+        DisturbancePolicy::Random { .. } => "random".into(),
+    }
+}
+
+/// One rollout: the first time `c > 0` (if any) and `max_t c`.
+fn roll(
+    controller: &SafetyController,
+    shape: &dyn Shape,
+    x0: &[f64],
+    settings: &Settings,
+    seed: u64,
+) -> Result<(Option<f64>, f64)> {
+    let policy = match settings.policy {
+        DisturbancePolicy::Random { .. } => DisturbancePolicy::Random { seed },
+        p => p,
+    };
+    let path = controller.rollout(x0, settings.horizon, settings.control_period, settings.substeps, policy)?;
+    let mut worst = f64::NEG_INFINITY;
+    let mut first = None;
+    for (i, x) in path.iter().enumerate() {
+        let c = shape.value(x);
+        if !c.is_finite() {
+            return Err(Error::numerical("a rollout left the representable range (NaN or inf state)"));
+        }
+        worst = worst.max(c);
+        if c > 0.0 && first.is_none() {
+            first = Some(i as f64 * settings.control_period);
+        }
+    }
+    Ok((first, worst))
+}
+
+/// Checks one solved problem: `values` on `problem.grid`, `shape` its constraint `c`.
+pub fn verify(
+    system: &System,
+    problem: &Problem,
+    shape: &dyn Shape,
+    values: &[f64],
+    settings: &Settings,
+) -> Result<Verification> {
+    let clock = Instant::now();
+    if !(settings.horizon >= 0.0 && settings.control_period > 0.0 && settings.margin >= 0.0) {
+        return Err(Error::input("verify", "expected --horizon >= 0, a control period > 0 and --margin >= 0"));
+    }
+    if problem.mode != crate::Mode::Viability {
+        return Err(Error::input(
+            "verify",
+            format!("only viability problems have a safe set to check, not {}", problem.mode.name()),
+        ));
+    }
+    let controller = SafetyController::new(system, problem, values);
+    let grid = &problem.grid;
+    let inside = draw(grid, settings.samples, settings.seed, &|x| grid.interpolate(values, x) <= -settings.margin)?;
+    if inside.is_empty() && settings.samples > 0 {
+        return Err(Error::input(
+            "--margin",
+            format!("{}: the set {{V <= -{}}} is empty", problem.name, settings.margin),
+        ));
+    }
+    let outside = draw(grid, settings.samples, settings.seed ^ 0xA5A5, &|x| {
+        grid.interpolate(values, x) > 0.0 && shape.value(x) <= 0.0
+    })?;
+    let results: Vec<(Option<f64>, f64)> = inside
+        .par_iter()
+        .enumerate()
+        .map(|(i, x)| roll(&controller, shape, x, settings, settings.seed.wrapping_add(i as u64)))
+        .collect::<Result<_>>()?;
+    let kept: usize = outside
+        .par_iter()
+        .enumerate()
+        .map(|(i, x)| roll(&controller, shape, x, settings, settings.seed.wrapping_add(1 << 32).wrapping_add(i as u64)))
+        .collect::<Result<Vec<_>>>()?
+        .iter()
+        .filter(|(first, _)| first.is_none())
+        .count();
+    let (worst_index, worst_constraint) = results
+        .iter()
+        .enumerate()
+        .fold((0, f64::NEG_INFINITY), |(bi, bc), (i, &(_, c))| if c > bc { (i, c) } else { (bi, bc) });
+    let example_paths = inside
+        .iter()
+        .take(EXAMPLE_PATHS)
+        .enumerate()
+        .map(|(i, x)| {
+            let policy = match settings.policy {
+                DisturbancePolicy::Random { .. } => {
+                    DisturbancePolicy::Random { seed: settings.seed.wrapping_add(i as u64) }
+                }
+                p => p,
+            };
+            controller.rollout(x, settings.horizon, settings.control_period, settings.substeps, policy)
+        })
+        .collect::<Result<_>>()?;
+    Ok(Verification {
+        example_paths,
+        name: problem.name.clone(),
+        samples: inside.len(),
+        horizon: settings.horizon,
+        policy: policy_name(settings.policy),
+        margin: settings.margin,
+        violations: results.iter().filter(|(first, _)| first.is_some()).count(),
+        first_violation_times: results.iter().filter_map(|(first, _)| *first).collect(),
+        worst_state: inside.get(worst_index).cloned().unwrap_or_default(),
+        worst_constraint,
+        outside_samples: outside.len(),
+        kept_safe_outside: if outside.is_empty() { 0.0 } else { kept as f64 / outside.len() as f64 },
+        seconds: clock.elapsed().as_secs_f64(),
+    })
+}
+
+/// A decomposed problem checked whole: each sample's subsystem states are drawn from that
+/// subsystem's `{V_i ≤ −margin}` (so the full state lies in `{max_i V_i ≤ −margin}`), and
+/// the *full* model is rolled out with every subsystem's controller (and worst disturbance)
+/// acting on its own coordinates — evidence that the subsystems really are self-contained.
+pub fn verify_joint(
+    name: &str,
+    full: &System,
+    parts: &[(crate::dynamics::Subsystem, SafetyController)],
+    shape: &dyn Shape,
+    settings: &Settings,
+) -> Result<Verification> {
+    let clock = Instant::now();
+    let dims = full.dims();
+    let mut draws = Vec::with_capacity(parts.len());
+    for (i, (sub, c)) in parts.iter().enumerate() {
+        let d = draw(c.grid, settings.samples, settings.seed.wrapping_add(7 * i as u64), &|x| {
+            c.value(x) <= -settings.margin
+        })?;
+        if d.len() < settings.samples {
+            return Err(Error::input(
+                "--margin",
+                format!("subsystem {}: too few states with V <= -{}", sub.name, settings.margin),
+            ));
+        }
+        draws.push(d);
+    }
+    let starts: Vec<Vec<f64>> = (0..settings.samples)
+        .map(|j| {
+            let mut x = vec![0.0; dims.state];
+            for ((sub, _), d) in parts.iter().zip(&draws) {
+                for (k, &s) in sub.states.iter().enumerate() {
+                    x[s] = d[j][k];
+                }
+            }
+            x
+        })
+        .collect();
+    let periods = (settings.horizon / settings.control_period).round() as usize;
+    let h = settings.control_period / settings.substeps as f64;
+    let results: Vec<(Option<f64>, f64)> = starts
+        .par_iter()
+        .enumerate()
+        .map(|(j, x0)| -> Result<(Option<f64>, f64)> {
+            let mut rng = crate::control::SplitMix(settings.seed.wrapping_add(j as u64));
+            let n = dims.state;
+            let mut x = x0.clone();
+            let (mut u, mut d) = (vec![0.0; dims.control], vec![0.0; dims.disturbance]);
+            let (mut k1, mut k2, mut k3, mut k4, mut tmp) =
+                (vec![0.0; n], vec![0.0; n], vec![0.0; n], vec![0.0; n], vec![0.0; n]);
+            let (mut worst, mut first) = (shape.value(&x), None);
+            if worst > 0.0 {
+                first = Some(0.0);
+            }
+            for p in 1..=periods {
+                for (sub, c) in parts {
+                    let xs: Vec<f64> = sub.states.iter().map(|&s| x[s]).collect();
+                    let (us, ds) = c.optimal_inputs(&xs)?;
+                    let ds = match settings.policy {
+                        DisturbancePolicy::WorstCase => ds,
+                        DisturbancePolicy::Zero => vec![0.0; ds.len()],
+                        DisturbancePolicy::Random { .. } => rng.sample(&c.disturbance.at_point(c.grid, &xs)),
+                    };
+                    sub.controls.iter().zip(&us).for_each(|(&k, &v)| u[k] = v);
+                    sub.disturbances.iter().zip(&ds).for_each(|(&k, &v)| d[k] = v);
+                }
+                for _ in 0..settings.substeps {
+                    full.rate(&x, &u, &d, &mut k1);
+                    (0..n).for_each(|i| tmp[i] = x[i] + 0.5 * h * k1[i]);
+                    full.rate(&tmp, &u, &d, &mut k2);
+                    (0..n).for_each(|i| tmp[i] = x[i] + 0.5 * h * k2[i]);
+                    full.rate(&tmp, &u, &d, &mut k3);
+                    (0..n).for_each(|i| tmp[i] = x[i] + h * k3[i]);
+                    full.rate(&tmp, &u, &d, &mut k4);
+                    (0..n).for_each(|i| x[i] += h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]));
+                }
+                let c = shape.value(&x);
+                if !c.is_finite() {
+                    return Err(Error::numerical("a rollout left the representable range (NaN or inf state)"));
+                }
+                worst = worst.max(c);
+                if c > 0.0 && first.is_none() {
+                    first = Some(p as f64 * settings.control_period);
+                }
+            }
+            Ok((first, worst))
+        })
+        .collect::<Result<_>>()?;
+    let (worst_index, worst_constraint) = results
+        .iter()
+        .enumerate()
+        .fold((0, f64::NEG_INFINITY), |(bi, bc), (i, &(_, c))| if c > bc { (i, c) } else { (bi, bc) });
+    Ok(Verification {
+        example_paths: Vec::new(),
+        name: name.to_string(),
+        samples: starts.len(),
+        horizon: settings.horizon,
+        policy: policy_name(settings.policy),
+        margin: settings.margin,
+        violations: results.iter().filter(|(first, _)| first.is_some()).count(),
+        first_violation_times: results.iter().filter_map(|(first, _)| *first).collect(),
+        worst_state: starts.get(worst_index).cloned().unwrap_or_default(),
+        worst_constraint,
+        outside_samples: 0,
+        kept_safe_outside: 0.0,
+        seconds: clock.elapsed().as_secs_f64(),
+    })
+}
+
+/// The verification of a whole output directory.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Report {
+    pub problems: Vec<Verification>,
+}
+
+/// Checks every viability problem of an output directory (or the one named `name`), using
+/// the config `hjr solve` saved there (`DIR/config.toml`); writes `DIR/verify.json`.
+pub fn verify_dir(dir: &std::path::Path, name: Option<&str>, settings: &Settings) -> Result<Report> {
+    let config_path = dir.join("config.toml");
+    let text = std::fs::read_to_string(&config_path).map_err(|_| {
+        Error::input(
+            config_path.display().to_string(),
+            "missing: `hjr verify` reads the config that `hjr solve` saves beside its outputs (re-run the solve)",
+        )
+    })?;
+    let config = crate::config::Config::from_toml(&text, &[])?;
+    let report = crate::output::Report::read(dir)?;
+    if let Some(n) = name {
+        if !report.problems.iter().any(|p| p.name == n) {
+            let names: Vec<&str> = report.problems.iter().map(|p| p.name.as_str()).collect();
+            return Err(Error::input(
+                "--name",
+                format!("no problem `{n}` in {}; it has {}", dir.display(), names.join(", ")),
+            ));
+        }
+    }
+    let full_shape = match config.solve.mode {
+        crate::Mode::Viability => config.constraint.as_deref(),
+        _ => config.target.as_deref(),
+    }
+    .ok_or_else(|| Error::input("constraint", "the saved config has no constraint"))?;
+    let mut out = Vec::new();
+    let jobs = config.jobs()?;
+    let mut parts_data = Vec::new();
+    for job in &jobs {
+        let problem = job.fine();
+        if name.is_some_and(|n| n != problem.name) || !report.problems.iter().any(|p| p.name == problem.name) {
+            continue;
+        }
+        let (_, grid, values) = crate::output::Report::load(dir, Some(&problem.name))?;
+        if grid != problem.grid {
+            return Err(Error::input(problem.name.clone(), "the value file's grid differs from the saved config's"));
+        }
+        let projected;
+        let shape: &dyn Shape = match &job.subsystem {
+            Some(sub) => {
+                projected = full_shape.project(&sub.states)?;
+                &*projected
+            }
+            None => full_shape,
+        };
+        let values = values.to_f64();
+        out.push(verify(&job.system, problem, shape, &values, settings)?);
+        if let Some(sub) = &job.subsystem {
+            parts_data.push((sub.clone(), job, values));
+        }
+    }
+    // Decomposed: also check the full model with all subsystem controllers at once.
+    if name.is_none() && !parts_data.is_empty() && parts_data.len() == jobs.len() {
+        let full = config.dynamics.build()?;
+        let parts: Vec<(crate::dynamics::Subsystem, SafetyController)> = parts_data
+            .iter()
+            .map(|(sub, job, values)| (sub.clone(), SafetyController::new(&job.system, job.fine(), values)))
+            .collect();
+        out.push(verify_joint(&format!("{} (joint)", config.name), &full, &parts, full_shape, settings)?);
+    }
+    let report = Report { problems: out };
+    let json = serde_json::to_string_pretty(&report).map_err(|e| Error::io(dir, e))?;
+    crate::output::write_atomically(&dir.join("verify.json"), |w| std::io::Write::write_all(w, json.as_bytes()))?;
+    Ok(report)
+}
