@@ -106,8 +106,7 @@ impl<'a> SafetyController<'a> {
         let mut path = vec![x.clone()];
         let periods = (duration / control_period).round() as usize;
         let h = control_period / substeps as f64;
-        let (mut k1, mut k2, mut k3, mut k4, mut tmp) =
-            (vec![0.0; n], vec![0.0; n], vec![0.0; n], vec![0.0; n], vec![0.0; n]);
+        let mut scratch = Rk4::new(n);
         for _ in 0..periods {
             let (u, worst) = self.optimal_inputs(&x)?;
             let d = match policy {
@@ -116,19 +115,37 @@ impl<'a> SafetyController<'a> {
                 DisturbancePolicy::Random { .. } => rng.sample(&self.disturbance.at_point(self.grid, &x)),
             };
             for _ in 0..substeps {
-                let f = |y: &[f64], out: &mut [f64]| self.system.rate(y, &u, &d, out);
-                f(&x, &mut k1);
-                (0..n).for_each(|i| tmp[i] = x[i] + 0.5 * h * k1[i]);
-                f(&tmp, &mut k2);
-                (0..n).for_each(|i| tmp[i] = x[i] + 0.5 * h * k2[i]);
-                f(&tmp, &mut k3);
-                (0..n).for_each(|i| tmp[i] = x[i] + h * k3[i]);
-                f(&tmp, &mut k4);
-                (0..n).for_each(|i| x[i] += h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]));
+                scratch.step(&|y: &[f64], out: &mut [f64]| self.system.rate(y, &u, &d, out), &mut x, h);
             }
             path.push(x.clone());
         }
         Ok(path)
+    }
+}
+
+/// Classic fourth-order Runge–Kutta with its stage buffers.
+pub(crate) struct Rk4 {
+    k: [Vec<f64>; 4],
+    tmp: Vec<f64>,
+}
+
+impl Rk4 {
+    pub(crate) fn new(n: usize) -> Self {
+        Rk4 { k: std::array::from_fn(|_| vec![0.0; n]), tmp: vec![0.0; n] }
+    }
+
+    /// Advances `x` by `h` under `x' = rate(x)`.
+    pub(crate) fn step(&mut self, rate: &dyn Fn(&[f64], &mut [f64]), x: &mut [f64], h: f64) {
+        let n = x.len();
+        let [k1, k2, k3, k4] = &mut self.k;
+        rate(x, k1);
+        (0..n).for_each(|i| self.tmp[i] = x[i] + 0.5 * h * k1[i]);
+        rate(&self.tmp, k2);
+        (0..n).for_each(|i| self.tmp[i] = x[i] + 0.5 * h * k2[i]);
+        rate(&self.tmp, k3);
+        (0..n).for_each(|i| self.tmp[i] = x[i] + h * k3[i]);
+        rate(&self.tmp, k4);
+        (0..n).for_each(|i| x[i] += h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]));
     }
 }
 

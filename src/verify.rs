@@ -118,19 +118,39 @@ fn roll(
         p => p,
     };
     let path = controller.rollout(x0, settings.horizon, settings.control_period, settings.substeps, policy)?;
-    let mut worst = f64::NEG_INFINITY;
-    let mut first = None;
+    let mut watch = Watch::default();
     for (i, x) in path.iter().enumerate() {
-        let c = shape.value(x);
+        watch.see(shape.value(x), i as f64 * settings.control_period)?;
+    }
+    Ok(watch.result())
+}
+
+/// Follows `c` along a rollout: its largest value and when it first went positive.
+struct Watch {
+    worst: f64,
+    first: Option<f64>,
+}
+
+impl Default for Watch {
+    fn default() -> Self {
+        Watch { worst: f64::NEG_INFINITY, first: None }
+    }
+}
+
+impl Watch {
+    fn see(&mut self, c: f64, t: f64) -> Result<()> {
         if !c.is_finite() {
             return Err(Error::numerical("a rollout left the representable range (NaN or inf state)"));
         }
-        worst = worst.max(c);
-        if c > 0.0 && first.is_none() {
-            first = Some(i as f64 * settings.control_period);
+        self.worst = self.worst.max(c);
+        if c > 0.0 && self.first.is_none() {
+            self.first = Some(t);
         }
+        Ok(())
     }
-    Ok((first, worst))
+    fn result(&self) -> (Option<f64>, f64) {
+        (self.first, self.worst)
+    }
 }
 
 /// Checks one solved problem: `values` on `problem.grid`, `shape` its constraint `c`.
@@ -255,15 +275,11 @@ pub fn verify_joint(
         .enumerate()
         .map(|(j, x0)| -> Result<(Option<f64>, f64)> {
             let mut rng = crate::control::SplitMix(settings.seed.wrapping_add(j as u64));
-            let n = dims.state;
             let mut x = x0.clone();
             let (mut u, mut d) = (vec![0.0; dims.control], vec![0.0; dims.disturbance]);
-            let (mut k1, mut k2, mut k3, mut k4, mut tmp) =
-                (vec![0.0; n], vec![0.0; n], vec![0.0; n], vec![0.0; n], vec![0.0; n]);
-            let (mut worst, mut first) = (shape.value(&x), None);
-            if worst > 0.0 {
-                first = Some(0.0);
-            }
+            let mut rk4 = crate::control::Rk4::new(dims.state);
+            let mut watch = Watch::default();
+            watch.see(shape.value(&x), 0.0)?;
             for p in 1..=periods {
                 for (sub, c) in parts {
                     let xs: Vec<f64> = sub.states.iter().map(|&s| x[s]).collect();
@@ -277,25 +293,11 @@ pub fn verify_joint(
                     sub.disturbances.iter().zip(&ds).for_each(|(&k, &v)| d[k] = v);
                 }
                 for _ in 0..settings.substeps {
-                    full.rate(&x, &u, &d, &mut k1);
-                    (0..n).for_each(|i| tmp[i] = x[i] + 0.5 * h * k1[i]);
-                    full.rate(&tmp, &u, &d, &mut k2);
-                    (0..n).for_each(|i| tmp[i] = x[i] + 0.5 * h * k2[i]);
-                    full.rate(&tmp, &u, &d, &mut k3);
-                    (0..n).for_each(|i| tmp[i] = x[i] + h * k3[i]);
-                    full.rate(&tmp, &u, &d, &mut k4);
-                    (0..n).for_each(|i| x[i] += h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]));
+                    rk4.step(&|y: &[f64], out: &mut [f64]| full.rate(y, &u, &d, out), &mut x, h);
                 }
-                let c = shape.value(&x);
-                if !c.is_finite() {
-                    return Err(Error::numerical("a rollout left the representable range (NaN or inf state)"));
-                }
-                worst = worst.max(c);
-                if c > 0.0 && first.is_none() {
-                    first = Some(p as f64 * settings.control_period);
-                }
+                watch.see(shape.value(&x), p as f64 * settings.control_period)?;
             }
-            Ok((first, worst))
+            Ok(watch.result())
         })
         .collect::<Result<_>>()?;
     let (worst_index, worst_constraint) = results
