@@ -19,6 +19,40 @@ pub enum DisturbancePolicy {
     Random {
         seed: u64,
     },
+    /// Gaussian within the bound: centred, with a standard deviation of a third of each
+    /// half-width (a ball: of the radius), truncated to the bound by rejection (polytopes:
+    /// as `Random`); redrawn every control period.
+    Gaussian {
+        seed: u64,
+    },
+}
+
+impl DisturbancePolicy {
+    /// The same policy with its random stream (if any) reseeded.
+    pub fn reseeded(self, seed: u64) -> Self {
+        match self {
+            DisturbancePolicy::Random { .. } => DisturbancePolicy::Random { seed },
+            DisturbancePolicy::Gaussian { .. } => DisturbancePolicy::Gaussian { seed },
+            p => p,
+        }
+    }
+
+    /// The disturbance this policy applies, given the worst case and the bound there.
+    pub(crate) fn pick(self, worst: Vec<f64>, bound: impl FnOnce() -> SetShape, rng: &mut SplitMix) -> Vec<f64> {
+        match self {
+            DisturbancePolicy::WorstCase => worst,
+            DisturbancePolicy::Zero => vec![0.0; worst.len()],
+            DisturbancePolicy::Random { .. } => rng.sample(&bound()),
+            DisturbancePolicy::Gaussian { .. } => rng.gaussian(&bound()),
+        }
+    }
+
+    pub(crate) fn seed(self) -> u64 {
+        match self {
+            DisturbancePolicy::Random { seed } | DisturbancePolicy::Gaussian { seed } => seed,
+            _ => 0,
+        }
+    }
 }
 
 /// A value function with the model and sets that make it a controller.
@@ -97,10 +131,7 @@ impl<'a> SafetyController<'a> {
         if !(control_period > 0.0 && duration >= 0.0 && substeps > 0) {
             return Err(Error::input("rollout", "expected control_period > 0, duration >= 0 and substeps > 0"));
         }
-        let mut rng = SplitMix(match policy {
-            DisturbancePolicy::Random { seed } => seed,
-            _ => 0,
-        });
+        let mut rng = SplitMix(policy.seed());
         let n = x0.len();
         let mut x = x0.to_vec();
         let mut path = vec![x.clone()];
@@ -109,11 +140,7 @@ impl<'a> SafetyController<'a> {
         let mut scratch = Rk4::new(n);
         for _ in 0..periods {
             let (u, worst) = self.optimal_inputs(&x)?;
-            let d = match policy {
-                DisturbancePolicy::WorstCase => worst,
-                DisturbancePolicy::Zero => vec![0.0; worst.len()],
-                DisturbancePolicy::Random { .. } => rng.sample(&self.disturbance.at_point(self.grid, &x)),
-            };
+            let d = policy.pick(worst, || self.disturbance.at_point(self.grid, &x), &mut rng);
             for _ in 0..substeps {
                 scratch.step(&|y: &[f64], out: &mut [f64]| self.system.rate(y, &u, &d, out), &mut x, h);
             }
@@ -161,6 +188,34 @@ impl SplitMix {
         ((z ^ (z >> 31)) >> 11) as f64 / (1u64 << 53) as f64
     }
 
+    fn normal(&mut self) -> f64 {
+        let (a, b) = (self.next_f64().max(f64::MIN_POSITIVE), self.next_f64());
+        (-2.0 * a.ln()).sqrt() * (2.0 * std::f64::consts::PI * b).cos()
+    }
+
+    /// A centred Gaussian draw with std a third of the half-widths, truncated to `set`.
+    pub(crate) fn gaussian(&mut self, set: &SetShape) -> Vec<f64> {
+        match set {
+            SetShape::Box { lo, hi } => lo
+                .iter()
+                .zip(hi)
+                .map(|(&l, &h)| loop {
+                    let v = 0.5 * (l + h) + (h - l) / 6.0 * self.normal();
+                    if (l..=h).contains(&v) {
+                        break v;
+                    }
+                })
+                .collect(),
+            SetShape::Ball { center, radius } => loop {
+                let v: Vec<f64> = center.iter().map(|c| c + radius / 3.0 * self.normal()).collect();
+                if v.iter().zip(center).map(|(a, c)| (a - c) * (a - c)).sum::<f64>() <= radius * radius {
+                    break v;
+                }
+            },
+            SetShape::Polytope { .. } => self.sample(set),
+        }
+    }
+
     pub(crate) fn sample(&mut self, set: &SetShape) -> Vec<f64> {
         match set {
             SetShape::Box { lo, hi } => lo.iter().zip(hi).map(|(l, h)| l + (h - l) * self.next_f64()).collect(),
@@ -177,6 +232,26 @@ impl SplitMix {
                     .map(|j| w.iter().enumerate().map(|(i, wi)| wi / total * vertices[i * dim + j]).sum())
                     .collect()
             }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn gaussian_draws_are_centred_truncated_and_a_third_of_the_half_width_wide() {
+        let mut rng = SplitMix(9);
+        let set = SetShape::Box { lo: vec![-0.3, 1.0], hi: vec![0.3, 2.0] };
+        let draws: Vec<Vec<f64>> = (0..20000).map(|_| rng.gaussian(&set)).collect();
+        for (j, (lo, hi, centre, sd)) in [(-0.3, 0.3, 0.0, 0.1), (1.0, 2.0, 1.5, 1.0 / 6.0)].into_iter().enumerate() {
+            let v: Vec<f64> = draws.iter().map(|d| d[j]).collect();
+            assert!(v.iter().all(|x| (lo..=hi).contains(x)));
+            let mean = v.iter().sum::<f64>() / v.len() as f64;
+            let std = (v.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / v.len() as f64).sqrt();
+            // Truncation at ±3σ narrows the std by about 1.4 %.
+            assert!((mean - centre).abs() < 0.01 * sd * 3.0 && (std / sd - 0.986).abs() < 0.02, "{mean} {std}");
         }
     }
 }

@@ -102,6 +102,7 @@ fn policy_name(p: DisturbancePolicy) -> String {
         DisturbancePolicy::WorstCase => "worst".into(),
         DisturbancePolicy::Zero => "zero".into(),
         DisturbancePolicy::Random { .. } => "random".into(),
+        DisturbancePolicy::Gaussian { .. } => "gaussian".into(),
     }
 }
 
@@ -113,10 +114,7 @@ fn roll(
     settings: &Settings,
     seed: u64,
 ) -> Result<(Option<f64>, f64)> {
-    let policy = match settings.policy {
-        DisturbancePolicy::Random { .. } => DisturbancePolicy::Random { seed },
-        p => p,
-    };
+    let policy = settings.policy.reseeded(seed);
     let path = controller.rollout(x0, settings.horizon, settings.control_period, settings.substeps, policy)?;
     let mut watch = Watch::default();
     for (i, x) in path.iter().enumerate() {
@@ -205,12 +203,7 @@ pub fn verify(
         .take(EXAMPLE_PATHS)
         .enumerate()
         .map(|(i, x)| {
-            let policy = match settings.policy {
-                DisturbancePolicy::Random { .. } => {
-                    DisturbancePolicy::Random { seed: settings.seed.wrapping_add(i as u64) }
-                }
-                p => p,
-            };
+            let policy = settings.policy.reseeded(settings.seed.wrapping_add(i as u64));
             controller.rollout(x, settings.horizon, settings.control_period, settings.substeps, policy)
         })
         .collect::<Result<_>>()?;
@@ -284,11 +277,7 @@ pub fn verify_joint(
                 for (sub, c) in parts {
                     let xs: Vec<f64> = sub.states.iter().map(|&s| x[s]).collect();
                     let (us, ds) = c.optimal_inputs(&xs)?;
-                    let ds = match settings.policy {
-                        DisturbancePolicy::WorstCase => ds,
-                        DisturbancePolicy::Zero => vec![0.0; ds.len()],
-                        DisturbancePolicy::Random { .. } => rng.sample(&c.disturbance.at_point(c.grid, &xs)),
-                    };
+                    let ds = settings.policy.pick(ds, || c.disturbance.at_point(c.grid, &xs), &mut rng);
                     sub.controls.iter().zip(&us).for_each(|(&k, &v)| u[k] = v);
                     sub.disturbances.iter().zip(&ds).for_each(|(&k, &v)| d[k] = v);
                 }

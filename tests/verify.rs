@@ -31,7 +31,11 @@ fn the_examples_safe_sets_hold_under_worst_case_and_random_disturbances() {
         ("quad10d_small.toml", vec![], 0.0625),
     ] {
         let dir = solved(config, &overrides, &format!("verify_{config}"));
-        for policy in [DisturbancePolicy::WorstCase, DisturbancePolicy::Random { seed: 3 }] {
+        for policy in [
+            DisturbancePolicy::WorstCase,
+            DisturbancePolicy::Random { seed: 3 },
+            DisturbancePolicy::Gaussian { seed: 4 },
+        ] {
             let report = verify_dir(&dir, None, &settings(cell, policy)).unwrap();
             assert!(!report.problems.is_empty());
             // Decomposed: the subsystems, then the full 10-D model with all their controllers.

@@ -85,7 +85,8 @@ enum Command {
         /// Seconds per rollout.
         #[arg(long, default_value_t = 10.0)]
         horizon: f64,
-        /// worst (argmax_d of the Hamiltonian), random (uniform in the bound) or zero.
+        /// worst (argmax_d of the Hamiltonian), random (uniform in the bound), gaussian
+        /// (centred, std a third of the half-width, truncated to the bound) or zero.
         #[arg(long, default_value = "worst")]
         disturbance: String,
         /// Sample from {V <= -margin}.
@@ -185,11 +186,12 @@ fn run(cli: Cli) -> hjr::Result<()> {
             let policy = match disturbance.as_str() {
                 "worst" => hjr::control::DisturbancePolicy::WorstCase,
                 "random" => hjr::control::DisturbancePolicy::Random { seed },
+                "gaussian" => hjr::control::DisturbancePolicy::Gaussian { seed },
                 "zero" => hjr::control::DisturbancePolicy::Zero,
                 other => {
                     return Err(hjr::Error::input(
                         "--disturbance",
-                        format!("expected worst, random or zero, got `{other}`"),
+                        format!("expected worst, random, gaussian or zero, got `{other}`"),
                     ))
                 }
             };

@@ -361,7 +361,7 @@ fn verify_checks_a_solve_and_writes_verify_json() {
         assert!(!p[key].is_null(), "verify.json lacks {key}: {p}");
     }
     for (args, words) in [
-        (vec!["--disturbance", "gusty"], "worst, random or zero"),
+        (vec!["--disturbance", "gusty"], "worst, random, gaussian or zero"),
         (vec!["--name", "nope"], "double_integrator"),
         (vec!["--horizon=-1"], "--horizon"),
     ] {
