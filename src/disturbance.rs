@@ -58,6 +58,20 @@ impl NodeBoxes {
         }
     }
 
+    /// Writes the box at node `n` into `set`, reusing its storage when it is already a box
+    /// of this dimension (the per-node paths call this for every node).
+    pub fn write_at(&self, n: usize, set: &mut SetShape) {
+        match set {
+            SetShape::Box { lo, hi } if lo.len() == self.dim && hi.len() == self.dim => {
+                for j in 0..self.dim {
+                    lo[j] = self.lo[j * self.nodes + n];
+                    hi[j] = self.hi[j * self.nodes + n];
+                }
+            }
+            _ => *set = self.at(n),
+        }
+    }
+
     /// The smallest box holding the boxes of `nodes`.
     pub fn hull(&self, nodes: impl Iterator<Item = usize> + Clone) -> SetShape {
         SetShape::Box {

@@ -357,6 +357,7 @@ pub(crate) fn local_dissipation_row(
     let n = dims.state;
     let mut t = AffineTerms::new(dims);
     let mut a = [0.0; crate::grid::MAX_DIM];
+    let mut here_box = disturbance.clone();
     for i in 0..len {
         for k in 0..n {
             t.f0[k] = rows.f0(k)[i];
@@ -368,7 +369,10 @@ pub(crate) fn local_dissipation_row(
             }
         }
         match node_boxes {
-            Some((boxes, start)) => partial_bounds(&t, control, &boxes.at(start + i), &mut a[..n]),
+            Some((boxes, start)) => {
+                boxes.write_at(start + i, &mut here_box);
+                partial_bounds(&t, control, &here_box, &mut a[..n])
+            }
             None => partial_bounds(&t, control, disturbance, &mut a[..n]),
         }
         out[i] = (0..n).map(|k| a[k] * w[k * len + i]).sum();

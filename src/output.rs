@@ -159,7 +159,7 @@ impl ProblemReport {
             },
             scheme: format!("LaxFriedrichs/{}/{}/{:?}/cfl={}", s.spatial.name(), s.time.name(), s.dissipation, s.cfl)
                 .to_lowercase(),
-            disturbance: Some(crate::run::bound_record(problem)),
+            disturbance: Some(crate::warm_start::BoundRecord::of_bounds(&problem.disturbance)),
             levels: Vec::new(),
             warm_start: None,
             same_as: None,

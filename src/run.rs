@@ -7,7 +7,7 @@ use crate::dynamics::System;
 use crate::error::{Error, Result};
 use crate::output::{write_npy, LevelReport, ProblemReport, Report};
 use crate::problem::{Observer, Outcome, Problem, Values};
-use crate::warm_start::{prepare, BoundRecord, OnTighter, WarmReport, WarmStart};
+use crate::warm_start::{prepare, OnTighter, WarmReport, WarmStart};
 use std::path::Path;
 use std::time::Instant;
 
@@ -32,11 +32,6 @@ impl Solved {
         r.same_as = self.same_as.clone();
         r
     }
-}
-
-/// The bound a problem was solved for, as recorded in reports.
-pub fn bound_record(problem: &Problem) -> BoundRecord {
-    BoundRecord::of_bounds(&problem.disturbance)
 }
 
 /// Solves a job: each refinement level to convergence, resampled to warm-start the next;

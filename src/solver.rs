@@ -46,6 +46,7 @@ fn probe_model<D: Dynamics>(
     let probe_chunk = |c: usize, out: &mut [f64]| {
         let (mut terms, mut x) = (AffineTerms::new(dims), vec![0.0; d]);
         let (mut amax, mut rate, mut sparsity) = ([0.0f64; MAX_DIM], 0.0f64, Sparsity::empty(dims));
+        let mut here_box = disturbance.clone();
         for (i, n) in (c * chunk..((c + 1) * chunk).min(grid.len())).enumerate() {
             grid.node(n, &mut x);
             terms.clear();
@@ -53,7 +54,10 @@ fn probe_model<D: Dynamics>(
             sparsity.record(&terms);
             let mut a = [0.0; MAX_DIM];
             match node_boxes {
-                Some(boxes) => partial_bounds(&terms, control, &boxes.at(n), &mut a[..d]),
+                Some(boxes) => {
+                    boxes.write_at(n, &mut here_box);
+                    partial_bounds(&terms, control, &here_box, &mut a[..d])
+                }
                 None => partial_bounds(&terms, control, disturbance, &mut a[..d]),
             }
             let here = (0..d).map(|k| a[k] / grid.spacing()[k]).sum::<f64>();

@@ -69,14 +69,14 @@ pub struct Verification {
     pub seconds: f64,
     /// The first few rollouts from the safe set (states per control period), for plots.
     #[serde(skip)]
-    pub example_paths: Vec<Vec<Vec<f64>>>,
+    pub example_paths: Vec<Path>,
 }
 
 /// How many rollouts a verification keeps for plotting.
 const EXAMPLE_PATHS: usize = 8;
 
 /// Uniform draws in the grid's box accepted by `keep`, from the seeded stream `seed`.
-fn draw(grid: &crate::Grid, n: usize, seed: u64, keep: &(dyn Fn(&[f64]) -> bool + Sync)) -> Result<Vec<Vec<f64>>> {
+fn draw(grid: &crate::Grid, n: usize, seed: u64, keep: &(dyn Fn(&[f64]) -> bool + Sync)) -> Vec<Vec<f64>> {
     let d = grid.ndim();
     // Enough tries for sets down to 0.1 % of the box.
     let tries = 1000 * n.max(1);
@@ -94,7 +94,7 @@ fn draw(grid: &crate::Grid, n: usize, seed: u64, keep: &(dyn Fn(&[f64]) -> bool 
             out.push(x.clone());
         }
     }
-    Ok(out)
+    out
 }
 
 fn policy_name(p: DisturbancePolicy) -> String {
@@ -106,21 +106,56 @@ fn policy_name(p: DisturbancePolicy) -> String {
     }
 }
 
-/// One rollout: the first time `c > 0` (if any) and `max_t c`.
+/// What one rollout showed: the first time `c > 0` (if any) and `max_t c`.
+type Outcome = (Option<f64>, f64);
+/// A rollout's states, one per control period.
+type Path = Vec<Vec<f64>>;
+
+/// One rollout, and its path when `keep_path` (for plots).
 fn roll(
     controller: &SafetyController,
     shape: &dyn Shape,
     x0: &[f64],
     settings: &Settings,
     seed: u64,
-) -> Result<(Option<f64>, f64)> {
+    keep_path: bool,
+) -> Result<(Outcome, Option<Path>)> {
     let policy = settings.policy.reseeded(seed);
     let path = controller.rollout(x0, settings.horizon, settings.control_period, settings.substeps, policy)?;
     let mut watch = Watch::default();
     for (i, x) in path.iter().enumerate() {
         watch.see(shape.value(x), i as f64 * settings.control_period)?;
     }
-    Ok(watch.result())
+    Ok((watch.result(), keep_path.then_some(path)))
+}
+
+/// The verification of rollouts from `starts` with `results` (outside-set figures zero).
+fn summarize(
+    name: &str,
+    starts: &[Vec<f64>],
+    results: &[Outcome],
+    settings: &Settings,
+    clock: Instant,
+) -> Verification {
+    let (worst_index, worst_constraint) = results
+        .iter()
+        .enumerate()
+        .fold((0, f64::NEG_INFINITY), |(bi, bc), (i, &(_, c))| if c > bc { (i, c) } else { (bi, bc) });
+    Verification {
+        name: name.to_string(),
+        samples: starts.len(),
+        horizon: settings.horizon,
+        policy: policy_name(settings.policy),
+        margin: settings.margin,
+        violations: results.iter().filter(|(first, _)| first.is_some()).count(),
+        first_violation_times: results.iter().filter_map(|(first, _)| *first).collect(),
+        worst_state: starts.get(worst_index).cloned().unwrap_or_default(),
+        worst_constraint,
+        outside_samples: 0,
+        kept_safe_outside: 0.0,
+        seconds: clock.elapsed().as_secs_f64(),
+        example_paths: Vec::new(),
+    }
 }
 
 /// Follows `c` along a rollout: its largest value and when it first went positive.
@@ -171,7 +206,7 @@ pub fn verify(
     }
     let controller = SafetyController::new(system, problem, values);
     let grid = &problem.grid;
-    let inside = draw(grid, settings.samples, settings.seed, &|x| grid.interpolate(values, x) <= -settings.margin)?;
+    let inside = draw(grid, settings.samples, settings.seed, &|x| grid.interpolate(values, x) <= -settings.margin);
     if inside.is_empty() && settings.samples > 0 {
         return Err(Error::input(
             "--margin",
@@ -180,47 +215,29 @@ pub fn verify(
     }
     let outside = draw(grid, settings.samples, settings.seed ^ 0xA5A5, &|x| {
         grid.interpolate(values, x) > 0.0 && shape.value(x) <= 0.0
-    })?;
-    let results: Vec<(Option<f64>, f64)> = inside
+    });
+    let rolled: Vec<(Outcome, Option<Path>)> = inside
         .par_iter()
         .enumerate()
-        .map(|(i, x)| roll(&controller, shape, x, settings, settings.seed.wrapping_add(i as u64)))
+        .map(|(i, x)| roll(&controller, shape, x, settings, settings.seed.wrapping_add(i as u64), i < EXAMPLE_PATHS))
         .collect::<Result<_>>()?;
-    let kept: usize = outside
+    let kept = outside
         .par_iter()
-        .enumerate()
-        .map(|(i, x)| roll(&controller, shape, x, settings, settings.seed.wrapping_add(1 << 32).wrapping_add(i as u64)))
-        .collect::<Result<Vec<_>>>()?
-        .iter()
-        .filter(|(first, _)| first.is_none())
-        .count();
-    let (worst_index, worst_constraint) = results
-        .iter()
-        .enumerate()
-        .fold((0, f64::NEG_INFINITY), |(bi, bc), (i, &(_, c))| if c > bc { (i, c) } else { (bi, bc) });
-    let example_paths = inside
-        .iter()
-        .take(EXAMPLE_PATHS)
         .enumerate()
         .map(|(i, x)| {
-            let policy = settings.policy.reseeded(settings.seed.wrapping_add(i as u64));
-            controller.rollout(x, settings.horizon, settings.control_period, settings.substeps, policy)
+            let seed = settings.seed.wrapping_add(1 << 32).wrapping_add(i as u64);
+            roll(&controller, shape, x, settings, seed, false).map(|((first, _), _)| first.is_none())
         })
-        .collect::<Result<_>>()?;
+        .collect::<Result<Vec<bool>>>()?
+        .into_iter()
+        .filter(|&safe| safe)
+        .count();
+    let (results, paths): (Vec<Outcome>, Vec<Option<Path>>) = rolled.into_iter().unzip();
     Ok(Verification {
-        example_paths,
-        name: problem.name.clone(),
-        samples: inside.len(),
-        horizon: settings.horizon,
-        policy: policy_name(settings.policy),
-        margin: settings.margin,
-        violations: results.iter().filter(|(first, _)| first.is_some()).count(),
-        first_violation_times: results.iter().filter_map(|(first, _)| *first).collect(),
-        worst_state: inside.get(worst_index).cloned().unwrap_or_default(),
-        worst_constraint,
         outside_samples: outside.len(),
         kept_safe_outside: if outside.is_empty() { 0.0 } else { kept as f64 / outside.len() as f64 },
-        seconds: clock.elapsed().as_secs_f64(),
+        example_paths: paths.into_iter().flatten().collect(),
+        ..summarize(&problem.name, &inside, &results, settings, clock)
     })
 }
 
@@ -241,7 +258,7 @@ pub fn verify_joint(
     for (i, (sub, c)) in parts.iter().enumerate() {
         let d = draw(c.grid, settings.samples, settings.seed.wrapping_add(7 * i as u64), &|x| {
             c.value(x) <= -settings.margin
-        })?;
+        });
         if d.len() < settings.samples {
             return Err(Error::input(
                 "--margin",
@@ -263,10 +280,10 @@ pub fn verify_joint(
         .collect();
     let periods = (settings.horizon / settings.control_period).round() as usize;
     let h = settings.control_period / settings.substeps as f64;
-    let results: Vec<(Option<f64>, f64)> = starts
+    let results: Vec<Outcome> = starts
         .par_iter()
         .enumerate()
-        .map(|(j, x0)| -> Result<(Option<f64>, f64)> {
+        .map(|(j, x0)| -> Result<Outcome> {
             let mut rng = crate::control::SplitMix(settings.seed.wrapping_add(j as u64));
             let mut x = x0.clone();
             let (mut u, mut d) = (vec![0.0; dims.control], vec![0.0; dims.disturbance]);
@@ -289,25 +306,7 @@ pub fn verify_joint(
             Ok(watch.result())
         })
         .collect::<Result<_>>()?;
-    let (worst_index, worst_constraint) = results
-        .iter()
-        .enumerate()
-        .fold((0, f64::NEG_INFINITY), |(bi, bc), (i, &(_, c))| if c > bc { (i, c) } else { (bi, bc) });
-    Ok(Verification {
-        example_paths: Vec::new(),
-        name: name.to_string(),
-        samples: starts.len(),
-        horizon: settings.horizon,
-        policy: policy_name(settings.policy),
-        margin: settings.margin,
-        violations: results.iter().filter(|(first, _)| first.is_some()).count(),
-        first_violation_times: results.iter().filter_map(|(first, _)| *first).collect(),
-        worst_state: starts.get(worst_index).cloned().unwrap_or_default(),
-        worst_constraint,
-        outside_samples: 0,
-        kept_safe_outside: 0.0,
-        seconds: clock.elapsed().as_secs_f64(),
-    })
+    Ok(summarize(name, &starts, &results, settings, clock))
 }
 
 /// The verification of a whole output directory.
@@ -337,11 +336,14 @@ pub fn verify_dir(dir: &std::path::Path, name: Option<&str>, settings: &Settings
             ));
         }
     }
-    let full_shape = match config.solve.mode {
-        crate::Mode::Viability => config.constraint.as_deref(),
-        _ => config.target.as_deref(),
+    if config.solve.mode != crate::Mode::Viability {
+        return Err(Error::input(
+            "solve.mode",
+            format!("only viability problems have a safe set to check, not {}", config.solve.mode.name()),
+        ));
     }
-    .ok_or_else(|| Error::input("constraint", "the saved config has no constraint"))?;
+    let full_shape =
+        config.constraint.as_deref().ok_or_else(|| Error::input("constraint", "the saved config has no constraint"))?;
     let mut out = Vec::new();
     let jobs = config.jobs()?;
     let mut parts_data = Vec::new();

@@ -22,6 +22,11 @@ fn stderr(o: &Output) -> String {
     String::from_utf8_lossy(&o.stderr).into_owned()
 }
 
+/// A JSON file the binary wrote.
+fn json(path: &Path) -> serde_json::Value {
+    serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap()
+}
+
 /// The header dict of a `.npy` file.
 fn npy_header(path: &Path) -> String {
     let bytes = std::fs::read(path).unwrap();
@@ -42,8 +47,7 @@ fn solve_writes_a_report_and_a_numpy_value_file() {
         "grid.shape=[61,41]",
     ]);
     assert!(o.status.success(), "{}", stderr(&o));
-    let report: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).unwrap()).unwrap();
+    let report: serde_json::Value = json(&out.join("report.json"));
     let p = &report["problems"][0];
     for key in [
         "name",
@@ -187,8 +191,7 @@ fn warm_start_reads_an_earlier_output_directory() {
     ]);
     assert!(o.status.success(), "{}", stderr(&o));
     assert!(String::from_utf8_lossy(&o.stdout).contains("warm start from"));
-    let report: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(second.join("report.json")).unwrap()).unwrap();
+    let report: serde_json::Value = json(&second.join("report.json"));
     let w = &report["problems"][0]["warm_start"];
     assert_eq!(w["bound_change"], "wider");
     assert_eq!(w["used"], true);
@@ -221,8 +224,7 @@ fn table_prints_markdown_and_writes_every_row_once_per_identical_subsystem() {
     let text = String::from_utf8_lossy(&o.stdout);
     assert!(text.contains("| subsystem | phase |") && text.contains("| **total** | update |"), "{text}");
     assert!(text.contains("disturbance.hi=[0.5, 0.5, 0.5]"), "the default update widens ±0.3 to ±0.5: {text}");
-    let table: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(out.join("table.json")).unwrap()).unwrap();
+    let table: serde_json::Value = json(&out.join("table.json"));
     let rows = table["rows"].as_array().unwrap();
     // x, y, z × (initial prior/new, update prior/warm/new).
     assert_eq!(rows.len(), 15);
@@ -259,7 +261,7 @@ fn gp_fit_writes_hyper_parameters_and_predictions() {
     let o =
         hjr(&[&args[..], &["--query", dir.join("q.csv").to_str().unwrap(), "--out", out.to_str().unwrap()]].concat());
     assert!(o.status.success(), "{}", stderr(&o));
-    let fit: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("gp.json")).unwrap()).unwrap();
+    let fit: serde_json::Value = json(&out.join("gp.json"));
     for key in ["hyper", "log_marginal", "samples", "input_columns", "confidence"] {
         assert!(!fit[key].is_null(), "gp.json lacks {key}: {fit}");
     }
@@ -306,8 +308,7 @@ fn a_learned_bound_is_saved_and_compared_node_by_node_by_a_warm_start() {
     assert!(npy_header(&first.join("quad2d_gp.bounds.npy")).contains("(2, 1, 101, 101)"));
     let o = run(&["solve", &config, "--out", second.to_str().unwrap(), "--warm-start", first.to_str().unwrap()]);
     assert!(o.status.success(), "{}", stderr(&o));
-    let report: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(second.join("report.json")).unwrap()).unwrap();
+    let report: serde_json::Value = json(&second.join("report.json"));
     let p = &report["problems"][0];
     assert_eq!(p["warm_start"]["bound_change"], "wider", "the same bound at every node: exact: {p}");
     assert_eq!(p["warm_start"]["conservative"], false);
@@ -344,8 +345,7 @@ fn verify_checks_a_solve_and_writes_verify_json() {
     assert!(o.status.success(), "{}", stderr(&o));
     assert!(std::fs::read(&png).unwrap().starts_with(b"\x89PNG"));
     assert!(String::from_utf8_lossy(&o.stdout).contains("0 of 100 rollouts"), "{}", String::from_utf8_lossy(&o.stdout));
-    let v: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(out.join("verify.json")).unwrap()).unwrap();
+    let v: serde_json::Value = json(&out.join("verify.json"));
     let p = &v["problems"][0];
     for key in [
         "name",
