@@ -6,9 +6,14 @@ use serde::{Deserialize, Serialize};
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Boundary {
-    /// Linear extrapolation whose slope points away from zero: `φ_e + m·|φ_e − φ_{e∓1}|·sign(φ_e)`.
-    /// Positive (unsafe) values grow outward, so the outside never looks safer than the edge
+    /// Linear extrapolation whose slope points away from zero: `φ_e + m·|φ_e − φ_{e∓1}|·sign(φ_e)`
     /// (ToolboxLS `addGhostExtrapolate`, hj_reachability `extrapolate_away_from_zero`).
+    /// Where the edge value is positive (outside the set) the ghosts grow outward, so beyond
+    /// the face looks no better than the edge. Where it is **negative** — the computed set
+    /// reaches the face — the ghosts grow more negative outward: beyond the grid looks *safer*
+    /// than the edge, whatever the dynamics would do there. The set near such a face is then
+    /// the extrapolation's, not the dynamics', and may be too large; solves report the axes
+    /// where this happens (`touches_boundary`) so the grid can be grown.
     #[default]
     ExtrapolateAwayFromZero,
     /// Plain linear extrapolation `φ_e + m·(φ_e − φ_{e∓1})`.

@@ -62,7 +62,11 @@ pub struct SolveConfig {
     /// Share of the nodes that may still change sides at a converged check (default 0).
     #[serde(default)]
     pub flip_share: f64,
-    /// Viability values are clipped at this level (> 0); default: the largest `c` on the grid.
+    /// Viability values are clipped at this level: the largest `c` on the grid by default,
+    /// and no lower (a higher cap is allowed). In the continuum any cap `M > 0` leaves the
+    /// sub-zero level sets alone; the discrete scheme is not cap-invariant, and on the
+    /// double integrator (201², WENO5) caps below max c = 0.5 labelled 7 (0.1), 149 (0.02)
+    /// and 387 (0.005) unsafe nodes safe, while max c and every larger cap labelled none.
     #[serde(default)]
     pub value_cap: Option<f64>,
     /// Coarser grid shapes to converge on first, coarsest first (coarse-to-fine).
@@ -71,17 +75,16 @@ pub struct SolveConfig {
     /// What a warm start does when the new disturbance bound is tighter than the old.
     #[serde(default)]
     pub on_tighter: crate::warm_start::OnTighter,
-    /// Solve a decomposable model per subsystem (default); `false` solves it whole.
-    #[serde(default = "yes")]
-    pub decompose: bool,
+    /// Solve a decomposable model per subsystem: by default in viability mode (the only
+    /// mode where `V = max_i V_i` holds); `true` in another mode is refused, `false` solves
+    /// the model whole.
+    #[serde(default)]
+    pub decompose: Option<bool>,
     /// `"uniform"` (default, time-accurate) or `"local"` (per-node pseudo-time steps).
     #[serde(default)]
     pub time_steps: crate::problem::TimeSteps,
 }
 
-fn yes() -> bool {
-    true
-}
 fn two() -> usize {
     2
 }
@@ -202,6 +205,14 @@ impl Config {
     /// Validates the config and resolves it into its jobs: one per problem, each with the
     /// problems of its refinement levels (coarsest first, the config's grid last).
     pub fn jobs(&self) -> Result<Vec<Job>> {
+        self.jobs_with_bounds(&|_, _| None)
+    }
+
+    /// As [`Config::jobs`], with the disturbance bound of a problem (by name and grid) taken
+    /// from `recorded` where it returns one instead of evaluating the disturbance model: what
+    /// `hjr verify` uses to check a solve against the bounds it was solved for, not a refit
+    /// of today's data.
+    pub fn jobs_with_bounds(&self, recorded: &dyn Fn(&str, &Grid) -> Option<DisturbanceBounds>) -> Result<Vec<Job>> {
         if self.name.is_empty() || !self.name.chars().all(|c| c.is_ascii_alphanumeric() || "_-.".contains(c)) {
             return Err(Error::input(
                 "name",
@@ -267,16 +278,59 @@ impl Config {
             }
             shapes.push((key, level.clone()));
         }
+        if !self.solve.refine.is_empty() && mode != Mode::Viability {
+            return Err(Error::input(
+                "solve.refine",
+                format!(
+                    "coarse-to-fine levels need viability mode: a {} start from a coarse grid carries the coarse \
+                     set over whichever way it errs (a tube's values only decrease); solve on the fine grid alone",
+                    mode.name()
+                ),
+            ));
+        }
+        if !self.solve.refine.is_empty() && self.solve.tolerance == 0.0 {
+            return Err(Error::input(
+                "solve.refine",
+                "coarse-to-fine levels hand a converged coarse result to the next level: they need solve.tolerance > 0",
+            ));
+        }
         shapes.push(("grid.shape".to_string(), g.shape.clone()));
-        let subsystems =
-            if self.solve.decompose { system.subsystems().map_err(|e| e.under("dynamics"))? } else { vec![] };
+        let decompose = match (self.solve.decompose, mode) {
+            (Some(true), Mode::Viability) | (None, Mode::Viability) => true,
+            (Some(true), _) => {
+                return Err(Error::input(
+                    "solve.decompose",
+                    format!(
+                        "decomposition is exact only for viability (V = max of the subsystem values); a {} set of a \
+                         product target is not the product of the subsystems' sets: set solve.decompose = false \
+                         (the default outside viability)",
+                        mode.name()
+                    ),
+                ))
+            }
+            (_, _) => false,
+        };
+        let subsystems = if decompose { system.subsystems().map_err(|e| e.under("dynamics"))? } else { vec![] };
+        let fingerprint = |states: &[usize]| {
+            fingerprint(&format!(
+                "{:?}|{states:?}|{:?}|{:?}|{:?}|{}|{:?}",
+                self.dynamics,
+                set,
+                self.scheme,
+                self.precision,
+                mode.name(),
+                self.solve.value_cap
+            ))
+        };
         if subsystems.is_empty() {
             let all: Vec<usize> = (0..dims.state).collect();
+            let print = fingerprint(&all);
             let levels = shapes
                 .iter()
                 .map(|(key, shape)| {
                     let grid = self.sub_grid(&all, shape, key)?;
-                    self.problem_on(&self.name, grid, &**set, set_key, self.disturbance.as_deref())
+                    let bounds = recorded(&self.name, &grid);
+                    self.problem_on(&self.name, grid, &**set, set_key, self.disturbance.as_deref(), bounds, &print)
                 })
                 .collect::<Result<Vec<_>>>()?;
             return Ok(vec![Job { system, subsystem: None, levels }]);
@@ -284,6 +338,8 @@ impl Config {
         subsystems
             .into_iter()
             .map(|(sub, sub_system)| {
+                // A product constraint splits exactly; a member that reads several subsystems'
+                // states does not, and is refused rather than dropped.
                 let sub_set = set.project(&sub.states).map_err(|e| e.under(set_key))?;
                 let sub_disturbance = match &self.disturbance {
                     Some(d) => {
@@ -295,11 +351,13 @@ impl Config {
                     None => None,
                 };
                 let name = format!("{}_{}", self.name, sub.name);
+                let print = fingerprint(&sub.states);
                 let levels = shapes
                     .iter()
                     .map(|(key, shape)| {
                         let grid = self.sub_grid(&sub.states, shape, key)?;
-                        self.problem_on(&name, grid, &*sub_set, set_key, sub_disturbance.as_deref())
+                        let bounds = recorded(&name, &grid);
+                        self.problem_on(&name, grid, &*sub_set, set_key, sub_disturbance.as_deref(), bounds, &print)
                     })
                     .collect::<Result<Vec<_>>>()?;
                 Ok(Job { system: sub_system, subsystem: Some(sub), levels })
@@ -327,7 +385,8 @@ impl Config {
         })
     }
 
-    /// The problem on one grid: `c` and the disturbance bound evaluated there.
+    /// The problem on one grid: `c` and the disturbance bound evaluated there (or `recorded`).
+    #[allow(clippy::too_many_arguments)]
     fn problem_on(
         &self,
         name: &str,
@@ -335,13 +394,16 @@ impl Config {
         set: &dyn Shape,
         set_key: &str,
         disturbance: Option<&dyn DisturbanceModel>,
+        recorded: Option<DisturbanceBounds>,
+        fingerprint: &str,
     ) -> Result<Problem> {
         let scheme = self.scheme.settings().map_err(|e| e.under("scheme"))?;
         let precision = self.precision;
         check_memory(grid.len(), precision)?;
-        let disturbance = match disturbance {
-            None => DisturbanceBounds::none(),
-            Some(model) => model.bounds(&grid).map_err(|e| e.under("disturbance"))?,
+        let disturbance = match (recorded, disturbance) {
+            (Some(bounds), _) => bounds,
+            (None, None) => DisturbanceBounds::none(),
+            (None, Some(model)) => model.bounds(&grid).map_err(|e| e.under("disturbance"))?,
         };
         let set_values = grid.map_nodes(|x| set.value(x));
         if set_values.iter().any(|v| v.is_nan()) {
@@ -381,10 +443,20 @@ impl Config {
         }
         let max_c = set_values.iter().cloned().fold(f64::NEG_INFINITY, f64::max);
         let value_cap = match (mode, s.value_cap) {
-            (Mode::Viability, Some(cap)) => {
-                check::positive("solve.value_cap", cap)?;
-                Some(cap)
+            // The discrete scheme is not cap-invariant (see `value_cap` above): a cap below the
+            // largest c on the grid is refused.
+            (Mode::Viability, Some(cap)) if !(cap.is_finite() && cap >= max_c && cap > 0.0) => {
+                return Err(Error::input(
+                    "solve.value_cap",
+                    format!(
+                        "expected a cap of at least {}, the largest c on the grid (lower caps move the computed \
+                         set: on the double integrator caps of 0.1 to 0.005 labelled 7 to 387 unsafe nodes safe); \
+                         got {cap}",
+                        max_c.max(f64::MIN_POSITIVE)
+                    ),
+                ))
             }
+            (Mode::Viability, Some(cap)) => Some(cap),
             (Mode::Viability, None) if max_c > 0.0 => Some(max_c),
             (Mode::Viability, None) => None,
             (_, Some(_)) => return Err(Error::input("solve.value_cap", "only viability mode clips values")),
@@ -407,8 +479,15 @@ impl Config {
             disturbance,
             set_values,
             value_cap,
+            fingerprint: fingerprint.to_string(),
         })
     }
+}
+
+/// A short, stable name for `text` (64-bit FNV-1a in hex): the same on every machine and run.
+fn fingerprint(text: &str) -> String {
+    let hash = text.bytes().fold(0xcbf2_9ce4_8422_2325u64, |h, b| (h ^ b as u64).wrapping_mul(0x0100_0000_01b3));
+    format!("{hash:016x}")
 }
 
 /// One problem of a config: its model and its refinement levels, coarsest first; the last

@@ -17,8 +17,28 @@ pub trait Shape: Debug + Send + Sync {
     /// `c(x) = max_i c_i(x_i)`); shapes that are not products over those axes refuse.
     fn project(&self, axes: &[usize]) -> Result<Box<dyn Shape>> {
         let _ = axes;
-        Err(Error::input("type", "this shape is not a product over subsystems, so it cannot be decomposed"))
+        Err(Error::input(
+            "",
+            "this shape is not a product over subsystems, so it cannot be decomposed (set solve.decompose = false)",
+        ))
     }
+    /// The state coordinates `c` reads; `None` (the default): unknown, so a decomposition
+    /// treats the shape as reading every state.
+    fn axes(&self) -> Option<Vec<usize>> {
+        None
+    }
+}
+
+/// Why a shape reading `reads` cannot be restricted to a subsystem holding `axes`.
+fn not_within(what: &str, reads: Option<&[usize]>, axes: &[usize]) -> Error {
+    let reads = reads.map_or("states it does not name".to_string(), |r| format!("states {r:?}"));
+    Error::input(
+        "",
+        format!(
+            "{what} reads {reads}, not all in the subsystem {axes:?}: c is not a product over the subsystems, and \
+             the decomposed value would drop it; set solve.decompose = false to solve the model whole"
+        ),
+    )
 }
 
 /// `c(x) = max_i max(lo_i − x_i, x_i − hi_i)` over the finite bounds (`-inf`/`inf` leave an
@@ -50,6 +70,9 @@ impl Shape for BoxShape {
             return Err(Error::input("lo", format!("the box constrains none of the subsystem's states {axes:?}")));
         }
         Ok(Box::new(BoxShape { lo, hi }))
+    }
+    fn axes(&self) -> Option<Vec<usize>> {
+        Some((0..self.lo.len()).filter(|&k| self.lo[k].is_finite() || self.hi[k].is_finite()).collect())
     }
     fn value(&self, x: &[f64]) -> f64 {
         let mut c = f64::NEG_INFINITY;
@@ -97,8 +120,11 @@ impl Shape for BallShape {
         let mapped: Option<Vec<usize>> = own.iter().map(|a| axes.iter().position(|b| b == a)).collect();
         match mapped {
             Some(m) => Ok(Box::new(BallShape { axes: Some(m), center: self.center.clone(), radius: self.radius })),
-            None => Err(Error::input("axes", format!("the ball's axes {own:?} are not all in the subsystem {axes:?}"))),
+            None => Err(not_within("the ball", Some(&own), axes)),
         }
+    }
+    fn axes(&self) -> Option<Vec<usize>> {
+        Some(BallShape::axes(self))
     }
     fn value(&self, x: &[f64]) -> f64 {
         let r2: f64 = self.axes().iter().zip(&self.center).map(|(&a, c)| (x[a] - c).powi(2)).sum();
@@ -125,6 +151,17 @@ impl Shape for HalfSpace {
         }
         Ok(())
     }
+    /// A half-space whose normal is zero outside `axes` is one subsystem's constraint.
+    fn project(&self, axes: &[usize]) -> Result<Box<dyn Shape>> {
+        let reads = Shape::axes(self).unwrap_or_default();
+        if !reads.iter().all(|k| axes.contains(k)) {
+            return Err(not_within("the half-space", Some(&reads), axes));
+        }
+        Ok(Box::new(HalfSpace { normal: axes.iter().map(|&k| self.normal[k]).collect(), offset: self.offset }))
+    }
+    fn axes(&self) -> Option<Vec<usize>> {
+        Some((0..self.normal.len()).filter(|&k| self.normal[k] != 0.0).collect())
+    }
     fn value(&self, x: &[f64]) -> f64 {
         let norm = self.normal.iter().map(|v| v * v).sum::<f64>().sqrt();
         (self.normal.iter().zip(x).map(|(a, b)| a * b).sum::<f64>() - self.offset) / norm
@@ -145,6 +182,17 @@ pub struct Intersection {
     pub shapes: Vec<Box<dyn Shape>>,
 }
 
+/// The states a list of shapes reads together (`None` if any member does not say).
+fn axes_of(shapes: &[Box<dyn Shape>]) -> Option<Vec<usize>> {
+    let mut all = Vec::new();
+    for s in shapes {
+        all.extend(s.axes()?);
+    }
+    all.sort_unstable();
+    all.dedup();
+    Some(all)
+}
+
 fn validate_all(shapes: &[Box<dyn Shape>], n: usize) -> Result<()> {
     if shapes.is_empty() {
         return Err(Error::input("shapes", "expected at least one shape"));
@@ -157,6 +205,18 @@ impl Shape for Union {
     fn validate(&self, n: usize) -> Result<()> {
         validate_all(&self.shapes, n)
     }
+    /// A union is a product factor only when every member lies in the subsystem.
+    fn project(&self, axes: &[usize]) -> Result<Box<dyn Shape>> {
+        let reads = Shape::axes(self);
+        if !reads.as_ref().is_some_and(|r| r.iter().all(|k| axes.contains(k))) {
+            return Err(not_within("the union", reads.as_deref(), axes));
+        }
+        let shapes = self.shapes.iter().map(|s| s.project(axes)).collect::<Result<Vec<_>>>()?;
+        Ok(Box::new(Union { shapes }))
+    }
+    fn axes(&self) -> Option<Vec<usize>> {
+        axes_of(&self.shapes)
+    }
     fn value(&self, x: &[f64]) -> f64 {
         self.shapes.iter().map(|s| s.value(x)).fold(f64::INFINITY, f64::min)
     }
@@ -167,13 +227,25 @@ impl Shape for Intersection {
     fn validate(&self, n: usize) -> Result<()> {
         validate_all(&self.shapes, n)
     }
-    /// Members that constrain the subsystem project; the rest constrain other subsystems.
+    /// Members that read none of the subsystem's states constrain other subsystems; every
+    /// other member must project onto it — a product (a `Box`) splits across subsystems, a
+    /// member that couples them (a `HalfSpace` over two, a `Ball`) refuses: `c = max` of the
+    /// members is then no product, and the member is refused, never dropped.
     fn project(&self, axes: &[usize]) -> Result<Box<dyn Shape>> {
-        let shapes: Vec<Box<dyn Shape>> = self.shapes.iter().filter_map(|s| s.project(axes).ok()).collect();
+        let mut shapes = Vec::new();
+        for (i, s) in self.shapes.iter().enumerate() {
+            if s.axes().is_some_and(|reads| reads.iter().all(|k| !axes.contains(k))) {
+                continue;
+            }
+            shapes.push(s.project(axes).map_err(|e| e.under(&format!("shapes[{i}]")))?);
+        }
         if shapes.is_empty() {
             return Err(Error::input("shapes", format!("no member constrains the subsystem's states {axes:?}")));
         }
         Ok(Box::new(Intersection { shapes }))
+    }
+    fn axes(&self) -> Option<Vec<usize>> {
+        axes_of(&self.shapes)
     }
     fn value(&self, x: &[f64]) -> f64 {
         self.shapes.iter().map(|s| s.value(x)).fold(f64::NEG_INFINITY, f64::max)

@@ -1,10 +1,14 @@
-//! Where convergence is decided: the change of `V` near its zero level set, away from the
-//! outer boundary layer, and whether any node changed sides.
+//! Where convergence is decided: the change of `V` near its zero level set, and whether any
+//! node changed sides.
+//!
+//! Every node counts, the boundary layer included. An earlier rule skipped the three nodes
+//! next to each non-periodic face ("ghost extrapolation keeps moving values there"); on a
+//! grid that hugs `K` the whole zero level lies in that layer, the band came out empty, and
+//! a set that was still shrinking was declared converged. An empty band never converges.
 
 use crate::error::{Error, Result};
 use crate::grid::{Grid, MAX_DIM};
 use crate::scalar::Real;
-use crate::stencil::GHOST;
 use rayon::prelude::*;
 
 /// Which nodes count as "near the zero level set".
@@ -19,10 +23,12 @@ pub enum Band {
 
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Comparison {
-    /// Max |new − old| over the band's nodes at least GHOST nodes from a non-periodic face
-    /// (ghost extrapolation keeps moving values there, harmlessly).
+    /// Max |new − old| over the band's nodes (0 when the band is empty).
     pub max_delta_band: f64,
-    /// Nodes (outside the boundary layer) whose `V ≤ 0` label changed.
+    /// How many nodes the band holds. Convergence is never declared on an empty band: a set
+    /// with no zero level in sight (empty, or the whole grid) says nothing about its motion.
+    pub band_nodes: usize,
+    /// Nodes whose `V ≤ 0` label changed, anywhere on the grid.
     pub membership_changes: usize,
     /// How many of those entered the set (`V > 0` → `V ≤ 0`). A monotone scheme only lets
     /// viability sets shrink, so these are the scheme's oscillation, not the set's motion.
@@ -55,35 +61,59 @@ fn near_sign_change<T: Real>(grid: &Grid, v: &[T], n: usize, index: &[usize], ce
 
 /// Compares two successive value functions; NaN anywhere is a numerical error.
 pub fn compare<T: Real>(grid: &Grid, old: &[T], new: &[T], band: Band) -> Result<Comparison> {
-    type Acc = (f64, usize, usize, bool);
-    let (delta, changes, entered, nan) = (0..new.len())
+    #[derive(Clone, Copy)]
+    struct Acc {
+        delta: f64,
+        band: usize,
+        changes: usize,
+        entered: usize,
+        nan: bool,
+    }
+    let zero = Acc { delta: 0.0, band: 0, changes: 0, entered: 0, nan: false };
+    let acc = (0..new.len())
         .into_par_iter()
         .fold(
-            || ((0.0f64, 0usize, 0usize, false), [0usize; MAX_DIM]),
-            |((delta, changes, entered, nan), mut index), n| {
+            || (zero, [0usize; MAX_DIM]),
+            |(mut acc, mut index), n| {
                 let (a, b) = (old[n], new[n]);
                 if b.is_nan() {
-                    return ((delta, changes, entered, true), index);
+                    acc.nan = true;
+                    return (acc, index);
                 }
                 let d = grid.ndim();
                 grid.unravel(n, &mut index[..d]);
-                if grid.boundary_distance(&index[..d]) < GHOST {
-                    return ((delta, changes, entered, nan), index);
-                }
                 let flipped = (a <= T::zero()) != (b <= T::zero());
                 let in_band = match band {
                     Band::Value(w) => a.abs() <= T::from_f64(w) || b.abs() <= T::from_f64(w),
                     Band::Cells(c) => flipped || near_sign_change(grid, new, n, &index[..d], c),
                 };
-                let delta = if in_band { delta.max((b - a).abs().to_f64_lossy()) } else { delta };
-                let entered = entered + (flipped && b <= T::zero()) as usize;
-                ((delta, changes + flipped as usize, entered, nan), index)
+                if in_band {
+                    acc.delta = acc.delta.max((b - a).abs().to_f64_lossy());
+                    acc.band += 1;
+                }
+                acc.changes += flipped as usize;
+                acc.entered += (flipped && b <= T::zero()) as usize;
+                (acc, index)
             },
         )
         .map(|(acc, _)| acc)
-        .reduce(|| (0.0, 0, 0, false), |a: Acc, b: Acc| (a.0.max(b.0), a.1 + b.1, a.2 + b.2, a.3 || b.3));
-    if nan {
+        .reduce(
+            || zero,
+            |a, b| Acc {
+                delta: a.delta.max(b.delta),
+                band: a.band + b.band,
+                changes: a.changes + b.changes,
+                entered: a.entered + b.entered,
+                nan: a.nan || b.nan,
+            },
+        );
+    if acc.nan {
         return Err(Error::numerical("the value function became NaN (check the dynamics and the CFL number)"));
     }
-    Ok(Comparison { max_delta_band: delta, membership_changes: changes, entered })
+    Ok(Comparison {
+        max_delta_band: acc.delta,
+        band_nodes: acc.band,
+        membership_changes: acc.changes,
+        entered: acc.entered,
+    })
 }

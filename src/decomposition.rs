@@ -127,6 +127,18 @@ pub(crate) fn subsystems(model: &System) -> Result<Vec<(Subsystem, System)>> {
         check_self_contained(model, sub, &system).map_err(|e| e.under(&key))?;
         out.push((sub.clone(), system));
     }
+    // V = max_i V_i speaks only of the subsystems' states: a state outside all of them would
+    // lose its constraint and its part of the set without a word.
+    if let Some(k) = states.iter().position(|used| !used) {
+        return Err(Error::input(
+            "subsystems",
+            format!(
+                "state {k} ({}) belongs to no subsystem: a decomposition must cover every state (add it to one, \
+                 or set solve.decompose = false)",
+                names[k]
+            ),
+        ));
+    }
     Ok(out)
 }
 

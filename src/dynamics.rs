@@ -265,11 +265,22 @@ impl System {
     pub fn subsystems(&self) -> Result<Vec<(Subsystem, System)>> {
         crate::decomposition::subsystems(self)
     }
-    /// Solves a problem with this model (monomorphic inside), from `start` or from `c`.
+    /// Solves a problem with this model (monomorphic inside), from `start` or from `c`. A
+    /// start here is a fresh march: its clock starts at 0 (see [`System::solve_from`]).
     pub fn solve(
         &self,
         problem: &crate::problem::Problem,
         start: Option<&crate::problem::Values>,
+        observer: &mut dyn crate::problem::Observer,
+    ) -> Result<crate::problem::Outcome> {
+        let start = start.map(|values| crate::problem::Start { values, elapsed: 0.0 });
+        self.inner.solve(problem, start, observer)
+    }
+    /// Solves from a start that has already covered `start.elapsed` of the horizon.
+    pub fn solve_from(
+        &self,
+        problem: &crate::problem::Problem,
+        start: Option<crate::problem::Start>,
         observer: &mut dyn crate::problem::Observer,
     ) -> Result<crate::problem::Outcome> {
         self.inner.solve(problem, start, observer)

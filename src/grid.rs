@@ -305,13 +305,47 @@ impl Grid {
         Ok(target.map_nodes(|x| T::from_f64(self.interpolate(values, x))))
     }
 
-    /// Number of nodes from the nearest non-periodic outer face (∞ when all are periodic).
-    pub fn boundary_distance(&self, index: &[usize]) -> usize {
+    /// `mask` grown by `cells` nodes along every axis (a box dilation; periodic axes wrap,
+    /// other axes stop at the faces).
+    pub fn dilate(&self, mask: &[bool], cells: usize) -> Vec<bool> {
+        use rayon::prelude::*;
+        let mut out = mask.to_vec();
+        for k in 0..self.ndim() {
+            let (len, stride, periodic) = (self.shape[k], self.strides[k], self.periodic[k]);
+            let current = out.clone();
+            out.par_iter_mut().enumerate().filter(|(_, o)| !**o).for_each(|(n, o)| {
+                let i = (n / stride) % len;
+                let base = n - i * stride;
+                *o = (1..=cells as isize).any(|off| {
+                    [i as isize - off, i as isize + off].into_iter().any(|j| {
+                        let j = if periodic {
+                            j.rem_euclid(len as isize)
+                        } else if (0..len as isize).contains(&j) {
+                            j
+                        } else {
+                            return false;
+                        };
+                        current[base + j as usize * stride]
+                    })
+                });
+            });
+        }
+        out
+    }
+
+    /// The non-periodic axes on which some node where `inside` holds lies on a face.
+    pub fn face_axes(&self, inside: impl Fn(usize) -> bool + Sync) -> Vec<usize> {
+        use rayon::prelude::*;
         (0..self.ndim())
             .filter(|&k| !self.periodic[k])
-            .map(|k| index[k].min(self.shape[k] - 1 - index[k]))
-            .min()
-            .unwrap_or(usize::MAX)
+            .filter(|&k| {
+                let (len, stride) = (self.shape[k], self.strides[k]);
+                (0..self.len()).into_par_iter().any(|n| {
+                    let i = (n / stride) % len;
+                    (i == 0 || i == len - 1) && inside(n)
+                })
+            })
+            .collect()
     }
 }
 

@@ -36,7 +36,7 @@ pub mod warm_start;
 pub use dynamics::{AffineTerms, Dims, Dynamics, DynamicsSpec, System};
 pub use error::{Error, ErrorKind, Result};
 pub use grid::Grid;
-pub use problem::{Mode, Observer, Outcome, Precision, Problem, Progress, Silent, TimeSteps, Values};
+pub use problem::{Mode, Observer, Outcome, Precision, Problem, Progress, Silent, Start, TimeSteps, Values};
 
 /// Re-exported so plugins and user code register with the same typetag version.
 pub use typetag;

@@ -104,6 +104,9 @@ pub struct ProblemReport {
     pub safe_fraction: f64,
     /// `null` when no convergence check ran.
     pub max_delta_band: Option<f64>,
+    /// Nodes in the convergence band at the last check (an empty band never converges).
+    #[serde(default)]
+    pub band_nodes: usize,
     pub membership_changes: usize,
     pub time_step: f64,
     pub precision: String,
@@ -121,9 +124,45 @@ pub struct ProblemReport {
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub same_as: Option<String>,
     /// State-dependent bounds: `<name>.bounds.npy`, shape `[2, components, grid...]`
-    /// (lower, then upper), read back by warm starts.
+    /// (lower, then upper), read back by warm starts and `hjr verify`.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub bounds_file: Option<String>,
+    /// Names of the non-periodic axes on whose faces the computed set has nodes: there the
+    /// set depends on the extrapolation beyond the grid, not on the dynamics (grow the grid).
+    #[serde(default)]
+    pub touches_boundary: Vec<String>,
+    /// The level viability values were clipped at (`solve.value_cap`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub value_cap: Option<f64>,
+    /// [`Problem::fingerprint`]: equal for problems that differ only in grid, bound and
+    /// stop rule (warm starts use it to tell a continuation from another problem).
+    #[serde(default)]
+    pub fingerprint: Option<String>,
+}
+
+impl ProblemReport {
+    /// The per-node disturbance bounds this problem was solved for (`<name>.bounds.npy`),
+    /// when they were state dependent.
+    pub fn read_bounds(&self, dir: &Path, grid: &Grid) -> Result<Option<crate::disturbance::NodeBoxes>> {
+        let Some(file) = &self.bounds_file else { return Ok(None) };
+        let path = dir.join(file);
+        let (shape, v) = read_npy(&path)?;
+        let dim = shape.get(1).copied().unwrap_or(0);
+        if shape.len() != grid.ndim() + 2 || shape[0] != 2 || shape[2..] != *grid.shape() {
+            return Err(Error::input(
+                path.display().to_string(),
+                format!("expected bounds of shape [2, components, {:?}], got {shape:?}", grid.shape()),
+            ));
+        }
+        let v = v.to_f64();
+        let half = v.len() / 2;
+        Ok(Some(crate::disturbance::NodeBoxes {
+            dim,
+            nodes: grid.len(),
+            lo: v[..half].to_vec(),
+            hi: v[half..].to_vec(),
+        }))
+    }
 }
 
 /// One level of a coarse-to-fine solve.
@@ -139,6 +178,7 @@ pub struct LevelReport {
 impl ProblemReport {
     pub fn new(problem: &Problem, axes: Vec<String>, outcome: &Outcome) -> Self {
         let s = problem.scheme;
+        let touches_boundary = outcome.touches_boundary.iter().map(|&k| axes[k].clone()).collect();
         ProblemReport {
             name: problem.name.clone(),
             value_file: format!("{}.npy", problem.name),
@@ -151,6 +191,7 @@ impl ProblemReport {
             seconds: outcome.seconds,
             safe_fraction: outcome.safe_fraction,
             max_delta_band: outcome.max_delta_band.is_finite().then_some(outcome.max_delta_band),
+            band_nodes: outcome.band_nodes,
             membership_changes: outcome.membership_changes,
             time_step: outcome.time_step,
             precision: match outcome.values {
@@ -164,6 +205,9 @@ impl ProblemReport {
             warm_start: None,
             same_as: None,
             bounds_file: None,
+            touches_boundary,
+            value_cap: problem.value_cap,
+            fingerprint: Some(problem.fingerprint.clone()),
         }
     }
 }

@@ -130,6 +130,14 @@ impl Values {
     }
 }
 
+/// Where a march starts: a value function on the problem's grid and the backward time it
+/// has already covered (0 for a start that is not part of this problem's own march).
+#[derive(Debug, Clone, Copy)]
+pub struct Start<'a> {
+    pub values: &'a Values,
+    pub elapsed: f64,
+}
+
 /// Everything a solve needs, resolved and validated.
 #[derive(Debug, Clone)]
 pub struct Problem {
@@ -142,9 +150,14 @@ pub struct Problem {
     pub disturbance: DisturbanceBounds,
     /// `c` (constraint or target) at every node, C order.
     pub set_values: Vec<f64>,
-    /// Viability values are clipped at this level (any M > 0 keeps the zero level set);
-    /// `None` leaves them unbounded.
+    /// Viability values are clipped at this level, never below the largest `c` on the grid
+    /// (see `solve.value_cap`); `None` leaves them unbounded.
     pub value_cap: Option<f64>,
+    /// Names everything the march reads besides the grid, the disturbance bound and the stop
+    /// rule (dynamics, subsystem, `c`'s shape, scheme, precision, mode, cap): two problems
+    /// with equal fingerprints and bounds are one march, so a start from one continues the
+    /// other, and a warm start's exactness can be judged from the bounds alone.
+    pub fingerprint: String,
 }
 
 /// How a solve went.
@@ -163,10 +176,15 @@ pub struct Outcome {
     pub safe_fraction: f64,
     /// Max |ΔV| over the band at the last convergence check (NaN before the first).
     pub max_delta_band: f64,
+    /// Nodes in the band at the last check (0: no zero level in sight, never converged).
+    pub band_nodes: usize,
     /// Nodes that changed sides of the zero level at the last check.
     pub membership_changes: usize,
     /// The CFL time step used.
     pub time_step: f64,
+    /// Non-periodic axes on whose faces the computed set `{V ≤ 0}` has nodes: there the
+    /// answer depends on the ghost extrapolation beyond the grid, not on the dynamics.
+    pub touches_boundary: Vec<usize>,
 }
 
 /// A progress report at each convergence check.
@@ -198,7 +216,7 @@ pub(crate) trait ErasedModel: Send + Sync {
     fn control_conic(&self) -> &ConicForm;
     fn affine(&self, x: &[f64], terms: &mut AffineTerms) -> bool;
     fn rate(&self, x: &[f64], u: &[f64], d: &[f64], out: &mut [f64]);
-    fn solve(&self, problem: &Problem, start: Option<&Values>, observer: &mut dyn Observer) -> crate::Result<Outcome>;
+    fn solve(&self, problem: &Problem, start: Option<Start>, observer: &mut dyn Observer) -> crate::Result<Outcome>;
     fn declared_subsystems(&self) -> Vec<crate::dynamics::Subsystem>;
     fn subsystem_model(&self, index: usize) -> Option<crate::Result<crate::dynamics::System>>;
 }
@@ -229,7 +247,7 @@ impl<D: Dynamics> ErasedModel for Model<D> {
     fn rate(&self, x: &[f64], u: &[f64], d: &[f64], out: &mut [f64]) {
         self.model.rate(x, u, d, out)
     }
-    fn solve(&self, problem: &Problem, start: Option<&Values>, observer: &mut dyn Observer) -> crate::Result<Outcome> {
+    fn solve(&self, problem: &Problem, start: Option<Start>, observer: &mut dyn Observer) -> crate::Result<Outcome> {
         match problem.precision {
             Precision::F64 => crate::solver::solve::<D, f64>(&*self.model, &self.control, problem, start, observer),
             Precision::F32 => crate::solver::solve::<D, f32>(&*self.model, &self.control, problem, start, observer),

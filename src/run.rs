@@ -2,11 +2,11 @@
 //! examples call these. Coarse-to-fine levels and warm starts are driven here.
 
 use crate::config::{Config, Job};
-use crate::disturbance::{DisturbanceBounds, NodeBoxes};
+use crate::disturbance::DisturbanceBounds;
 use crate::dynamics::System;
 use crate::error::{Error, Result};
 use crate::output::{write_npy, LevelReport, ProblemReport, Report};
-use crate::problem::{Observer, Outcome, Problem, Values};
+use crate::problem::{Observer, Outcome, Problem, Start, Values};
 use crate::warm_start::{prepare, OnTighter, WarmReport, WarmStart};
 use std::path::Path;
 use std::time::Instant;
@@ -46,7 +46,7 @@ pub fn solve_job(
     let first = job.levels.first().ok_or_else(|| Error::input("levels", "a job needs at least one level"))?;
     let (mut start, warm_report) = match warm {
         Some(w) => {
-            let (values, report) = prepare(w, &first.grid, first.mode, &first.disturbance, policy, &first.set_values)?;
+            let (values, report) = prepare(w, first, policy)?;
             (values, Some(report))
         }
         None => (None, None),
@@ -54,11 +54,19 @@ pub fn solve_job(
     let mut last: Option<(Outcome, &Problem)> = None;
     for (i, problem) in job.levels.iter().enumerate() {
         if i > 0 {
+            // A finer level continues a converged coarser one (same problem: its pseudo-time
+            // clock goes on); a level the horizon cut off says nothing about the finer grid's
+            // answer at that horizon, so the next one starts from c.
             let (prev_outcome, prev_problem) = last.as_ref().expect("levels solve in order");
-            let v = prev_outcome.values.to_f64();
-            start = Some(Values::F64(prev_problem.grid.resample(&v, &problem.grid)?));
+            start = if prev_outcome.converged {
+                let v = prev_outcome.values.to_f64();
+                Some((Values::F64(prev_problem.grid.resample(&v, &problem.grid)?), prev_outcome.horizon))
+            } else {
+                None
+            };
         }
-        let outcome = job.system.solve(problem, start.as_ref(), observer)?;
+        let from = start.as_ref().map(|(values, elapsed)| Start { values, elapsed: *elapsed });
+        let outcome = job.system.solve_from(problem, from, observer)?;
         levels.push(LevelReport {
             shape: problem.grid.shape().to_vec(),
             converged: outcome.converged,
@@ -101,6 +109,7 @@ pub fn solve_config_from(config: &Config, previous: Option<&Path>, observer: &mu
                 let source = &solved[j];
                 let mut problem = source.problem.clone();
                 problem.name = job.fine().name.clone();
+                problem.fingerprint = job.fine().fingerprint.clone();
                 Solved {
                     system: job.system.clone(),
                     problem,
@@ -120,7 +129,13 @@ pub fn solve_config_from(config: &Config, previous: Option<&Path>, observer: &mu
 fn same_warm_start(a: Option<&WarmStart>, b: Option<&WarmStart>) -> bool {
     match (a, b) {
         (None, None) => true,
-        (Some(a), Some(b)) => a.grid == b.grid && a.values == b.values && a.bound == b.bound,
+        (Some(a), Some(b)) => {
+            a.grid == b.grid
+                && a.values == b.values
+                && a.bound == b.bound
+                && a.horizon == b.horizon
+                && a.converged == b.converged
+        }
         _ => false,
     }
 }
@@ -165,25 +180,18 @@ pub fn load_warm_start(dir: &Path, name: &str) -> Result<WarmStart> {
             e
         }
     })?;
-    let node_bounds = match &entry.bounds_file {
-        None => None,
-        Some(file) => {
-            let path = dir.join(file);
-            let (shape, v) = crate::output::read_npy(&path)?;
-            let dim = shape.get(1).copied().unwrap_or(0);
-            if shape.len() != grid.ndim() + 2 || shape[0] != 2 || shape[2..] != *grid.shape() {
-                return Err(Error::input(
-                    path.display().to_string(),
-                    format!("expected bounds of shape [2, components, {:?}], got {shape:?}", grid.shape()),
-                ));
-            }
-            let v = v.to_f64();
-            let half = v.len() / 2;
-            Some(NodeBoxes { dim, nodes: grid.len(), lo: v[..half].to_vec(), hi: v[half..].to_vec() })
-        }
-    };
+    let node_bounds = entry.read_bounds(dir, &grid)?;
     let source = dir.join(&entry.value_file).display().to_string();
-    Ok(WarmStart { grid, values, bound: entry.disturbance, node_bounds, source })
+    Ok(WarmStart {
+        grid,
+        values,
+        bound: entry.disturbance,
+        node_bounds,
+        fingerprint: entry.fingerprint,
+        horizon: entry.horizon,
+        converged: entry.converged,
+        source,
+    })
 }
 
 /// Writes `DIR/<name>.npy` per problem and `DIR/report.json`.

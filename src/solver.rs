@@ -3,12 +3,12 @@
 
 use crate::convergence::{compare, Comparison};
 use crate::disturbance::{DisturbanceBounds, NodeBoxes};
-use crate::dynamics::{AffineTerms, Dynamics};
+use crate::dynamics::{AffineTerms, Dynamics, RowTerms};
 use crate::error::{Error, Result};
 use crate::grid::{Grid, MAX_DIM};
 use crate::hamiltonian::{partial_bounds, Sparsity};
 use crate::kernel::{Dissipation, Operator, ScratchPool, Stage};
-use crate::problem::{Mode, Observer, Outcome, Problem, Progress, TimeSteps, Values};
+use crate::problem::{Mode, Observer, Outcome, Problem, Progress, Start, TimeSteps, Values};
 use crate::scalar::Real;
 use crate::scheme::DissipationKind;
 use crate::sets::SetShape;
@@ -97,12 +97,12 @@ fn to_storage<T: Real>(values: &Values) -> Vec<T> {
 }
 
 /// Solves `problem` for the model `D` in precision `T`, starting from `start` (a warm
-/// start on the same grid) or from `c`.
+/// start on the same grid, at its elapsed horizon) or from `c`.
 pub(crate) fn solve<D: Dynamics, T: Real>(
     model: &D,
     control: &SetShape,
     problem: &Problem,
-    start: Option<&Values>,
+    start: Option<Start>,
     observer: &mut dyn Observer,
 ) -> Result<Outcome> {
     let clock = Instant::now();
@@ -114,12 +114,7 @@ pub(crate) fn solve<D: Dynamics, T: Real>(
             format!("expected {} axes (the model's states), got {}", dims.state, grid.ndim()),
         ));
     }
-    let mut probe = AffineTerms::new(dims);
-    let mut x0 = vec![0.0; dims.state];
-    grid.node(0, &mut x0);
-    if !model.affine(&x0, &mut probe) {
-        return Err(Error::input("dynamics", "the grid solver needs the control-affine form (`Dynamics::affine`)"));
-    }
+    check_rows(grid, model)?;
     let bounds = &problem.disturbance;
     if bounds.dim() != dims.disturbance {
         return Err(Error::input(
@@ -172,92 +167,217 @@ pub(crate) fn solve<D: Dynamics, T: Real>(
         last_axis: grid.axis_coordinates(grid.ndim() - 1),
     };
     let floor: Vec<T> = problem.set_values.iter().map(|&c| T::from_f64(c)).collect();
-    let mut v: Vec<T> = match start {
-        Some(w) if w.len() != grid.len() => {
-            return Err(Error::input("warm_start", format!("expected {} values, got {}", grid.len(), w.len())))
-        }
-        // The max(c, ·) floor keeps a warm start inside K from the first step.
-        Some(w) if problem.mode == Mode::Viability => {
-            to_storage::<T>(w).into_iter().zip(&floor).map(|(a, &c)| a.max(c)).collect()
-        }
-        Some(w) => to_storage(w),
-        None => floor.clone(),
+    let elapsed = start.map_or(0.0, |s| s.elapsed);
+    if !(elapsed.is_finite() && elapsed >= 0.0) {
+        return Err(Error::input("warm_start", format!("expected an elapsed horizon >= 0, got {elapsed}")));
+    }
+    let initial = || -> Result<Vec<T>> {
+        Ok(match start.map(|s| s.values) {
+            Some(w) if w.len() != grid.len() => {
+                return Err(Error::input("warm_start", format!("expected {} values, got {}", grid.len(), w.len())))
+            }
+            // Viability values never fall below c, tube values never rise above it (the target
+            // is in its own tube): a start that breaks the rule is moved onto it before the
+            // first step.
+            Some(w) => {
+                let w = to_storage::<T>(w).into_iter().zip(&floor);
+                match problem.mode {
+                    Mode::Viability => w.map(|(a, &c)| a.max(c)).collect(),
+                    Mode::Avoid | Mode::Reach => w.map(|(a, &c)| a.min(c)).collect(),
+                    Mode::ReachSet => w.map(|(a, _)| a).collect(),
+                }
+            }
+            None => floor.clone(),
+        })
     };
-    let viability_floor = (problem.mode == Mode::Viability).then_some(floor.as_slice());
-    // min(M, ·) commutes with the max/inf/sup of the dynamic programming principle, so capping
-    // V at any M > 0 leaves {V ≤ 0} (and every {V ≤ −γ}) unchanged — and stops the values of
-    // unstable systems, which grow like the escaping trajectories' c, from overflowing and
-    // leaking into the safe set through the stencils.
-    let cap = T::from_f64(problem.value_cap.unwrap_or(f64::INFINITY));
-    let pool = ScratchPool::new();
-    let mut s1 = vec![T::zero(); v.len()];
-    let mut s2 = vec![T::zero(); v.len()];
-    let mut snapshot = v.clone();
-    let stop = problem.stop;
-    let keeps = scheme.time.keeps();
-    let (mut tau, mut steps, mut checks) = (0.0f64, 0usize, 1usize);
-    let mut last = Comparison { max_delta_band: f64::NAN, membership_changes: 0, entered: 0 };
-    let mut converged = false;
-    let mut stage_seconds = 0.0;
-    while tau < stop.horizon * (1.0 - 1e-12) {
-        let next_check = (checks as f64 * stop.check_every).min(stop.horizon);
-        let dt = time_step.min(next_check - tau);
-        let dt_t = T::from_f64(dt);
-        let stage_clock = Instant::now();
-        for (s, &keep) in keeps.iter().enumerate() {
-            let last_stage = s + 1 == keeps.len();
-            let floor = if last_stage { viability_floor } else { None };
-            let keep = T::from_f64(keep);
-            // Stage sources and targets alternate between the two scratch buffers.
-            match s {
-                0 => op.stage(&Stage { src: &v, base: &v, keep, dt: dt_t, ratios, floor, cap }, &mut s1, &pool),
-                1 => op.stage(&Stage { src: &s1, base: &v, keep, dt: dt_t, ratios, floor, cap }, &mut s2, &pool),
-                _ => op.stage(&Stage { src: &s2, base: &v, keep, dt: dt_t, ratios, floor, cap }, &mut s1, &pool),
-            }
-        }
-        stage_seconds += stage_clock.elapsed().as_secs_f64();
-        if keeps.len() == 2 {
-            std::mem::swap(&mut v, &mut s2);
-        } else {
-            std::mem::swap(&mut v, &mut s1);
-        }
-        steps += 1;
-        tau = if dt == next_check - tau { next_check } else { tau + dt };
-        if tau >= next_check {
-            checks += 1;
-            last = compare(grid, &snapshot, &v, stop.band)?;
-            snapshot.copy_from_slice(&v);
-            observer.progress(&Progress {
-                horizon_reached: tau,
-                horizon: stop.horizon,
-                steps,
-                max_delta_band: last.max_delta_band,
-                membership_changes: last.membership_changes,
-                entered: last.entered,
-            });
-            let allowed_flips = (stop.flip_share * grid.len() as f64).floor() as usize;
-            if problem.mode.converges()
-                && stop.tolerance > 0.0
-                && last.max_delta_band < stop.tolerance
-                && last.membership_changes <= allowed_flips
-            {
-                converged = true;
-                break;
-            }
-        }
+    let mut v = initial()?;
+    let mut march = March {
+        op: &op,
+        problem,
+        ratios,
+        viability_floor: (problem.mode == Mode::Viability).then_some(floor.as_slice()),
+        time_step,
+        pool: ScratchPool::new(),
+        s1: vec![T::zero(); v.len()],
+        s2: vec![T::zero(); v.len()],
+        snapshot: v.clone(),
+    };
+    // min(M, ·) commutes with the max/inf/sup of the dynamic programming principle, so in the
+    // continuum capping V at any M > 0 leaves {V ≤ 0} (and every {V ≤ −γ}) unchanged — and
+    // stops the values of unstable systems, which grow like the escaping trajectories' c, from
+    // overflowing and leaking into the safe set through the stencils. Discretely it moves the
+    // front when M is small: the config keeps M at or above the largest c on the grid.
+    let end = march.run(&mut v, elapsed, problem.value_cap, observer)?;
+    // Local steps march pseudo-time: short of convergence a tube's values are no tube at any
+    // horizon (a reach tube runs ahead of the clock, too large), so that result is refused.
+    if local_steps && problem.mode.clips() && !end.converged {
+        return Err(Error::input(
+            "solve.time_steps",
+            format!(
+                "the {} tube did not converge within solve.horizon = {}, and local steps mean something only \
+                 converged: raise the horizon, or use uniform steps for a finite-horizon tube",
+                problem.mode.name(),
+                problem.stop.horizon
+            ),
+        ));
     }
     let safe = v.par_iter().filter(|x| **x <= T::zero()).count();
+    let touches_boundary = grid.face_axes(|n| v[n] <= T::zero());
     Ok(Outcome {
         safe_fraction: safe as f64 / v.len() as f64,
         values: T::into_values(v),
-        converged,
-        horizon: tau,
-        steps,
-        stages_per_step: keeps.len(),
+        converged: end.converged,
+        horizon: end.tau,
+        steps: end.steps,
+        stages_per_step: scheme.time.keeps().len(),
         seconds: clock.elapsed().as_secs_f64(),
-        stage_seconds,
-        max_delta_band: last.max_delta_band,
-        membership_changes: last.membership_changes,
+        stage_seconds: end.stage_seconds,
+        max_delta_band: end.last.max_delta_band,
+        band_nodes: end.last.band_nodes,
+        membership_changes: end.last.membership_changes,
         time_step,
+        touches_boundary,
     })
+}
+
+/// The march's fixed parts and buffers.
+struct March<'a, D: Dynamics, T: Real> {
+    op: &'a Operator<'a, D>,
+    problem: &'a Problem,
+    ratios: Option<&'a [T]>,
+    viability_floor: Option<&'a [T]>,
+    time_step: f64,
+    pool: ScratchPool<T>,
+    s1: Vec<T>,
+    s2: Vec<T>,
+    snapshot: Vec<T>,
+}
+
+/// How a march ended.
+struct End {
+    tau: f64,
+    steps: usize,
+    converged: bool,
+    last: Comparison,
+    stage_seconds: f64,
+}
+
+impl<D: Dynamics, T: Real> March<'_, D, T> {
+    /// Marches `v` from backward time `elapsed` until it converges or reaches the horizon,
+    /// clipping viability values at `cap`.
+    fn run(&mut self, v: &mut Vec<T>, elapsed: f64, cap: Option<f64>, observer: &mut dyn Observer) -> Result<End> {
+        let (problem, grid) = (self.problem, &self.problem.grid);
+        let cap = T::from_f64(cap.unwrap_or(f64::INFINITY));
+        let (stop, keeps) = (problem.stop, problem.scheme.time.keeps());
+        let (ratios, floor_last) = (self.ratios, self.viability_floor);
+        self.snapshot.copy_from_slice(v);
+        // The clock starts where the start left off: a continued march (a finer level, a warm
+        // start from the same problem) covers the rest of the horizon, not the horizon again.
+        let (mut tau, mut steps, mut checks) = (elapsed, 0usize, 1usize);
+        let mut last = Comparison { max_delta_band: f64::NAN, band_nodes: 0, membership_changes: 0, entered: 0 };
+        let mut stage_seconds = 0.0;
+        while tau < stop.horizon * (1.0 - 1e-12) {
+            let next_check = (elapsed + checks as f64 * stop.check_every).min(stop.horizon);
+            let dt = self.time_step.min(next_check - tau);
+            let dt_t = T::from_f64(dt);
+            let stage_clock = Instant::now();
+            let (s1, s2, pool) = (&mut self.s1, &mut self.s2, &self.pool);
+            for (s, &keep) in keeps.iter().enumerate() {
+                let floor = if s + 1 == keeps.len() { floor_last } else { None };
+                let keep = T::from_f64(keep);
+                // Stage sources and targets alternate between the two scratch buffers.
+                match s {
+                    0 => self.op.stage(&Stage { src: v, base: v, keep, dt: dt_t, ratios, floor, cap }, s1, pool),
+                    1 => self.op.stage(&Stage { src: s1, base: v, keep, dt: dt_t, ratios, floor, cap }, s2, pool),
+                    _ => self.op.stage(&Stage { src: s2, base: v, keep, dt: dt_t, ratios, floor, cap }, s1, pool),
+                }
+            }
+            stage_seconds += stage_clock.elapsed().as_secs_f64();
+            if keeps.len() == 2 {
+                std::mem::swap(v, s2);
+            } else {
+                std::mem::swap(v, s1);
+            }
+            steps += 1;
+            tau = if dt == next_check - tau { next_check } else { tau + dt };
+            if tau >= next_check {
+                checks += 1;
+                last = compare(grid, &self.snapshot, v, stop.band)?;
+                self.snapshot.copy_from_slice(v);
+                observer.progress(&Progress {
+                    horizon_reached: tau,
+                    horizon: stop.horizon,
+                    steps,
+                    max_delta_band: last.max_delta_band,
+                    membership_changes: last.membership_changes,
+                    entered: last.entered,
+                });
+                let allowed_flips = (stop.flip_share * grid.len() as f64).floor() as usize;
+                if problem.mode.converges()
+                    && stop.tolerance > 0.0
+                    && last.band_nodes > 0
+                    && last.max_delta_band < stop.tolerance
+                    && last.membership_changes <= allowed_flips
+                {
+                    return Ok(End { tau, steps, converged: true, last, stage_seconds });
+                }
+            }
+        }
+        Ok(End { tau, steps, converged: false, last, stage_seconds })
+    }
+}
+
+/// The model's row terms (`affine_row`, what the kernel reads) must equal its pointwise
+/// terms (`affine`, what the CFL bound, the sparsity and the controller read) at every
+/// node: a fast path with a bug would otherwise solve another problem, silently.
+fn check_rows<D: Dynamics>(grid: &Grid, model: &D) -> Result<()> {
+    let d = grid.ndim();
+    let dims = model.dims();
+    let n = grid.shape()[d - 1];
+    let last = grid.axis_coordinates(d - 1);
+    let name = std::any::type_name::<D>();
+    let close = |a: f64, b: f64| (a - b).abs() <= 1e-9 * (1.0 + a.abs().max(b.abs())) || (a.is_nan() && b.is_nan());
+    let first_bad = (0..grid.len() / n).into_par_iter().find_map_first(|r| {
+        let mut x = vec![0.0; d];
+        grid.node(r * n, &mut x);
+        let mut row = RowTerms::new(dims, n);
+        let mut point = AffineTerms::new(dims);
+        let mut xr = x.clone();
+        let row_ok = model.affine_row(&mut xr, &last, &mut row);
+        for i in 0..n {
+            x[d - 1] = last[i];
+            point.clear();
+            if !model.affine(&x, &mut point) {
+                return Some(format!(
+                    "the grid solver needs the control-affine form, and `affine` returned false at x = {x:?}"
+                ));
+            }
+            if !row_ok {
+                return Some(format!("`affine_row` returned false for the row through x = {x:?}"));
+            }
+            let differ = |term: String, from_row: f64, from_point: f64| {
+                (!close(from_row, from_point)).then(|| {
+                    format!("at x = {x:?}, {term} is {from_row} from `affine_row` but {from_point} from `affine`")
+                })
+            };
+            for k in 0..dims.state {
+                let bad = differ(format!("f0[{k}]"), row.f0(k)[i], point.f0[k])
+                    .or_else(|| {
+                        (0..dims.control).find_map(|j| differ(format!("G[{k}][{j}]"), row.g(k, j)[i], point.g[k][j]))
+                    })
+                    .or_else(|| {
+                        (0..dims.disturbance)
+                            .find_map(|j| differ(format!("H[{k}][{j}]"), row.h(k, j)[i], point.h[k][j]))
+                    });
+                if bad.is_some() {
+                    return bad;
+                }
+            }
+        }
+        None
+    });
+    match first_bad {
+        None => Ok(()),
+        Some(why) => Err(Error::input("dynamics", format!("model {name}: {why}"))),
+    }
 }

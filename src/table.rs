@@ -65,7 +65,7 @@ fn label_difference(a: &Solved, b: &Solved) -> f64 {
 
 fn warm_from(s: &Solved) -> WarmStart {
     let source = format!("the initial {} solve", s.problem.name);
-    WarmStart::of(&s.problem.grid, &s.outcome.values, &s.problem.disturbance, source)
+    WarmStart::of(&s.problem, &s.outcome, source)
 }
 
 /// Builds the table. `text` is the config, `overrides` its `--set`s, `update` the `--set`s
@@ -84,6 +84,19 @@ pub fn computation_table_with(
     done: &mut dyn FnMut(&Row),
 ) -> Result<Table> {
     let initial = Config::from_toml(text, overrides)?;
+    // Warm starts from another bound and coarse levels speed up converging viability solves
+    // only; elsewhere they are refused or dropped, and the table would measure nothing.
+    if initial.solve.mode != crate::Mode::Viability || initial.solve.tolerance == 0.0 {
+        return Err(Error::input(
+            "solve.mode",
+            format!(
+                "the computation table measures warm starts and coarse-to-fine levels, which only converging \
+                 viability solves use; this config is {} with solve.tolerance = {}",
+                initial.solve.mode.name(),
+                initial.solve.tolerance
+            ),
+        ));
+    }
     let mut with_update = overrides.to_vec();
     with_update.extend(update.iter().cloned());
     let updated = Config::from_toml(text, &with_update)?;

@@ -325,8 +325,17 @@ pub fn verify_dir(dir: &std::path::Path, name: Option<&str>, settings: &Settings
             "missing: `hjr verify` reads the config that `hjr solve` saves beside its outputs (re-run the solve)",
         )
     })?;
-    let config = crate::config::Config::from_toml(&text, &[])?;
+    let mut config = crate::config::Config::from_toml(&text, &[])?;
+    // Only the config's own grid is checked: coarse levels need not be rebuilt.
+    config.solve.refine.clear();
     let report = crate::output::Report::read(dir)?;
+    // Check against the bounds that were solved, not a refit of today's data file.
+    let mut recorded = std::collections::HashMap::new();
+    for entry in &report.problems {
+        if let Some(bounds) = entry.read_bounds(dir, &entry.grid.grid()?)? {
+            recorded.insert(entry.name.clone(), (entry.grid.grid()?, bounds));
+        }
+    }
     if let Some(n) = name {
         if !report.problems.iter().any(|p| p.name == n) {
             let names: Vec<&str> = report.problems.iter().map(|p| p.name.as_str()).collect();
@@ -345,7 +354,12 @@ pub fn verify_dir(dir: &std::path::Path, name: Option<&str>, settings: &Settings
     let full_shape =
         config.constraint.as_deref().ok_or_else(|| Error::input("constraint", "the saved config has no constraint"))?;
     let mut out = Vec::new();
-    let jobs = config.jobs()?;
+    let jobs = config.jobs_with_bounds(&|name, grid| {
+        recorded
+            .get(name)
+            .filter(|(g, _)| g == grid)
+            .map(|(_, b)| crate::disturbance::DisturbanceBounds::PerNode(b.clone()))
+    })?;
     let mut parts_data = Vec::new();
     for job in &jobs {
         let problem = job.fine();

@@ -11,7 +11,7 @@
 use crate::disturbance::{DisturbanceBounds, NodeBoxes};
 use crate::error::{Error, Result};
 use crate::grid::Grid;
-use crate::problem::{Mode, Values};
+use crate::problem::{Mode, Outcome, Problem, Values};
 use crate::sets::SetShape;
 use serde::{Deserialize, Serialize};
 
@@ -48,12 +48,15 @@ pub enum BoundRecord {
         vertices: Vec<Vec<f64>>,
     },
     /// A state-dependent box: every node's box lies inside `[hull_lo, hull_hi]` and holds
-    /// `[core_lo, core_hi]` (empty when `core_lo > core_hi` somewhere).
+    /// `[core_lo, core_hi]`, the intersection of all of them — absent when that is empty
+    /// (a learned mean that moves more than the band is wide has no common core).
     Nodes {
         hull_lo: Vec<f64>,
         hull_hi: Vec<f64>,
-        core_lo: Vec<f64>,
-        core_hi: Vec<f64>,
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        core_lo: Option<Vec<f64>>,
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        core_hi: Option<Vec<f64>>,
     },
 }
 
@@ -76,11 +79,14 @@ impl BoundRecord {
                 let range = |j: usize| &b.lo[j * b.nodes..(j + 1) * b.nodes];
                 let upper = |j: usize| &b.hi[j * b.nodes..(j + 1) * b.nodes];
                 let fold = |v: &[f64], f: fn(f64, f64) -> f64, init: f64| v.iter().cloned().fold(init, f);
+                let core_lo: Vec<f64> = (0..b.dim).map(|j| fold(range(j), f64::max, f64::NEG_INFINITY)).collect();
+                let core_hi: Vec<f64> = (0..b.dim).map(|j| fold(upper(j), f64::min, f64::INFINITY)).collect();
+                let core = core_lo.iter().zip(&core_hi).all(|(l, h)| l <= h);
                 BoundRecord::Nodes {
                     hull_lo: (0..b.dim).map(|j| fold(range(j), f64::min, f64::INFINITY)).collect(),
                     hull_hi: (0..b.dim).map(|j| fold(upper(j), f64::max, f64::NEG_INFINITY)).collect(),
-                    core_lo: (0..b.dim).map(|j| fold(range(j), f64::max, f64::NEG_INFINITY)).collect(),
-                    core_hi: (0..b.dim).map(|j| fold(upper(j), f64::min, f64::INFINITY)).collect(),
+                    core_lo: core.then_some(core_lo),
+                    core_hi: core.then_some(core_hi),
                 }
             }
         }
@@ -97,11 +103,10 @@ impl BoundRecord {
     /// A set admissible at every state (the core), or `None` when empty.
     fn inner(&self) -> Option<SetShape> {
         match self {
-            BoundRecord::Nodes { core_lo, core_hi, .. } => core_lo
-                .iter()
-                .zip(core_hi)
-                .all(|(l, h)| l <= h)
-                .then(|| SetShape::Box { lo: core_lo.clone(), hi: core_hi.clone() }),
+            BoundRecord::Nodes { core_lo: Some(lo), core_hi: Some(hi), .. } => {
+                lo.iter().zip(hi).all(|(l, h)| l <= h).then(|| SetShape::Box { lo: lo.clone(), hi: hi.clone() })
+            }
+            BoundRecord::Nodes { .. } => None,
             _ => Some(self.shape()),
         }
     }
@@ -122,7 +127,9 @@ impl BoundRecord {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum BoundChange {
-    /// The new set contains the old one everywhere: the warm start is exact.
+    /// The same bound at every node (each contains the other).
+    Same,
+    /// The new set contains the old one everywhere: a viability warm start is exact.
     Wider,
     /// The new set is smaller somewhere (or containment could not be shown).
     Tighter,
@@ -182,21 +189,31 @@ pub struct WarmStart {
     /// Its per-node bounds on `grid`, when they were state dependent: lets a warm start
     /// find the nodes where the bound got tighter.
     pub node_bounds: Option<NodeBoxes>,
+    /// The [`Problem::fingerprint`] it was solved for (`None`: unknown, another problem).
+    pub fingerprint: Option<String>,
+    /// The backward time its march covered.
+    pub horizon: f64,
+    /// Whether its march converged (a converged start continues on any grid).
+    pub converged: bool,
     /// Where it came from, for the report.
     pub source: String,
 }
 
 impl WarmStart {
-    /// The warm start a solution gives: its grid, values and bound.
-    pub fn of(grid: &Grid, values: &Values, bounds: &DisturbanceBounds, source: impl Into<String>) -> Self {
+    /// The warm start a solution gives: its grid, values, bound, problem and horizon.
+    pub fn of(problem: &Problem, outcome: &Outcome, source: impl Into<String>) -> Self {
+        let bounds = &problem.disturbance;
         WarmStart {
-            grid: grid.clone(),
-            values: values.clone(),
+            grid: problem.grid.clone(),
+            values: outcome.values.clone(),
             bound: Some(BoundRecord::of_bounds(bounds)),
             node_bounds: match bounds {
                 DisturbanceBounds::PerNode(b) => Some(b.clone()),
                 DisturbanceBounds::Uniform(_) => None,
             },
+            fingerprint: Some(problem.fingerprint.clone()),
+            horizon: outcome.horizon,
+            converged: outcome.converged,
             source: source.into(),
         }
     }
@@ -221,10 +238,11 @@ impl WarmStart {
 }
 
 /// Per node of `grid`: is the new bound tighter there (does it fail to contain the old
-/// one)? `None` when the bounds are not boxes or the old one is unknown.
-fn tighter_nodes(warm: &WarmStart, grid: &Grid, new: &DisturbanceBounds) -> Option<Vec<bool>> {
+/// one), and is it looser (does the old one fail to contain it)? `None` when the bounds are
+/// not boxes or the old one is unknown.
+fn node_changes(warm: &WarmStart, grid: &Grid, new: &DisturbanceBounds) -> Option<(Vec<bool>, Vec<bool>)> {
     use rayon::prelude::*;
-    (0..grid.len())
+    let both: Option<Vec<(bool, bool)>> = (0..grid.len())
         .into_par_iter()
         .map_init(
             || vec![0.0; grid.ndim()],
@@ -239,38 +257,16 @@ fn tighter_nodes(warm: &WarmStart, grid: &Grid, new: &DisturbanceBounds) -> Opti
                     DisturbanceBounds::Uniform(_) => return None,
                 };
                 let tol = 1e-12;
-                Some(lo.len() != nl.len() || (0..lo.len()).any(|j| nl[j] > lo[j] + tol || nh[j] < hi[j] - tol))
+                if lo.len() != nl.len() {
+                    return Some((true, true));
+                }
+                let tighter = (0..lo.len()).any(|j| nl[j] > lo[j] + tol || nh[j] < hi[j] - tol);
+                let looser = (0..lo.len()).any(|j| nl[j] < lo[j] - tol || nh[j] > hi[j] + tol);
+                Some((tighter, looser))
             },
         )
-        .collect()
-}
-
-/// `mask` grown by `cells` along every axis (a box dilation, periodic axes wrapping).
-fn dilate(grid: &Grid, mask: &[bool], cells: usize) -> Vec<bool> {
-    let mut out = mask.to_vec();
-    for k in 0..grid.ndim() {
-        let (len, stride) = (grid.shape()[k], grid.strides()[k]);
-        let current = out.clone();
-        for n in 0..mask.len() {
-            if !current[n] {
-                continue;
-            }
-            let i = (n / stride) % len;
-            for o in 1..=cells as isize {
-                for j in [i as isize - o, i as isize + o] {
-                    let j = if grid.is_periodic(k) {
-                        j.rem_euclid(len as isize)
-                    } else if (0..len as isize).contains(&j) {
-                        j
-                    } else {
-                        continue;
-                    };
-                    out[n - i * stride + j as usize * stride] = true;
-                }
-            }
-        }
-    }
-    out
+        .collect();
+    both.map(|b| b.into_iter().unzip())
 }
 
 /// What the report says about a warm start.
@@ -282,39 +278,64 @@ pub struct WarmReport {
     /// Whether the warm start was used (a `cold` restart drops it).
     pub used: bool,
     /// True when the result may be smaller than the solver's own answer (a kept warm start
-    /// after a tighter bound).
+    /// after a tighter bound, a start resampled from another grid).
     pub conservative: bool,
     /// Whether the warm start was resampled from another grid.
     pub resampled: bool,
+    /// Whether it was solved for the same problem (dynamics, set, scheme, precision, mode).
+    #[serde(default)]
+    pub same_problem: bool,
+    /// The march continued the start's own, from this backward time (same problem, same
+    /// bound): the horizon counts from the start's, not from 0.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub continued_from: Option<f64>,
+    /// Why the start was dropped or is not exact, in words.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub note: Option<String>,
 }
 
-/// Decides how to use `warm` for a problem with bound `new_bound` on `grid`, returning the
-/// start values (or `None` for a cold start) and the report entry. `set_values` is `c` on
-/// `grid` (used by `relax`).
-pub fn prepare(
-    warm: &WarmStart,
-    grid: &Grid,
-    mode: Mode,
-    new_bounds: &DisturbanceBounds,
-    policy: OnTighter,
-    set_values: &[f64],
-) -> Result<(Option<Values>, WarmReport)> {
-    let new_bound = &BoundRecord::of_bounds(new_bounds);
+/// Decides how to use `warm` for `problem`, returning the start (values on the problem's
+/// grid and the backward time they already cover) or `None` for a cold start, and the
+/// report entry.
+///
+/// The rules, per mode:
+/// - **viability**: any start `w ≥ c` converges to a conservative set, and `c ≤ w ≤ V*` to
+///   the exact one: a start from the same problem with the same or a wider bound is exact
+///   (up to resampling, which is flagged conservative). Otherwise (a tighter bound, another
+///   problem, an unknown bound) `on_tighter` decides.
+/// - **tubes** (`reach`, `avoid`) and **`reach_set`**: a tube's values only decrease, so a
+///   start from any other problem keeps whatever set it had, whichever way that errs; and a
+///   fixed-horizon set means the horizon elapsed since `c`. Only a start from the same
+///   problem, bound and grid is used, continuing its march from its horizon; any other is
+///   dropped (`on_tighter = cold`) or refused (`keep`, `relax` cannot be made sound).
+pub fn prepare(warm: &WarmStart, problem: &Problem, policy: OnTighter) -> Result<(Option<(Values, f64)>, WarmReport)> {
+    let grid = &problem.grid;
+    let new_bounds = &problem.disturbance;
     if warm.grid.ndim() != grid.ndim() {
         return Err(Error::input(
             "--warm-start",
             format!("{} holds a {}-D value function; this problem is {}-D", warm.source, warm.grid.ndim(), grid.ndim()),
         ));
     }
+    let new_bound = &BoundRecord::of_bounds(new_bounds);
     // State-dependent bounds are compared node by node (uniform ones by their sets).
     let per_node = matches!(new_bounds, DisturbanceBounds::PerNode(_)) || warm.node_bounds.is_some();
-    let tighter_at = if per_node { tighter_nodes(warm, grid, new_bounds) } else { None };
-    let change = match (&tighter_at, &warm.bound) {
-        (Some(mask), _) if !mask.contains(&true) => BoundChange::Wider,
-        (Some(_), _) | (None, None) => BoundChange::Tighter,
-        (None, Some(old)) => compare_bounds(old, new_bound),
+    let masks = if per_node { node_changes(warm, grid, new_bounds) } else { None };
+    let change = match (&masks, &warm.bound) {
+        (Some((tighter, looser)), _) => match (tighter.contains(&true), looser.contains(&true)) {
+            (true, _) => BoundChange::Tighter,
+            (false, true) => BoundChange::Wider,
+            (false, false) => BoundChange::Same,
+        },
+        (None, None) => BoundChange::Tighter,
+        (None, Some(old)) => match (compare_bounds(old, new_bound), compare_bounds(new_bound, old)) {
+            (BoundChange::Tighter, _) => BoundChange::Tighter,
+            (_, BoundChange::Tighter) => BoundChange::Wider,
+            _ => BoundChange::Same,
+        },
     };
     let resampled = warm.grid != *grid;
+    let same_problem = warm.fingerprint.as_deref() == Some(problem.fingerprint.as_str());
     let on_grid = || -> Result<Vec<f64>> {
         let v = warm.values.to_f64();
         if resampled {
@@ -323,38 +344,94 @@ pub fn prepare(
             Ok(v)
         }
     };
-    let report = |used, conservative| WarmReport {
+    let report = |used: bool, conservative: bool, continued_from: Option<f64>, note: Option<String>| WarmReport {
         from: warm.source.clone(),
         bound_change: change,
         policy,
         used,
         conservative,
         resampled,
+        same_problem,
+        continued_from,
+        note,
     };
-    // Tubes (avoid/reach) only decrease V, so a warm start from a larger bound is the
-    // mirror case; the containment test is only meaningful for viability.
-    let tighter = change == BoundChange::Tighter && mode == Mode::Viability;
-    let values = match (tighter, policy) {
-        (false, _) => return Ok((Some(Values::F64(on_grid()?)), report(true, false))),
-        (true, OnTighter::Cold) => return Ok((None, report(false, false))),
-        (true, OnTighter::Keep) => return Ok((Some(Values::F64(on_grid()?)), report(true, true))),
-        (true, OnTighter::Relax) => match &tighter_at {
+    // The march goes on from the start's horizon only if the start is a point on this
+    // problem's own march: same problem and bound, not past the horizon asked for, and on
+    // this grid unless it converged (a converged start is the fixed point, whatever grid).
+    let within = warm.horizon <= problem.stop.horizon * (1.0 + 1e-12);
+    let continuation = same_problem && change == BoundChange::Same && within && (!resampled || warm.converged);
+    if problem.mode != Mode::Viability {
+        if continuation && !resampled {
+            let values = Values::F64(on_grid()?);
+            return Ok((Some((values, warm.horizon)), report(true, false, Some(warm.horizon), None)));
+        }
+        let why = if !same_problem {
+            "it was solved for another problem (dynamics, target, scheme or precision differ, or unknown)".to_string()
+        } else if change != BoundChange::Same {
+            "it was solved for another disturbance bound".to_string()
+        } else if !within {
+            format!("it covers {} s, past this horizon of {} s", warm.horizon, problem.stop.horizon)
+        } else {
+            "it lies on another grid".to_string()
+        };
+        let mode = problem.mode.name();
+        if policy != OnTighter::Cold {
+            return Err(Error::input(
+                "solve.on_tighter",
+                format!(
+                    "a {mode} warm start can only continue the same problem's march, and {why}: its values would \
+                     carry its set over whichever way it errs; use on_tighter = \"cold\" or solve without --warm-start"
+                ),
+            ));
+        }
+        let note = format!("dropped: a {mode} start can only continue the same problem's march, and {why}");
+        return Ok((None, report(false, false, None, Some(note))));
+    }
+    let exact = same_problem && change != BoundChange::Tighter;
+    if exact {
+        // Not a continuation (a wider bound, or a start the horizon cut off on another grid):
+        // a fresh march from a start ≥ c, whose clock starts at 0.
+        let elapsed = if continuation { warm.horizon } else { 0.0 };
+        let note = resampled.then(|| "resampled from another grid: conservative, not exact".to_string());
+        let continued = continuation.then_some(elapsed);
+        return Ok((Some((Values::F64(on_grid()?), elapsed)), report(true, resampled, continued, note)));
+    }
+    let why = if same_problem {
+        "the bound is tighter somewhere".to_string()
+    } else {
+        "it was solved for another problem (dynamics, constraint, scheme or precision differ, or unknown)".to_string()
+    };
+    match policy {
+        OnTighter::Cold => Ok((None, report(false, false, None, Some(format!("dropped: {why}"))))),
+        OnTighter::Keep => {
+            let note = format!("kept although {why}: conservative");
+            Ok((Some((Values::F64(on_grid()?), 0.0)), report(true, true, None, Some(note))))
+        }
+        OnTighter::Relax => match (&masks, same_problem) {
             // Reset to c where the bound tightened, grown by the stencil reach; keep the rest.
             // Starting from any w ≥ c stays conservative; c ≤ V*_new where reset.
-            Some(mask) => {
-                let reset = dilate(grid, mask, crate::stencil::GHOST);
+            (Some((tighter, _)), true) => {
+                let reset = grid.dilate(tighter, crate::stencil::GHOST);
                 let everywhere = !reset.contains(&false);
                 let mut v = on_grid()?;
-                v.iter_mut().zip(&reset).zip(set_values).filter(|((_, r), _)| **r).for_each(|((v, _), c)| *v = *c);
-                return Ok((Some(Values::F64(v)), report(true, !everywhere)));
+                v.iter_mut()
+                    .zip(&reset)
+                    .zip(&problem.set_values)
+                    .filter(|((_, r), _)| **r)
+                    .for_each(|((v, _), c)| *v = *c);
+                let note = (!everywhere)
+                    .then(|| "reset to c where the bound tightened, kept elsewhere: conservative".to_string());
+                Ok((Some((Values::F64(v), 0.0)), report(true, !everywhere || resampled, None, note)))
             }
-            // A uniform bound is tighter at every node: the reset region is the whole grid.
-            None => set_values.to_vec(),
+            // A uniform bound is tighter at every node, and another problem differs
+            // everywhere: the reset region is the whole grid.
+            _ => Ok((
+                Some((Values::F64(problem.set_values.clone()), 0.0)),
+                report(true, false, None, Some(format!("reset to c everywhere: {why}"))),
+            )),
         },
-    };
-    Ok((Some(Values::F64(values)), report(true, false)))
+    }
 }
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -390,8 +467,12 @@ mod tests {
         assert_eq!(compare_bounds(&nodes, &boxed(-0.4, 0.3)), BoundChange::Wider);
         assert_eq!(compare_bounds(&nodes, &boxed(-0.4, 0.2)), BoundChange::Tighter);
         assert_eq!(compare_bounds(&nodes, &nodes), BoundChange::Tighter, "sufficient, not necessary");
-        let disjoint =
-            BoundRecord::Nodes { hull_lo: vec![-1.0], hull_hi: vec![1.0], core_lo: vec![0.5], core_hi: vec![-0.5] };
+        let disjoint = BoundRecord::Nodes {
+            hull_lo: vec![-1.0],
+            hull_hi: vec![1.0],
+            core_lo: Some(vec![0.5]),
+            core_hi: Some(vec![-0.5]),
+        };
         assert_eq!(compare_bounds(&boxed(0.0, 0.0), &disjoint), BoundChange::Tighter);
     }
 }

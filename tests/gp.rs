@@ -209,13 +209,11 @@ fn relax_resets_only_where_the_bound_tightened_and_stays_conservative() {
     let config = hjr::config::Config::from_toml(&text, &gp).unwrap();
     let job = &config.jobs().unwrap()[0];
     let problem = job.fine();
-    let warm = WarmStart::of(&old.problem.grid, &old.outcome.values, &old.problem.disturbance, "old");
-    let (start, report) =
-        prepare(&warm, &problem.grid, problem.mode, &problem.disturbance, OnTighter::Relax, &problem.set_values)
-            .unwrap();
+    let warm = WarmStart::of(&old.problem, &old.outcome, "old");
+    let (start, report) = prepare(&warm, problem, OnTighter::Relax).unwrap();
     assert_eq!(report.bound_change, BoundChange::Tighter);
     assert!(report.used && report.conservative, "{report:?}");
-    let (start, old_v) = (start.unwrap().to_f64(), old.outcome.values.to_f64());
+    let (start, old_v) = (start.unwrap().0.to_f64(), old.outcome.values.to_f64());
     let grid = &problem.grid;
     let mut x = [0.0; 2];
     let (mut reset, mut kept) = (0, 0);
@@ -242,19 +240,26 @@ fn relax_resets_only_where_the_bound_tightened_and_stays_conservative() {
 }
 
 /// A decomposed model whose GP reads a coordinate the subsystem lacks: the 10-D quadrotor's
-/// `dz` learned over `(px, pz)`. The `z` subsystem's bound at each altitude is the hull over
-/// `px` sampled at `projection_samples` points of the full grid's extent — checked against
-/// the same GP's predictions directly.
+/// `dz` learned over `(px, pz)`. The `z` subsystem's bound at each altitude holds the same
+/// GP's bound at every `px` of the full grid's extent (checked on 601 of them), and is not
+/// much wider (the curvature widening of a smooth fit is small).
 #[test]
 fn projection_takes_the_worst_case_over_missing_coordinates() {
+    // 150 samples: exact stds at the lattice; 450: stds bounded by the nearest samples.
+    for n in [150, 450] {
+        projection_holds_with(n);
+    }
+}
+
+fn projection_holds_with(n: usize) {
     use hjr::disturbance::DisturbanceBounds;
-    let dir = std::path::Path::new(env!("CARGO_TARGET_TMPDIR")).join("gp_projection");
+    let dir = std::path::Path::new(env!("CARGO_TARGET_TMPDIR")).join(format!("gp_projection_{n}"));
     std::fs::create_dir_all(&dir).unwrap();
     let mut rng = Lcg(21);
     let names = ["px", "vx", "thx", "wx", "py", "vy", "thy", "wy", "pz", "vz"];
     let mut csv = format!("{},d\n", names.join(","));
     let mut samples = Samples::new(2);
-    for _ in 0..150 {
+    for _ in 0..n {
         let (px, pz) = (rng.uniform(-3.0, 3.0), rng.uniform(0.0, 3.2));
         let d = 0.1 * px + 0.3 * (2.0 * pz).sin() + 0.02 * rng.normal();
         let mut row = [0.0; 10];
@@ -269,7 +274,7 @@ fn projection_takes_the_worst_case_over_missing_coordinates() {
         "type = \"Box\"\nlo = [-0.3, -0.3, -0.3]\nhi = [0.3, 0.3, 0.3]",
         &format!(
             "type = \"GaussianProcess\"\nprior = {{ lo = [-0.3, -0.3, -0.6], hi = [0.3, 0.3, 0.6] }}\n\
-             components = [{{ component = 2, data = \"{}\", inputs = [0, 8] }}]\nprojection_samples = 5",
+             components = [{{ component = 2, data = \"{}\", inputs = [0, 8] }}]",
             data.display()
         ),
     );
@@ -296,7 +301,7 @@ fn projection_takes_the_worst_case_over_missing_coordinates() {
     let mut learned = 0;
     for (i, &pz) in grid.axis_coordinates(0).iter().enumerate() {
         let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
-        for px in [-3.0, -1.5, 0.0, 1.5, 3.0] {
+        for px in (0..601).map(|i| -3.0 + 0.01 * i as f64) {
             let (l, h) = if (rz.0..=rz.1).contains(&pz) { gp.predict(&[px, pz]).bounds(3.0) } else { (-0.6, 0.6) };
             lo = lo.min(l);
             hi = hi.max(h);
@@ -304,11 +309,50 @@ fn projection_takes_the_worst_case_over_missing_coordinates() {
         learned += (hi - lo < 1.0) as usize;
         let n = i * nv;
         assert!(
-            (bz.lo[n] - lo).abs() < 1e-9 && (bz.hi[n] - hi).abs() < 1e-9,
-            "pz {pz}: {:?} vs {:?}",
+            bz.lo[n] <= lo + 1e-9 && bz.hi[n] >= hi - 1e-9 && bz.lo[n] > lo - 0.05 && bz.hi[n] < hi + 0.05,
+            "pz {pz}: {:?} vs the dense hull {:?}",
             (bz.lo[n], bz.hi[n]),
             (lo, hi)
         );
     }
     assert!(learned > grid.shape()[0] / 2, "most altitudes carry a learned bound: {learned}");
+}
+
+/// The bounds the projection relies on, against the posterior itself: second differences of
+/// the mean never exceed `mean_curvature`, the std and the mean never move more than
+/// `modulus` (× the mean's norm) allows, and the nearest-sample variance bound is above the
+/// exact variance (and equal to it given every sample).
+#[test]
+fn the_posterior_moves_no_more_than_its_projection_bounds_allow() {
+    for covariance in [Covariance::SquaredExponential, Covariance::Matern52] {
+        let gp = GaussianProcess::fit(&draw(60, 0.05, 9), Settings { covariance, ..Settings::default() }).unwrap();
+        let l = gp.hyper.lengths[0];
+        let (mut worst_curvature, mut worst_std, mut worst_mean) = (0.0f64, 0.0f64, 0.0f64);
+        let mut rng = Lcg(5);
+        for _ in 0..400 {
+            let x = rng.uniform(-1.0, 4.0);
+            let h = 1e-3;
+            let second = (gp.mean(&[x + h]) - 2.0 * gp.mean(&[x]) + gp.mean(&[x - h])) / (h * h);
+            worst_curvature = worst_curvature.max(second.abs() / gp.mean_curvature(0));
+            let y = x + rng.uniform(-0.5, 0.5) * l;
+            let rho = gp.modulus((x - y).abs() / l);
+            let (p, q) = (gp.predict(&[x]), gp.predict(&[y]));
+            worst_std = worst_std.max((p.std - q.std).abs() / rho);
+            worst_mean = worst_mean.max((p.mean - q.mean).abs() / (gp.mean_norm() * rho));
+            let bound = gp.variance_bound(&[x], 8);
+            assert!(bound >= p.std * p.std - 1e-12, "{covariance:?} at {x}: bound {bound} below {}", p.std * p.std);
+            let all = gp.variance_bound(&[x], 1000);
+            assert!(
+                (all - p.std * p.std).abs() < 1e-9,
+                "{covariance:?}: every sample gives {all}, exact {}",
+                p.std * p.std
+            );
+        }
+        eprintln!("{covariance:?}: used {worst_curvature:.3} of the curvature bound, {worst_std:.3} of the std's, {worst_mean:.3} of the mean's");
+        // Within (a little rounding) the bounds, and not vacuous: each is at least 1 % used.
+        for (what, used) in [("curvature", worst_curvature), ("std", worst_std), ("mean", worst_mean)] {
+            assert!(used <= 1.0 + 1e-4, "{covariance:?}: {what} bound exceeded ({used})");
+            assert!(used > 0.01, "{covariance:?}: {what} bound is vacuous ({used})");
+        }
+    }
 }

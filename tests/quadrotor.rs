@@ -19,7 +19,7 @@ fn solve_all(name: &str, overrides: &[String], warm: Option<&[Solved]>) -> Vec<S
         .map(|(i, job)| {
             let w = warm.map(|prev| {
                 let p = &prev[i];
-                WarmStart::of(&p.problem.grid, &p.outcome.values, &p.problem.disturbance, "initial")
+                WarmStart::of(&p.problem, &p.outcome, "initial")
             });
             solve_job(job, w.as_ref(), OnTighter::Cold, &mut Silent).unwrap()
         })

@@ -24,7 +24,7 @@ fn refs(v: &[String]) -> Vec<&str> {
 }
 
 fn warm_from(s: &Solved) -> WarmStart {
-    WarmStart::of(&s.problem.grid, &s.outcome.values, &s.problem.disturbance, "test")
+    WarmStart::of(&s.problem, &s.outcome, "test")
 }
 
 /// Nodes whose labels differ and that are not within one cell of `reference`'s boundary.

@@ -24,6 +24,12 @@ impl Covariance {
         self.of_r2(r2, signal)
     }
 
+    /// `k` at scaled squared distance `r2` (`Σ_k ((a_k − b_k)/ℓ_k)²`).
+    #[inline]
+    pub fn of_scaled(self, r2: f64, signal: f64) -> f64 {
+        self.of_r2(r2, signal)
+    }
+
     #[inline]
     fn of_r2(self, r2: f64, signal: f64) -> f64 {
         match self {

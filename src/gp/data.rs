@@ -102,8 +102,8 @@ impl Table {
         let (_, header) = lines.next().ok_or_else(|| Error::input(what, "the data file is empty"))?;
         let names: Vec<String> = header.split(',').map(|s| s.trim().to_string()).collect();
         let with_var = names.last().map(String::as_str) == Some("d_var");
-        let d_at = names.len() - 1 - with_var as usize;
-        if names.get(d_at).map(String::as_str) != Some("d") || d_at == 0 {
+        let d_at = names.len().checked_sub(1 + with_var as usize);
+        let Some(d_at) = d_at.filter(|&at| at > 0 && names[at] == "d") else {
             return Err(Error::input(
                 what,
                 format!(
@@ -111,7 +111,7 @@ impl Table {
                     header.trim()
                 ),
             ));
-        }
+        };
         let mut table = Table { state_columns: names[..d_at].to_vec(), states: Vec::new(), d: Vec::new(), d_var: None };
         for (i, line) in lines {
             let fields = split_row(line, names.len(), what, i + 1)?;

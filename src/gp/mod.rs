@@ -139,6 +139,9 @@ pub struct GaussianProcess {
     pub log_marginal: f64,
     chol: Cholesky<f64, Dyn>,
     alpha: DVector<f64>,
+    /// `‖μ − m‖` in the kernel's native space (`sqrt(αᵀ K α)`, K without noise): bounds the
+    /// posterior mean's derivatives, see [`GaussianProcess::mean_curvature`].
+    mean_norm: f64,
 }
 
 impl GaussianProcess {
@@ -174,10 +177,11 @@ impl GaussianProcess {
         if settings.mean == PriorMean::Zero {
             hyper.mean = 0.0;
         }
-        let (chol, _) = fit::factor(&samples, settings.covariance, &hyper)?;
+        let (chol, signal_part) = fit::factor(&samples, settings.covariance, &hyper)?;
         let r = DVector::from_iterator(samples.len(), samples.y.iter().map(|y| y - hyper.mean));
         let alpha = chol.solve(&r);
-        Ok(GaussianProcess { settings, samples, hyper, log_marginal, chol, alpha })
+        let mean_norm = alpha.dot(&(&signal_part * &alpha)).max(0.0).sqrt();
+        Ok(GaussianProcess { settings, samples, hyper, log_marginal, chol, alpha, mean_norm })
     }
 
     pub fn samples(&self) -> &Samples {
@@ -227,6 +231,80 @@ impl GaussianProcess {
         }
         let latent = (h.signal - scratch.iter().map(|v| v * v).sum::<f64>()).max(0.0);
         Prediction { mean, latent_std: latent.sqrt(), std: (latent + h.noise).sqrt() }
+    }
+
+    /// The posterior mean alone (`O(n)`).
+    pub fn mean(&self, x: &[f64]) -> f64 {
+        let (cov, h) = (self.settings.covariance, &self.hyper);
+        h.mean
+            + (0..self.samples.len())
+                .map(|j| cov.value(x, self.samples.input(j), &h.lengths, h.signal) * self.alpha[j])
+                .sum::<f64>()
+    }
+
+    /// An upper bound on the predictive variance (latent plus noise) at `x`: the variance
+    /// given only the `nearest` samples closest to `x` in scaled distance. Conditioning a
+    /// Gaussian on fewer observations never lowers its variance, so this bounds the full
+    /// posterior's variance from above, at `O(n + nearest³)` instead of `O(n²)`.
+    pub fn variance_bound(&self, x: &[f64], nearest: usize) -> f64 {
+        let (cov, h) = (self.settings.covariance, &self.hyper);
+        let n = self.samples.len();
+        let prior = h.signal + h.noise;
+        let scaled = |j: usize| -> f64 {
+            self.samples.input(j).iter().zip(x).zip(&h.lengths).map(|((a, b), l)| ((a - b) / l).powi(2)).sum()
+        };
+        let mut order: Vec<(f64, usize)> = (0..n).map(|j| (scaled(j), j)).collect();
+        let m = nearest.min(n);
+        if m == 0 {
+            return prior;
+        }
+        if m < n {
+            order.select_nth_unstable_by(m - 1, |a, b| a.0.total_cmp(&b.0));
+        }
+        let picked: Vec<usize> = order[..m].iter().map(|&(_, j)| j).collect();
+        let noise = |j: usize| h.noise + self.samples.noise.as_ref().map_or(0.0, |v| v[j]);
+        let k = nalgebra::DMatrix::from_fn(m, m, |a, b| {
+            let v = cov.value(self.samples.input(picked[a]), self.samples.input(picked[b]), &h.lengths, h.signal);
+            if a == b {
+                v + noise(picked[a])
+            } else {
+                v
+            }
+        });
+        let Some(chol) = Cholesky::new(k) else { return prior };
+        let ks = DVector::from_iterator(
+            m,
+            picked.iter().map(|&j| cov.value(x, self.samples.input(j), &h.lengths, h.signal)),
+        );
+        let v = chol.l().solve_lower_triangular(&ks).unwrap_or_else(|| DVector::zeros(m));
+        (h.signal - v.norm_squared()).clamp(0.0, h.signal) + h.noise
+    }
+
+    /// How far the posterior can move between inputs `r` apart in scaled distance
+    /// (`r² = Σ_k ((x_k − y_k)/ℓ_k)²`): `ρ(r) = sqrt(2(k(0) − k(r)))`, the distance of their
+    /// features. With `f` the GP and `Y` the data, the predictive std is the norm of `f(x) −
+    /// E[f(x) | Y]`, a contraction of `f(x)`, so `|σ(x) − σ(y)| ≤ ρ(r)` (the noise only adds
+    /// a constant under the root, which keeps the bound); and `μ(x) − m = E[f(x) W]` for `W =
+    /// Σ α_j f(x_j)`, so `|μ(x) − μ(y)| ≤ ‖μ‖·ρ(r)` with [`GaussianProcess::mean_norm`].
+    pub fn modulus(&self, r: f64) -> f64 {
+        (2.0 * (self.hyper.signal - self.settings.covariance.of_scaled(r * r, self.hyper.signal))).max(0.0).sqrt()
+    }
+
+    /// `sqrt(αᵀKα)`: the posterior mean's norm in the kernel's native space.
+    pub fn mean_norm(&self) -> f64 {
+        self.mean_norm
+    }
+
+    /// A bound on `|∂²μ/∂x_k²|` along input `k`, everywhere: `μ'' = E[f''(x) W]`, so it is at
+    /// most `‖μ‖·sqrt(k⁗(0))`, where `sqrt(k⁗(0))` is `sqrt(3)·σ/ℓ²` for the squared
+    /// exponential and `5σ/ℓ²` for Matérn 5/2 (σ² the signal variance).
+    pub fn mean_curvature(&self, k: usize) -> f64 {
+        let (s, l2) = (self.hyper.signal, self.hyper.lengths[k].powi(2));
+        let fourth = match self.settings.covariance {
+            Covariance::SquaredExponential => 3.0,
+            Covariance::Matern52 => 25.0,
+        };
+        self.mean_norm * (fourth * s).sqrt() / l2
     }
 
     pub fn predict(&self, x: &[f64]) -> Prediction {

@@ -15,6 +15,7 @@ use super::{GaussianProcess, Settings, Table};
 use crate::disturbance::{DisturbanceBounds, DisturbanceModel, NodeBoxes};
 use crate::error::{Error, Result};
 use crate::grid::Grid;
+use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 use std::collections::HashMap;
 use std::path::PathBuf;
@@ -36,9 +37,9 @@ pub struct Component {
     /// are coordinates the subsystem lacks: the bound is the worst case over `missing`.
     #[serde(skip)]
     pub axes: Option<Vec<Option<usize>>>,
-    /// Sample values of each missing coordinate (in `axes` order of the `None` entries).
+    /// The range `(lo, hi)` of each missing coordinate (in `axes` order of the `None` entries).
     #[serde(skip)]
-    pub missing: Vec<Vec<f64>>,
+    pub missing: Vec<(f64, f64)>,
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -67,10 +68,13 @@ pub struct GaussianProcessModel {
     /// (near the edge of the data the GP's own band widens).
     #[serde(default = "half")]
     pub support_margin: f64,
-    /// Projected onto a subsystem, a coordinate it lacks is sampled at this many evenly
-    /// spaced values over the full grid's extent; the bound is the hull over them.
-    #[serde(default = "nine")]
-    pub projection_samples: usize,
+    /// Projected onto a subsystem, a coordinate it lacks is sampled over the full grid's
+    /// extent at this many points per fitted length scale; the bound is the hull over the
+    /// cells between samples, each widened by how far the GP can move inside one, so no
+    /// feature between samples is missed (see `projected_table`). With `m` missing
+    /// coordinates the std widens by about `σ_f·sqrt(m) / (2·resolution)`.
+    #[serde(default = "thirty_two")]
+    pub projection_resolution: f64,
     #[serde(flatten)]
     pub settings: Settings,
 }
@@ -79,9 +83,22 @@ fn half() -> f64 {
     0.5
 }
 
-fn nine() -> usize {
-    9
+fn thirty_two() -> f64 {
+    32.0
 }
+
+/// The most GP evaluations one projected component may cost (each `O(n²)`, or `O(n + 48³)`
+/// with many samples): past it the lattice coarsens, and the cell widening grows with it,
+/// so the bound stays conservative, only looser.
+const MAX_PROJECTION_POINTS: usize = 1 << 18;
+/// Samples per missing coordinate at least (cheap, and it keeps the widening small when the
+/// length scale is long).
+const MIN_PROJECTION_SAMPLES: usize = 65;
+/// Up to this many samples the std at a lattice point is exact (`O(n²)`); beyond, it is
+/// bounded from above by conditioning on the nearest [`VARIANCE_NEIGHBOURS`] only.
+const EXACT_VARIANCE_SAMPLES: usize = 400;
+/// Samples the variance bound conditions on (see [`GaussianProcess::variance_bound`]).
+const VARIANCE_NEIGHBOURS: usize = 48;
 
 type FitCache = Mutex<HashMap<String, Arc<GaussianProcess>>>;
 type GridCache = Mutex<HashMap<String, Arc<(Vec<f64>, Vec<f64>)>>>;
@@ -175,6 +192,185 @@ impl GaussianProcessModel {
     }
 }
 
+/// Per distinct input tuple of a grid: the learned bound of one component (lower, upper).
+type BoundTable = (Vec<f64>, Vec<f64>);
+
+/// Every tuple of one coordinate list per axis, the last axis fastest (C order).
+fn tuples(axes: &[Vec<f64>]) -> Vec<Vec<f64>> {
+    let count: usize = axes.iter().map(Vec::len).product();
+    (0..count)
+        .map(|t| {
+            let mut rest = t;
+            let mut tuple = vec![0.0; axes.len()];
+            for a in (0..axes.len()).rev() {
+                tuple[a] = axes[a][rest % axes[a].len()];
+                rest /= axes[a].len();
+            }
+            tuple
+        })
+        .collect()
+}
+
+impl GaussianProcessModel {
+    /// The box of the data's inputs, padded by `support_margin` length scales.
+    fn support(&self, gp: &GaussianProcess) -> Vec<(f64, f64)> {
+        let samples = gp.samples();
+        (0..samples.dim)
+            .map(|k| {
+                let pad = self.support_margin * gp.hyper.lengths[k];
+                let (a, b) = (0..samples.len())
+                    .map(|i| samples.input(i)[k])
+                    .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| (a.min(v), b.max(v)));
+                (a - pad, b + pad)
+            })
+            .collect()
+    }
+
+    /// The bound of component `j` at every distinct tuple of the grid coordinates `axes`
+    /// (every GP input is on the grid: `slots` are all `Some`).
+    fn node_table(&self, j: usize, gp: &GaussianProcess, slots: &[Option<usize>], axes: &[Vec<f64>]) -> BoundTable {
+        debug_assert!(slots.iter().all(Option::is_some));
+        let points: Vec<f64> = tuples(axes).concat();
+        let support = self.support(gp);
+        let d = slots.len();
+        gp.predict_batch(&points)
+            .iter()
+            .enumerate()
+            .map(|(t, p)| self.bound(j, &points[t * d..(t + 1) * d], &support, p))
+            .unzip()
+    }
+
+    /// The bound of component `j` at every distinct tuple of the grid coordinates `axes`,
+    /// as the worst case over the `missing` coordinates' ranges.
+    ///
+    /// Each missing coordinate is sampled on a lattice of spacing `h_k ≤ ℓ_k /
+    /// projection_resolution` (both ends included). Every point of a lattice cell lies within
+    /// scaled distance `r = sqrt(Σ_k (h_k/2ℓ_k)²)` of a corner, so the cell's std is at most
+    /// its corners' largest plus `ρ(r)` ([`GaussianProcess::modulus`]); its mean is within
+    /// `min(‖μ‖ρ(r), Σ_k M_k h_k²/8)` of its corners' range (the second: the error of
+    /// multilinear interpolation for `|∂²μ/∂x_k²| ≤ M_k`). The hull of the cells' bounds
+    /// therefore holds `mean ± confidence·std` over the whole range: conservative by
+    /// construction, not up to sampling. The std at a corner is itself bounded from above
+    /// ([`GaussianProcess::variance_bound`]). Cells that miss the data's support add nothing
+    /// learned; if any part of the range lies outside the support, the prior joins the hull.
+    fn projected_table(
+        &self,
+        j: usize,
+        gp: &GaussianProcess,
+        slots: &[Option<usize>],
+        axes: &[Vec<f64>],
+        missing: &[(f64, f64)],
+    ) -> BoundTable {
+        let missing_slots: Vec<usize> = (0..slots.len()).filter(|&s| slots[s].is_none()).collect();
+        let m = missing_slots.len();
+        let present = tuples(axes);
+        // Lattice counts: the resolution asked for, coarsened evenly to the point budget (each
+        // clamped first, so a tiny fitted length scale cannot overflow the product).
+        let budget = (MAX_PROJECTION_POINTS / present.len().max(1)).max(1usize << m);
+        let mut counts: Vec<usize> = missing_slots
+            .iter()
+            .zip(missing)
+            .map(|(&s, &(lo, hi))| {
+                let wanted = ((hi - lo) * self.projection_resolution / gp.hyper.lengths[s]).ceil();
+                let wanted = if wanted.is_finite() { wanted.min(budget as f64) as usize + 1 } else { budget };
+                MIN_PROJECTION_SAMPLES.max(wanted).min(budget.max(2))
+            })
+            .collect();
+        let product = |c: &[usize]| c.iter().fold(1usize, |p, &n| p.saturating_mul(n));
+        while product(&counts) > budget {
+            let widest = (0..m).max_by_key(|&k| counts[k]).expect("at least one missing coordinate");
+            counts[widest] = 2.max(counts[widest] * 3 / 4);
+        }
+        let lattice: Vec<Vec<f64>> = counts
+            .iter()
+            .zip(missing)
+            .map(|(&n, &(lo, hi))| (0..n).map(|i| lo + (hi - lo) * i as f64 / (n - 1) as f64).collect())
+            .collect();
+        let spacing: Vec<f64> = missing.iter().zip(&counts).map(|(&(lo, hi), &n)| (hi - lo) / (n - 1) as f64).collect();
+        let half_diagonal = missing_slots
+            .iter()
+            .zip(&spacing)
+            .map(|(&s, h)| (h / (2.0 * gp.hyper.lengths[s])).powi(2))
+            .sum::<f64>()
+            .sqrt();
+        let std_slack = gp.modulus(half_diagonal);
+        let curved: f64 = missing_slots.iter().zip(&spacing).map(|(&s, h)| gp.mean_curvature(s) * h * h / 8.0).sum();
+        let mean_slack = curved.min(gp.mean_norm() * std_slack);
+        let support = self.support(gp);
+        let inside = |slot: usize, v: f64| v >= support[slot].0 && v <= support[slot].1;
+        let corners = tuples(&lattice);
+        let strides: Vec<usize> = (0..m).map(|k| counts[k + 1..].iter().product()).collect();
+        let confidence = self.settings.confidence;
+        let half_width = 0.5 * self.min_width;
+        let prior = (self.prior.lo[j], self.prior.hi[j]);
+        present
+            .par_iter()
+            .map(|tuple| {
+                let point = |corner: &[f64]| -> Vec<f64> {
+                    let (mut p, mut q) = (tuple.iter(), corner.iter());
+                    slots
+                        .iter()
+                        .map(|s| *if s.is_some() { p.next() } else { q.next() }.expect("one value per slot"))
+                        .collect()
+                };
+                // A present coordinate outside the support: the prior, whatever is missing.
+                let (mut p, mut present_inside) = (tuple.iter(), true);
+                for (slot, s) in slots.iter().enumerate() {
+                    if s.is_some() {
+                        present_inside &= inside(slot, *p.next().expect("one value per present slot"));
+                    }
+                }
+                if !present_inside {
+                    return prior;
+                }
+                let values: Vec<(f64, f64)> = corners
+                    .iter()
+                    .map(|corner| {
+                        let x = point(corner);
+                        if gp.samples().len() <= EXACT_VARIANCE_SAMPLES {
+                            let p = gp.predict(&x);
+                            (p.mean, p.std)
+                        } else {
+                            (gp.mean(&x), gp.variance_bound(&x, VARIANCE_NEIGHBOURS).sqrt())
+                        }
+                    })
+                    .collect();
+                let range_inside =
+                    missing_slots.iter().zip(missing).all(|(&s, &(lo, hi))| inside(s, lo) && inside(s, hi));
+                let (mut lo, mut hi) = if range_inside { (f64::INFINITY, f64::NEG_INFINITY) } else { prior };
+                let cells: usize = counts.iter().map(|n| n - 1).product();
+                for cell in 0..cells {
+                    // The cell's first corner and whether it meets the support.
+                    let (mut first, mut rest, mut meets) = (0, cell, true);
+                    for k in (0..m).rev() {
+                        let i = rest % (counts[k] - 1);
+                        rest /= counts[k] - 1;
+                        first += i * strides[k];
+                        let (a, b) = (lattice[k][i], lattice[k][i + 1]);
+                        let (sa, sb) = support[missing_slots[k]];
+                        meets &= b >= sa && a <= sb;
+                    }
+                    if !meets {
+                        continue;
+                    }
+                    let (mut mean_lo, mut mean_hi, mut std) = (f64::INFINITY, f64::NEG_INFINITY, 0.0f64);
+                    for corner in 0..1usize << m {
+                        let at = first + (0..m).filter(|k| corner >> k & 1 == 1).map(|k| strides[k]).sum::<usize>();
+                        let (mu, sd) = values[at];
+                        mean_lo = mean_lo.min(mu);
+                        mean_hi = mean_hi.max(mu);
+                        std = std.max(sd);
+                    }
+                    let spread = (confidence * (std + std_slack)).max(half_width);
+                    lo = lo.min(mean_lo - mean_slack - spread);
+                    hi = hi.max(mean_hi + mean_slack + spread);
+                }
+                (lo, hi)
+            })
+            .unzip()
+    }
+}
+
 #[typetag::serde(name = "GaussianProcess")]
 impl DisturbanceModel for GaussianProcessModel {
     fn dim(&self) -> usize {
@@ -209,72 +405,25 @@ impl DisturbanceModel for GaussianProcessModel {
             // Fitted GPs live in the fit cache for the process, so the pointer names the data
             // and settings.
             let id = format!(
-                "{:p}|{:?}|{:?}|{:?}|{:?}|{}|{}",
+                "{:p}|{:?}|{:?}|{:?}|{:?}|{}|{}|{}",
                 Arc::as_ptr(&gp),
                 c.component,
                 axes,
                 c.missing,
                 self.prior,
                 self.min_width,
-                self.support_margin
+                self.support_margin,
+                self.projection_resolution
             );
             let cached = evaluations().lock().expect("no panics while holding the cache").get(&id).cloned();
             let table = match cached {
                 Some(t) => t,
                 None => {
-                    // Every GP input tuple: the grid's tuples × the missing coordinates' samples.
-                    let count: usize = axes.iter().map(Vec::len).product();
-                    let combos: usize = c.missing.iter().map(Vec::len).product();
-                    let mut points = Vec::with_capacity(count * combos * slots.len());
-                    for t in 0..count {
-                        let mut present = vec![0.0; axes.len()];
-                        let mut rest = t;
-                        for a in (0..axes.len()).rev() {
-                            present[a] = axes[a][rest % axes[a].len()];
-                            rest /= axes[a].len();
-                        }
-                        for m in 0..combos {
-                            let (mut rest, mut next_present, mut next_missing) = (m, 0, 0);
-                            let mut tuple = vec![0.0; slots.len()];
-                            for (slot, axis) in slots.iter().enumerate() {
-                                if axis.is_some() {
-                                    tuple[slot] = present[next_present];
-                                    next_present += 1;
-                                } else {
-                                    let values = &c.missing[next_missing];
-                                    tuple[slot] = values[rest % values.len()];
-                                    rest /= values.len();
-                                    next_missing += 1;
-                                }
-                            }
-                            points.extend(tuple);
-                        }
-                    }
-                    let samples = gp.samples();
-                    let support: Vec<(f64, f64)> = (0..samples.dim)
-                        .map(|k| {
-                            let pad = self.support_margin * gp.hyper.lengths[k];
-                            let (a, b) = (0..samples.len())
-                                .map(|i| samples.input(i)[k])
-                                .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| (a.min(v), b.max(v)));
-                            (a - pad, b + pad)
-                        })
-                        .collect();
-                    let d = samples.dim;
-                    let each: Vec<(f64, f64)> = gp
-                        .predict_batch(&points)
-                        .iter()
-                        .enumerate()
-                        .map(|(t, p)| self.bound(*j, &points[t * d..(t + 1) * d], &support, p))
-                        .collect();
-                    // The worst case over the missing coordinates: the hull of their bounds.
-                    let (tl, th): (Vec<f64>, Vec<f64>) = each
-                        .chunks(combos)
-                        .map(|b| {
-                            b.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), &(a, z)| (l.min(a), h.max(z)))
-                        })
-                        .unzip();
-                    let t = Arc::new((tl, th));
+                    let t = Arc::new(if c.missing.is_empty() {
+                        self.node_table(*j, &gp, &slots, &axes)
+                    } else {
+                        self.projected_table(*j, &gp, &slots, &axes, &c.missing)
+                    });
                     evaluations().lock().expect("no panics while holding the cache").insert(id, t.clone());
                     t
                 }
@@ -297,8 +446,11 @@ impl DisturbanceModel for GaussianProcessModel {
         ranges: &[(f64, f64)],
     ) -> Result<Box<dyn DisturbanceModel>> {
         let learned = self.learned()?;
-        if self.projection_samples < 2 {
-            return Err(Error::input("projection_samples", "expected at least 2 samples per missing coordinate"));
+        if !(self.projection_resolution.is_finite() && self.projection_resolution >= 1.0) {
+            return Err(Error::input(
+                "projection_resolution",
+                format!("expected at least 1 sample per length scale, got {}", self.projection_resolution),
+            ));
         }
         let mut out = GaussianProcessModel {
             prior: Prior {
@@ -325,8 +477,7 @@ impl DisturbanceModel for GaussianProcessModel {
                             format!("state {k} is out of range: the model has {} states", ranges.len()),
                         )
                     })?;
-                    let n = self.projection_samples;
-                    missing.push((0..n).map(|i| lo + (hi - lo) * i as f64 / (n - 1) as f64).collect());
+                    missing.push((lo, hi));
                 }
             }
             out.components.push(Component { component: Some(position), axes: Some(axes), missing, ..c });

@@ -113,18 +113,27 @@ fn run(cli: Cli) -> hjr::Result<()> {
             let mut observer = progress::Bar::new(!quiet, log);
             let report = hjr::run::solve_file(&config, &set, &out, warm_start.as_deref(), &mut observer)?;
             observer.finish();
+            for p in &report.problems {
+                // Always on stderr, --quiet or not: the set there is the extrapolation's.
+                if !p.touches_boundary.is_empty() {
+                    eprintln!(
+                        "warning: {}: the computed set reaches the grid's faces on {}: there it depends on the \
+                         extrapolation beyond the grid, not on the dynamics; widen grid.lo/grid.hi on those axes",
+                        p.name,
+                        p.touches_boundary.join(", ")
+                    );
+                }
+            }
             if !quiet {
                 for p in &report.problems {
                     if let Some(w) = &p.warm_start {
-                        let how = match (w.used, w.conservative, w.policy) {
-                            (false, _, _) => "dropped (bound tighter, on_tighter = cold)",
-                            (true, true, hjr::warm_start::OnTighter::Relax) => {
-                                "reset to c where the bound got tighter, kept elsewhere: result is conservative"
-                            }
-                            (true, true, _) => "kept although the bound is tighter: result is conservative",
-                            (true, false, _) => "used",
+                        let how = match (&w.note, w.used) {
+                            (Some(note), _) => note.clone(),
+                            (None, true) if w.continued_from.is_some() => "continued its march".to_string(),
+                            (None, true) => "used: exact".to_string(),
+                            (None, false) => "dropped".to_string(),
                         };
-                        println!("{}: warm start from {} {how}", p.name, w.from);
+                        println!("{}: warm start from {}: {how}", p.name, w.from);
                     }
                     if let Some(twin) = &p.same_as {
                         println!("{}: identical to {twin}, solved once", p.name);

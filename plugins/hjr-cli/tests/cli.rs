@@ -310,7 +310,8 @@ fn a_learned_bound_is_saved_and_compared_node_by_node_by_a_warm_start() {
     assert!(o.status.success(), "{}", stderr(&o));
     let report: serde_json::Value = json(&second.join("report.json"));
     let p = &report["problems"][0];
-    assert_eq!(p["warm_start"]["bound_change"], "wider", "the same bound at every node: exact: {p}");
+    assert_eq!(p["warm_start"]["bound_change"], "same", "the same bound at every node: exact: {p}");
+    assert!(p["warm_start"]["continued_from"].as_f64().is_some(), "the same problem and bound continue: {p}");
     assert_eq!(p["warm_start"]["conservative"], false);
     assert_eq!(p["bounds_file"], "quad2d_gp.bounds.npy");
 }

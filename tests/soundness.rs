@@ -1,0 +1,581 @@
+//! Sound or refused: configurations whose answers are known, which an earlier version
+//! accepted and answered optimistically (a set claimed safe or reachable that is not), with
+//! exit 0 and nothing in the report. Each test reproduces one and failed on that version
+//! (commit f513c98); the property test at the end and the second halves of some tests are
+//! guards that held there too.
+#![allow(clippy::needless_range_loop)]
+
+mod common;
+use common::{zero_crossings, Lcg};
+use hjr::config::Config;
+use hjr::dynamics::RowTerms;
+use hjr::sets::{BoxSet, InputSet};
+use hjr::{AffineTerms, Dims, Dynamics, DynamicsSpec, Grid, Result, Silent, System};
+use serde::{Deserialize, Serialize};
+use std::path::{Path, PathBuf};
+
+/// `x' = a x + u + e d` on a line, `|u| ≤ 1`, `d ∈ [-dist, dist]`, `|x| ≤ 1` (or a target).
+fn line(mode: &str, a: f64, dist: f64, grid: (f64, usize), horizon: f64, tolerance: f64) -> String {
+    let set = if mode == "viability" { "constraint" } else { "target" };
+    let half = if mode == "viability" { 1.0 } else { 0.1 };
+    format!(
+        r#"
+name = "line"
+[dynamics]
+type = "Linear"
+a = [[{a}]]
+b = [[1.0]]
+e = [[1.0]]
+control = {{ type = "Box", lo = [-1.0], hi = [1.0] }}
+[disturbance]
+type = "Box"
+lo = [-{dist}]
+hi = [{dist}]
+[{set}]
+type = "Box"
+lo = [-{half}]
+hi = [{half}]
+[grid]
+lo = [-{g}]
+hi = [{g}]
+shape = [{n}]
+[solve]
+mode = "{mode}"
+horizon = {horizon}
+tolerance = {tolerance}
+"#,
+        g = grid.0,
+        n = grid.1
+    )
+}
+
+fn scratch(name: &str) -> PathBuf {
+    let dir = Path::new(env!("CARGO_TARGET_TMPDIR")).join("soundness").join(name);
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    dir
+}
+
+/// Writes `text` as a config in `dir` and solves it there with `hjr solve`'s library call.
+fn solve_in(dir: &Path, text: &str, overrides: &[&str], warm: Option<&Path>) -> Result<serde_json::Value> {
+    let config = dir.join("config.in.toml");
+    std::fs::write(&config, text).unwrap();
+    let overrides: Vec<String> = overrides.iter().map(|s| s.to_string()).collect();
+    let out = dir.join("out");
+    hjr::run::solve_file(&config, &overrides, &out, warm, &mut Silent)?;
+    Ok(serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).unwrap()).unwrap())
+}
+
+fn values(dir: &Path, name: &str) -> Vec<f64> {
+    hjr::output::read_npy(&dir.join("out").join(format!("{name}.npy"))).unwrap().1.to_f64()
+}
+
+#[test]
+fn a_set_whose_zero_level_lies_in_the_boundary_layer_is_not_declared_converged() {
+    // |d| = 1.05 beats |u| = 1: nothing is safe. The grid hugs K = [-1, 1], so the whole zero
+    // level sits within three nodes of the faces, where the band used to look.
+    let text = line("viability", 0.0, 1.05, (1.01, 102), 30.0, 1e-4);
+    let (problem, outcome) = common::solve(&text, &[]);
+    assert_eq!(problem.grid.len(), 102);
+    assert_eq!(outcome.safe_fraction, 0.0, "converged {} at {}", outcome.converged, outcome.horizon);
+    // On a roomier grid the same problem empties too (the reference behaviour).
+    let (_, roomy) = common::solve(&line("viability", 0.0, 1.05, (1.5, 151), 30.0, 1e-4), &[]);
+    assert_eq!(roomy.safe_fraction, 0.0);
+}
+
+fn drifts(mode: &str, decompose: Option<bool>) -> String {
+    let decompose = decompose.map_or(String::new(), |d| format!("decompose = {d}"));
+    let set = if mode == "viability" { "constraint" } else { "target" };
+    format!(
+        r#"
+name = "drifts"
+[dynamics]
+type = "Linear"
+a = [[0.0, 0.0], [0.0, 0.0]]
+b = [[1.0, 0.0], [0.0, 1.0]]
+control = {{ type = "Box", lo = [1.0, 1.0], hi = [1.0, 1.0] }}
+subsystems = [
+  {{ name = "x", states = [0], controls = [0] }},
+  {{ name = "y", states = [1], controls = [1] }},
+]
+[{set}]
+type = "Box"
+lo = [-0.1, -0.1]
+hi = [0.1, 0.1]
+[grid]
+lo = [-2.0, -2.0]
+hi = [2.0, 2.0]
+shape = [81, 81]
+[solve]
+mode = "{mode}"
+horizon = 1.5
+tolerance = 0
+{decompose}
+"#
+    )
+}
+
+#[test]
+fn decomposition_outside_viability_is_refused_and_not_the_default() {
+    // x' = y' = 1 reach the box ±0.1 together only along the diagonal; the product of the
+    // subsystems' tubes claims (-1, 0) too, which reaches x = 0 when y has long passed it.
+    for mode in ["reach", "avoid", "reach_set"] {
+        let e = Config::from_toml(&drifts(mode, Some(true)), &[]).unwrap().jobs().unwrap_err();
+        assert_eq!(e.key, "solve.decompose", "{mode}: {e}");
+        assert_eq!(e.exit_code(), 2);
+    }
+    let jobs = Config::from_toml(&drifts("reach", None), &[]).unwrap().jobs().unwrap();
+    assert_eq!(jobs.len(), 1, "a tube is solved whole by default");
+    let solved = hjr::run::solve_config(&Config::from_toml(&drifts("reach", None), &[]).unwrap(), &mut Silent).unwrap();
+    let (grid, v) = (&solved[0].problem.grid, solved[0].outcome.values.to_f64());
+    assert!(grid.interpolate(&v, &[-1.0, 0.0]) > 0.0, "(-1, 0) never reaches the box");
+    assert!(grid.interpolate(&v, &[-1.0, -1.0]) <= 0.0, "(-1, -1) does, at t = 1");
+    assert!(solved[0].outcome.safe_fraction < 0.05, "tube share {}", solved[0].outcome.safe_fraction);
+    // Viability still decomposes by default.
+    assert_eq!(Config::from_toml(&drifts("viability", None), &[]).unwrap().jobs().unwrap().len(), 2);
+}
+
+fn pair(constraint: &str, subsystems: &str) -> String {
+    format!(
+        r#"
+name = "pair"
+[dynamics]
+type = "Linear"
+a = [[0.0, 1.0, 0.0, 0.0], [0.0, 0.0, 0.0, 0.0], [0.0, 0.0, 0.0, 1.0], [0.0, 0.0, 0.0, 0.0]]
+b = [[0.0, 0.0], [1.0, 0.0], [0.0, 0.0], [0.0, 1.0]]
+e = [[0.0, 0.0], [1.0, 0.0], [0.0, 0.0], [0.0, 1.0]]
+control = {{ type = "Box", lo = [-1.0, -1.0], hi = [1.0, 1.0] }}
+subsystems = {subsystems}
+[disturbance]
+type = "Box"
+lo = [-0.2, -0.3]
+hi = [0.2, 0.3]
+[constraint]
+{constraint}
+[grid]
+lo = [-1.5, -2.5, -1.5, -2.5]
+hi = [1.5, 2.5, 1.5, 2.5]
+shape = [11, 11, 11, 11]
+[solve]
+mode = "viability"
+horizon = 1.0
+tolerance = 0
+"#
+    )
+}
+
+const TWO: &str = r#"[
+  { name = "a", states = [0, 1], controls = [0], disturbances = [0] },
+  { name = "b", states = [2, 3], controls = [1], disturbances = [1] },
+]"#;
+
+#[test]
+fn decomposition_refuses_coupling_constraints_and_uncovered_states() {
+    let coupled = r#"type = "Intersection"
+shapes = [
+  { type = "Box", lo = [-1.0, -inf, -0.8, -inf], hi = [1.0, inf, 0.8, inf] },
+  { type = "HalfSpace", normal = [1.0, 0.0, 1.0, 0.0], offset = 0.0 },
+]"#;
+    let e = Config::from_toml(&pair(coupled, TWO), &[]).unwrap().jobs().unwrap_err();
+    assert_eq!(e.key, "constraint.shapes[1]", "{e}");
+    assert!(e.message.contains("decompose = false"), "{e}");
+    // Solved whole, the half-space is there.
+    let whole = Config::from_toml(&pair(coupled, TWO), &["solve.decompose=false".into()]).unwrap().jobs().unwrap();
+    assert_eq!(whole.len(), 1);
+    // Members that each read one subsystem split exactly.
+    let split = r#"type = "Intersection"
+shapes = [
+  { type = "Box", lo = [-1.0, -inf, -inf, -inf], hi = [1.0, inf, inf, inf] },
+  { type = "HalfSpace", normal = [0.0, 0.0, 1.0, 0.0], offset = 0.5 },
+  { type = "Box", lo = [-inf, -inf, -0.8, -inf], hi = [inf, inf, inf, inf] },
+]"#;
+    assert_eq!(Config::from_toml(&pair(split, TWO), &[]).unwrap().jobs().unwrap().len(), 2);
+    // A state no subsystem holds would lose its constraint.
+    let one = r#"[{ name = "a", states = [0, 1], controls = [0], disturbances = [0] }]"#;
+    let boxed = r#"type = "Box"
+lo = [-1.0, -inf, -0.8, -inf]
+hi = [1.0, inf, 0.8, inf]"#;
+    let e = Config::from_toml(&pair(boxed, one), &[]).unwrap().jobs().unwrap_err();
+    assert_eq!(e.key, "dynamics.subsystems", "{e}");
+    assert!(e.message.contains("state 2"), "{e}");
+}
+
+#[test]
+fn a_tube_warm_start_continues_its_own_march_or_is_dropped() {
+    // x' = x + u + d, reach the box ±0.1: the tube is ±0.468 for |d| ≤ 0.5 and ±0.19 for 0.8.
+    let xs = |n: usize| (0..n).map(|i| -1.0 + 2.0 * i as f64 / (n - 1) as f64).collect::<Vec<_>>();
+    let text = |d: f64, horizon: f64| line("reach", 1.0, d, (1.0, 201), horizon, 0.0);
+    let old = scratch("tube_old");
+    solve_in(&old, &text(0.5, 3.0), &[], None).unwrap();
+    let (cold_dir, warm_dir) = (scratch("tube_cold"), scratch("tube_warm"));
+    solve_in(&cold_dir, &text(0.8, 3.0), &[], None).unwrap();
+    let report = solve_in(&warm_dir, &text(0.8, 3.0), &[], Some(&old.join("out"))).unwrap();
+    let (cold, warm) = (values(&cold_dir, "line"), values(&warm_dir, "line"));
+    let (a, b) = (zero_crossings(&xs(201), &cold), zero_crossings(&xs(201), &warm));
+    assert!((a[1] - 0.19).abs() < 0.02, "cold crossings {a:?}");
+    assert_eq!(a, b, "a start from another bound is dropped: {}", report["problems"][0]["warm_start"]);
+    assert_eq!(report["problems"][0]["warm_start"]["used"], false);
+    // Keeping it cannot be made sound: refused.
+    let e = solve_in(&scratch("tube_keep"), &text(0.8, 3.0), &["solve.on_tighter=\"keep\""], Some(&old.join("out")))
+        .unwrap_err();
+    assert_eq!((e.key.as_str(), e.exit_code()), ("solve.on_tighter", 2), "{e}");
+    // The same problem solved to 1.5 s continues to 3 s: the cold 3 s answer.
+    let half = scratch("tube_half");
+    solve_in(&half, &text(0.8, 1.5), &[], None).unwrap();
+    let cont = scratch("tube_continued");
+    let report = solve_in(&cont, &text(0.8, 3.0), &[], Some(&half.join("out"))).unwrap();
+    let p = &report["problems"][0];
+    assert_eq!(p["warm_start"]["used"], true, "{p}");
+    assert!((p["horizon"].as_f64().unwrap() - 3.0).abs() < 1e-9, "{p}");
+    let continued = values(&cont, "line");
+    let gap = continued.iter().zip(&cold).map(|(x, y)| (x - y).abs()).fold(0.0, f64::max);
+    assert!(gap < 1e-6, "continued and cold differ by {gap}");
+    // A start that covers more than the horizon asked for, or lies on another grid, is no
+    // point on this march: dropped.
+    let short = scratch("tube_short");
+    let report = solve_in(&short, &text(0.8, 1.5), &[], Some(&cold_dir.join("out"))).unwrap();
+    let w = &report["problems"][0]["warm_start"];
+    assert_eq!(w["used"], false, "a 3 s tube is not the 1.5 s one: {w}");
+    assert!((report["problems"][0]["horizon"].as_f64().unwrap() - 1.5).abs() < 1e-9);
+    let finer = scratch("tube_finer");
+    let report = solve_in(&finer, &text(0.8, 3.0), &["grid.shape=[401]"], Some(&half.join("out"))).unwrap();
+    assert_eq!(report["problems"][0]["warm_start"]["used"], false, "{}", report["problems"][0]);
+}
+
+#[test]
+fn a_local_step_tube_that_did_not_converge_is_refused() {
+    // Local steps run ahead of the clock: cut off by the horizon, a reach tube is too large.
+    let text = line("reach", 0.0, 0.5, (1.0, 101), 0.3, 1e-6);
+    let over = ["solve.time_steps=\"local\"".to_string(), "scheme.dissipation=\"local\"".to_string()];
+    let (system, problem) = Config::from_toml(&text, &over).unwrap().resolve().unwrap();
+    let e = system.solve(&problem, None, &mut Silent).unwrap_err();
+    assert_eq!((e.key.as_str(), e.exit_code()), ("solve.time_steps", 2), "{e}");
+}
+
+#[test]
+fn a_tube_start_above_c_is_floored_by_the_target() {
+    // The target is in its own tube: a start above c is moved onto c before the first step.
+    let text = line("reach", 0.0, 0.5, (1.0, 101), 0.5, 0.0);
+    let (system, problem) = Config::from_toml(&text, &[]).unwrap().resolve().unwrap();
+    let above = hjr::Values::F64(problem.set_values.iter().map(|c| c + 1.0).collect());
+    let v = system.solve(&problem, Some(&above), &mut Silent).unwrap().values.to_f64();
+    for (n, (v, c)) in v.iter().zip(&problem.set_values).enumerate() {
+        assert!(v <= c, "node {n}: V = {v} above c = {c}");
+    }
+}
+
+#[test]
+fn the_horizon_counts_through_warm_starts_and_refinement_is_refused_for_fixed_horizons() {
+    // Drift x' = 1: after 0.5 s the states in the target [-1, 1] came from [-1.5, 0.5].
+    let text = r#"
+name = "drift"
+[dynamics]
+type = "Linear"
+a = [[0.0]]
+b = [[1.0]]
+control = { type = "Box", lo = [1.0], hi = [1.0] }
+[target]
+type = "Box"
+lo = [-1.0]
+hi = [1.0]
+[grid]
+lo = [-3.0]
+hi = [3.0]
+shape = [301]
+[solve]
+mode = "reach_set"
+horizon = 0.5
+tolerance = 0
+"#;
+    let xs: Vec<f64> = (0..301).map(|i| -3.0 + 0.02 * i as f64).collect();
+    let quarter = scratch("drift_quarter");
+    solve_in(&quarter, text, &["solve.horizon=0.25"], None).unwrap();
+    let dir = scratch("drift_continued");
+    let report = solve_in(&dir, text, &[], Some(&quarter.join("out"))).unwrap();
+    let crossings = zero_crossings(&xs, &values(&dir, "drift"));
+    assert!(
+        crossings.len() == 2 && (crossings[0] + 1.5).abs() < 0.04 && (crossings[1] - 0.5).abs() < 0.04,
+        "crossings {crossings:?}: {}",
+        report["problems"][0]
+    );
+    let e = Config::from_toml(text, &["solve.refine=[[151]]".into()]).unwrap().jobs().unwrap_err();
+    assert_eq!(e.key, "solve.refine", "{e}");
+    // Viability levels hand on only converged results: a run to the horizon is refused.
+    let di = common::example("double_integrator.toml");
+    let over = ["solve.refine=[[51,51]]".to_string(), "solve.tolerance=0".to_string()];
+    let e = Config::from_toml(&di, &over).unwrap().jobs().unwrap_err();
+    assert_eq!(e.key, "solve.refine", "{e}");
+}
+
+#[test]
+fn a_viability_level_that_did_not_converge_does_not_hand_its_clock_to_the_next() {
+    // Refinement continues a converged coarse march; a level cut off by the horizon says
+    // nothing about the fine grid's answer at that horizon, so the next level starts over.
+    let base = common::example("double_integrator.toml");
+    let over = ["grid.shape=[101,101]", "solve.horizon=0.5", "solve.tolerance=1e-4"];
+    let refined: Vec<String> = over.iter().map(|s| s.to_string()).chain(["solve.refine=[[51,51]]".into()]).collect();
+    let config = Config::from_toml(&base, &refined).unwrap();
+    let solved = hjr::run::solve_config(&config, &mut Silent).unwrap();
+    let (_, cold) = common::solve(&base, &over);
+    assert!(!solved[0].levels[0].converged, "the coarse level must not converge for this test");
+    assert!(!solved[0].outcome.converged && !cold.converged);
+    assert!((solved[0].outcome.horizon - 0.5).abs() < 1e-9);
+    assert_eq!(solved[0].outcome.values, cold.values, "the fine level is the cold fine solve to 0.5 s");
+}
+
+/// A narrow learned updraft: `dz` over `(px, pz)` is 1.5 m/s² within ~0.1 m of px = 0.375.
+fn updraft(x: f64) -> f64 {
+    1.5 * (-(x - 0.375).powi(2) / (2.0 * 0.05f64.powi(2))).exp()
+}
+
+#[test]
+fn a_projected_gp_bound_holds_the_learned_maximum_over_the_missing_coordinate() {
+    let dir = scratch("updraft");
+    let data = dir.join("dz.csv");
+    let mut rng = Lcg(17);
+    let mut csv = String::from("px,vx,thx,wx,py,vy,thy,wy,pz,vz,d\n");
+    for i in 0..360 {
+        let px = if i < 240 { rng.uniform(-2.5, 2.5) } else { rng.uniform(0.2, 0.55) };
+        let pz = rng.uniform(0.3, 2.9);
+        let d = updraft(px) + 0.05 * rng.normal();
+        csv += &format!("{px},0,0,0,0,0,0,0,{pz},0,{d}\n");
+    }
+    std::fs::write(&data, csv).unwrap();
+    let text = common::example("quad10d_small.toml").replace(
+        "[disturbance]                  # (dx, dy, dz): 3 sigma of sigma^2 = 0.01\ntype = \"Box\"\nlo = [-0.3, -0.3, -0.3]\nhi = [0.3, 0.3, 0.3]",
+        &format!(
+            "[disturbance]\ntype = \"GaussianProcess\"\nprior = {{ lo = [-0.3, -0.3, -0.3], hi = [0.3, 0.3, 0.3] }}\n\
+             components = [{{ component = 2, data = \"{}\", inputs = [0, 8] }}]",
+            data.display()
+        ),
+    );
+    let config = Config::from_toml(&text, &[]).unwrap();
+    let model = config.disturbance.as_deref().unwrap();
+    let ranges: Vec<(f64, f64)> = config.grid.lo.iter().zip(&config.grid.hi).map(|(&l, &h)| (l, h)).collect();
+    // The oracle: the same GP's node bounds on a dense (px, pz) grid (px every 5 mm). It fits
+    // the GP, which the projection below then finds in the process's cache.
+    let dense = Grid::new(&[-3.0, 0.0], &[3.0, 3.2], &[1201, 41], &[]).unwrap();
+    let full = model.project(&[2], &[0, 8], &ranges).unwrap().bounds(&dense).unwrap();
+    let z_grid = Grid::new(&[0.0, -4.0], &[3.2, 4.0], &[41, 41], &[]).unwrap();
+    let clock = std::time::Instant::now();
+    let z = model.project(&[2], &[8, 9], &ranges).unwrap().bounds(&z_grid).unwrap();
+    let projection_seconds = clock.elapsed().as_secs_f64();
+    let (projected, hdense) = match (&z, &full) {
+        (hjr::disturbance::DisturbanceBounds::PerNode(a), hjr::disturbance::DisturbanceBounds::PerNode(b)) => (a, b),
+        other => panic!("expected per-node bounds, got {other:?}"),
+    };
+    let mut worst_gap = f64::INFINITY;
+    let mut widest = 0.0f64;
+    for k in 0..41 {
+        // Largest learned upper bound over px at altitude node k, and the projected one there
+        // (every vz node of the z grid holds the same bound).
+        let oracle = (0..1201).map(|i| hdense.hi[i * 41 + k]).fold(f64::NEG_INFINITY, f64::max);
+        let oracle_lo = (0..1201).map(|i| hdense.lo[i * 41 + k]).fold(f64::INFINITY, f64::min);
+        let (lo, hi) = (projected.lo[k * 41], projected.hi[k * 41]);
+        assert!(hi >= oracle - 1e-9, "pz node {k}: projected upper bound {hi} below the learned {oracle}");
+        assert!(lo <= oracle_lo + 1e-9, "pz node {k}: projected lower bound {lo} above the learned {oracle_lo}");
+        worst_gap = worst_gap.min(hi - oracle);
+        widest = widest.max(hi - oracle);
+    }
+    eprintln!(
+        "projection: {projection_seconds:.2} s; upper bound above the dense maximum by {worst_gap:.3} to {widest:.3}"
+    );
+    // The updraft is learned and seen where the data are (0.3 < pz < 2.9).
+    assert!(projected.hi[20 * 41] > 1.4, "z bound at pz = 1.6: {}", projected.hi[20 * 41]);
+}
+
+#[test]
+fn a_value_cap_below_the_largest_c_is_refused_and_the_default_moves_no_label() {
+    // Caps of 0.1, 0.02 and 0.005 on the double integrator (max c = 0.5) labelled 7, 149 and
+    // 387 unsafe nodes safe.
+    let text = common::example("double_integrator.toml");
+    for cap in ["0.1", "0.02", "0.005", "0.49"] {
+        let e = Config::from_toml(&text, &[format!("solve.value_cap={cap}")]).unwrap().resolve().unwrap_err();
+        assert_eq!((e.key.as_str(), e.exit_code()), ("solve.value_cap", 2), "{cap}: {e}");
+        assert!(e.message.contains("at least 0.5"), "{e}");
+    }
+    // The default (max c) and any higher cap label every node as an uncapped solve does.
+    let solve = |cap: &str| {
+        let over = ["grid.shape=[101,101]".to_string(), format!("solve.value_cap={cap}")];
+        let (system, problem) = Config::from_toml(&text, &over).unwrap().resolve().unwrap();
+        system.solve(&problem, None, &mut Silent).unwrap().values.to_f64()
+    };
+    let reference = solve("1e9");
+    for cap in ["0.5", "2"] {
+        let v = solve(cap);
+        let differ = v.iter().zip(&reference).filter(|(a, b)| (**a <= 0.0) != (**b <= 0.0)).count();
+        assert_eq!(differ, 0, "cap {cap}: {differ} labels differ from the uncapped solve");
+    }
+}
+
+/// A model whose fast row path forgot a term: `x1' = x2` pointwise, `0` along rows.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+struct ForgetfulRows {}
+
+impl Dynamics for ForgetfulRows {
+    fn dims(&self) -> Dims {
+        Dims { state: 2, control: 1, disturbance: 0 }
+    }
+    fn control_set(&self) -> &dyn InputSet {
+        static U: std::sync::OnceLock<BoxSet> = std::sync::OnceLock::new();
+        U.get_or_init(|| BoxSet { lo: vec![-1.0], hi: vec![1.0] })
+    }
+    fn affine(&self, x: &[f64], t: &mut AffineTerms) -> bool {
+        t.f0[0] = x[1];
+        t.set_g(1, 0, 1.0);
+        true
+    }
+    fn affine_row(&self, _x: &mut [f64], _last: &[f64], rows: &mut RowTerms) -> bool {
+        rows.g_mut(1, 0).fill(1.0);
+        true
+    }
+}
+
+#[typetag::serde]
+impl DynamicsSpec for ForgetfulRows {
+    fn build(&self) -> Result<System> {
+        System::new(self.clone())
+    }
+}
+
+#[test]
+fn a_fast_row_path_that_disagrees_with_the_model_is_an_error() {
+    let text = common::example("double_integrator.toml")
+        .replace(
+            "type = \"DoubleIntegrator\"\ncontrol = { type = \"Box\", lo = [-1.0], hi = [1.0] }",
+            "type = \"ForgetfulRows\"",
+        )
+        .replace("[disturbance]\ntype = \"Box\"\nlo = [-0.2]\nhi = [0.2]", "");
+    let (system, problem) = Config::from_toml(&text, &["grid.shape=[21,21]".into()]).unwrap().resolve().unwrap();
+    let e = system.solve(&problem, None, &mut Silent).unwrap_err();
+    assert_eq!((e.key.as_str(), e.exit_code()), ("dynamics", 2), "{e}");
+    assert!(e.message.contains("ForgetfulRows") && e.message.contains("f0[0]"), "{e}");
+}
+
+#[test]
+fn reports_say_where_a_set_touches_the_grid_and_when_a_start_was_resampled() {
+    // quad2d's safe set reaches vz = ±4 (falling fast near the ceiling is still recoverable).
+    let dir = scratch("touches");
+    let report = solve_in(&dir, &common::example("quad2d.toml"), &[], None).unwrap();
+    assert_eq!(report["problems"][0]["touches_boundary"], serde_json::json!(["vz"]), "{}", report["problems"][0]);
+    let di = scratch("touches_di");
+    let report = solve_in(&di, &common::example("double_integrator.toml"), &["grid.shape=[51,51]"], None).unwrap();
+    assert_eq!(report["problems"][0]["touches_boundary"], serde_json::json!([]));
+    // A start resampled from another grid is conservative, not exact.
+    let fine = scratch("resampled");
+    let over = ["grid.shape=[101,101]", "disturbance.lo=[-0.3]", "disturbance.hi=[0.3]"];
+    let report = solve_in(&fine, &common::example("double_integrator.toml"), &over, Some(&di.join("out"))).unwrap();
+    let w = &report["problems"][0]["warm_start"];
+    assert_eq!((w["resampled"].as_bool(), w["conservative"].as_bool()), (Some(true), Some(true)), "{w}");
+}
+
+#[test]
+fn verify_checks_the_bounds_that_were_solved_not_a_refit() {
+    let dir = scratch("verify_recorded");
+    let data = dir.join("wind.csv");
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    std::fs::copy(root.join("examples/data/wind_altitude.csv"), &data).unwrap();
+    let text = common::example("quad2d_gp.toml").replace("examples/data/wind_altitude.csv", data.to_str().unwrap());
+    let report = solve_in(&dir, &text, &["grid.shape=[51,51]"], None).unwrap();
+    // The learned core is absent (the downdraft moves the mean more than the band is wide),
+    // never an inverted interval.
+    let record = &report["problems"][0]["disturbance"];
+    let ordered = |lo: &serde_json::Value| lo[0].as_f64() <= record["core_hi"][0].as_f64();
+    assert!(record.get("core_lo").map_or(true, ordered), "{record}");
+    // Today's data file is gone: verify still checks what was solved.
+    std::fs::remove_file(&data).unwrap();
+    let settings = hjr::verify::Settings { samples: 50, horizon: 1.0, margin: 0.064, ..Default::default() };
+    let verified = hjr::verify::verify_dir(&dir.join("out"), None, &settings).unwrap();
+    assert_eq!(verified.problems[0].violations, 0);
+}
+
+#[test]
+fn a_data_header_of_only_d_var_is_an_error_not_a_panic() {
+    let e = hjr::gp::Table::parse("d_var\n0.1\n", "x.csv").unwrap_err();
+    assert_eq!(e.exit_code(), 2);
+    assert!(e.message.contains("header"), "{e}");
+}
+
+mod property {
+    use super::*;
+    use proptest::prelude::*;
+
+    /// Two decoupled 1-D linear subsystems `x_i' = a_i x_i + b_i u_i + e_i d_i` in a box.
+    fn system(a: [f64; 2], b: [f64; 2], e: [f64; 2], d: f64, decompose: bool) -> String {
+        format!(
+            r#"
+name = "pair"
+[dynamics]
+type = "Linear"
+a = [[{a0}, 0.0], [0.0, {a1}]]
+b = [[{b0}, 0.0], [0.0, {b1}]]
+e = [[{e0}, 0.0], [0.0, {e1}]]
+control = {{ type = "Box", lo = [-1.0, -1.0], hi = [1.0, 1.0] }}
+subsystems = [
+  {{ name = "p", states = [0], controls = [0], disturbances = [0] }},
+  {{ name = "q", states = [1], controls = [1], disturbances = [1] }},
+]
+[disturbance]
+type = "Box"
+lo = [-{d}, -{d}]
+hi = [{d}, {d}]
+[constraint]
+type = "Box"
+lo = [-1.0, -1.0]
+hi = [1.0, 1.0]
+[grid]
+lo = [-1.5, -1.5]
+hi = [1.5, 1.5]
+shape = [41, 41]
+[scheme]
+spatial = "eno2"
+[solve]
+mode = "viability"
+horizon = 4.0
+tolerance = 0
+decompose = {decompose}
+"#,
+            a0 = a[0],
+            a1 = a[1],
+            b0 = b[0],
+            b1 = b[1],
+            e0 = e[0],
+            e1 = e[1]
+        )
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig { cases: 12, ..ProptestConfig::default() })]
+
+        #[test]
+        fn decomposed_and_whole_viability_solves_give_the_same_set(
+            a0 in -1.0..1.0f64, a1 in -1.0..1.0f64, b0 in 0.5..2.0f64, b1 in 0.5..2.0f64,
+            e0 in 0.0..1.0f64, e1 in 0.0..1.0f64, d in 0.0..0.5f64,
+        ) {
+            let solve = |decompose: bool| {
+                let text = system([a0, a1], [b0, b1], [e0, e1], d, decompose);
+                hjr::run::solve_config(&Config::from_toml(&text, &[]).unwrap(), &mut Silent).unwrap()
+            };
+            let (split, whole) = (solve(true), solve(false));
+            let (grid, v) = (&whole[0].problem.grid, whole[0].outcome.values.to_f64());
+            let (p, q) = (split[0].outcome.values.to_f64(), split[1].outcome.values.to_f64());
+            // Labels may differ only next to the product set's boundary (the whole solve's
+            // dissipation rounds the corners of max(V_p, V_q)).
+            let mut far = 0;
+            for i in 0..41 {
+                for j in 0..41 {
+                    let combined = p[i].max(q[j]);
+                    if (combined <= 0.0) != (v[i * 41 + j] <= 0.0) {
+                        let near = |k: usize, w: &[f64]| {
+                            (k > 0 && (w[k - 1] <= 0.0) != (w[k] <= 0.0)) || (k < 40 && (w[k + 1] <= 0.0) != (w[k] <= 0.0))
+                        };
+                        if !(near(i, &p) || near(j, &q)) {
+                            far += 1;
+                        }
+                    }
+                }
+            }
+            prop_assert_eq!(far, 0, "labels differ away from the boundary ({} nodes)", grid.len());
+        }
+    }
+}
