@@ -279,11 +279,15 @@ impl Config {
             shapes.push((key, level.clone()));
         }
         if !self.solve.refine.is_empty() && mode != Mode::Viability {
+            let why = if mode == Mode::ReachSet {
+                "a fixed-horizon set has no converged coarse level to hand on"
+            } else {
+                "a tube's values only decrease, so a start from a coarse grid keeps the coarse tube whichever way it errs"
+            };
             return Err(Error::input(
                 "solve.refine",
                 format!(
-                    "coarse-to-fine levels need viability mode: a {} start from a coarse grid carries the coarse \
-                     set over whichever way it errs (a tube's values only decrease); solve on the fine grid alone",
+                    "coarse-to-fine levels need viability mode: {why}; solve the {} on the fine grid alone",
                     mode.name()
                 ),
             ));
