@@ -4,10 +4,10 @@
 //!
 //! `cargo run --release --example custom_dynamics`
 
-use hjr::config::Config;
-use hjr::control::{DisturbancePolicy, SafetyController};
-use hjr::dynamics::RowTerms;
-use hjr::sets::InputSet;
+use hjr::app::config::Config;
+use hjr::model::dynamics::RowTerms;
+use hjr::model::sets::InputSet;
+use hjr::safety::control::{DisturbancePolicy, SafetyController};
 use hjr::{AffineTerms, Dims, Dynamics, DynamicsSpec, Error, Result, Silent, System};
 use serde::{Deserialize, Serialize};
 

@@ -2,8 +2,8 @@
 //!
 //! `cargo run --release --example solve_config -- examples/configs/air3d.toml`
 
-use hjr::config::Config;
-use hjr::run::solve_config;
+use hjr::app::config::Config;
+use hjr::app::run::solve_config;
 use hjr::Silent;
 use hjr_plugins as _;
 use std::path::Path;

@@ -3,7 +3,7 @@
 
 mod common;
 use common::example;
-use hjr::config::Config;
+use hjr::app::config::Config;
 use hjr::ErrorKind;
 use hjr_plugins as _;
 

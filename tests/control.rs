@@ -3,8 +3,8 @@
 
 mod common;
 use common::{example, Lcg};
-use hjr::config::Config;
-use hjr::control::{DisturbancePolicy, SafetyController};
+use hjr::app::config::Config;
+use hjr::safety::control::{DisturbancePolicy, SafetyController};
 use hjr::{Problem, Silent, System};
 
 /// The double-integrator example solved on an `n × n` grid.

@@ -3,9 +3,9 @@
 #![allow(clippy::needless_range_loop)]
 
 mod common;
-use hjr::config::Config;
-use hjr::decomposition::combined_value;
-use hjr::run::solve_config;
+use hjr::app::config::Config;
+use hjr::app::run::solve_config;
+use hjr::solve::decomposition::combined_value;
 use hjr::Silent;
 use hjr_plugins as _;
 
@@ -61,9 +61,9 @@ fn the_decomposed_value_is_the_max_of_the_subsystem_values() {
     assert_eq!(whole.len(), 1);
     let (full, grid) = (whole[0].outcome.values.to_f64(), &whole[0].problem.grid);
     let subs: Vec<_> = split.iter().map(|s| (s.problem.grid.clone(), s.outcome.values.to_f64())).collect();
-    let subsystems: Vec<hjr::dynamics::Subsystem> = [(vec![0, 1], "a"), (vec![2, 3], "b")]
+    let subsystems: Vec<hjr::model::dynamics::Subsystem> = [(vec![0, 1], "a"), (vec![2, 3], "b")]
         .into_iter()
-        .map(|(states, name)| hjr::dynamics::Subsystem {
+        .map(|(states, name)| hjr::model::dynamics::Subsystem {
             name: name.into(),
             states,
             controls: vec![],

@@ -133,7 +133,7 @@ fn fits_are_reproducible_and_empty_data_is_an_error() {
 /// disturbance give 3.69 − hi(s), safe iff v²/2 ≤ ∫_{z}^{2.8} (3.69 − hi(s)) ds.
 #[test]
 fn a_gp_bound_moves_the_safe_set_where_the_wind_blows() {
-    use hjr::disturbance::DisturbanceBounds;
+    use hjr::numerics::field::DisturbanceBounds;
     let text = common::example("quad2d_gp.toml");
     let (problem, outcome) = common::solve(&text, &[]);
     let DisturbanceBounds::PerNode(bounds) = &problem.disturbance else { panic!("expected per-node bounds") };
@@ -182,8 +182,8 @@ fn a_gp_bound_moves_the_safe_set_where_the_wind_blows() {
 /// up there and the old values below; the solve from it stays inside the cold result.
 #[test]
 fn relax_resets_only_where_the_bound_tightened_and_stays_conservative() {
-    use hjr::run::solve_job;
-    use hjr::warm_start::{prepare, BoundChange, OnTighter, WarmStart};
+    use hjr::app::run::solve_job;
+    use hjr::solve::warm_start::{prepare, BoundChange, OnTighter, WarmStart};
     let dir = std::path::Path::new(env!("CARGO_TARGET_TMPDIR")).join("gp_relax");
     std::fs::create_dir_all(&dir).unwrap();
     let mut rng = Lcg(11);
@@ -195,7 +195,7 @@ fn relax_resets_only_where_the_bound_tightened_and_stays_conservative() {
     let data = dir.join("calm_above.csv");
     std::fs::write(&data, csv).unwrap();
     let base = common::example("quad2d.toml");
-    let old_config = hjr::config::Config::from_toml(&base, &[]).unwrap();
+    let old_config = hjr::app::config::Config::from_toml(&base, &[]).unwrap();
     let old = solve_job(&old_config.jobs().unwrap()[0], None, OnTighter::Cold, &mut hjr::Silent).unwrap();
     let gp: Vec<String> = vec![
         "disturbance.type=\"GaussianProcess\"".into(),
@@ -206,7 +206,7 @@ fn relax_resets_only_where_the_bound_tightened_and_stays_conservative() {
     ];
     // Drop the Box's keys: the GP table replaces them.
     let text = base.replace("type = \"Box\"\nlo = [-0.3]\nhi = [0.3]", "");
-    let config = hjr::config::Config::from_toml(&text, &gp).unwrap();
+    let config = hjr::app::config::Config::from_toml(&text, &gp).unwrap();
     let job = &config.jobs().unwrap()[0];
     let problem = job.fine();
     let warm = WarmStart::of(&old.problem, &old.outcome, "old");
@@ -230,7 +230,7 @@ fn relax_resets_only_where_the_bound_tightened_and_stays_conservative() {
     assert!(reset > 1000 && kept > 5000, "{reset} reset, {kept} kept");
     let cold = solve_job(job, None, OnTighter::Cold, &mut hjr::Silent).unwrap();
     let relax = solve_job(job, Some(&warm), OnTighter::Relax, &mut hjr::Silent).unwrap();
-    let safe = |s: &hjr::run::Solved| s.outcome.values.to_f64().iter().map(|v| *v <= 0.0).collect::<Vec<bool>>();
+    let safe = |s: &hjr::app::run::Solved| s.outcome.values.to_f64().iter().map(|v| *v <= 0.0).collect::<Vec<bool>>();
     let (c, r) = (safe(&cold), safe(&relax));
     let outside = (0..c.len()).filter(|&n| r[n] && !c[n]).count();
     let missed = (0..c.len()).filter(|&n| c[n] && !r[n]).count();
@@ -252,7 +252,7 @@ fn projection_takes_the_worst_case_over_missing_coordinates() {
 }
 
 fn projection_holds_with(n: usize) {
-    use hjr::disturbance::DisturbanceBounds;
+    use hjr::numerics::field::DisturbanceBounds;
     let dir = std::path::Path::new(env!("CARGO_TARGET_TMPDIR")).join(format!("gp_projection_{n}"));
     std::fs::create_dir_all(&dir).unwrap();
     let mut rng = Lcg(21);
@@ -278,7 +278,7 @@ fn projection_holds_with(n: usize) {
             data.display()
         ),
     );
-    let config = hjr::config::Config::from_toml(&text, &[]).unwrap();
+    let config = hjr::app::config::Config::from_toml(&text, &[]).unwrap();
     let jobs = config.jobs().unwrap();
     let z = jobs.iter().find(|j| j.subsystem.as_ref().unwrap().name == "z").unwrap().fine();
     let x = jobs.iter().find(|j| j.subsystem.as_ref().unwrap().name == "x").unwrap().fine();

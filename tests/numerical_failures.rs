@@ -2,8 +2,8 @@
 
 mod common;
 use common::example;
-use hjr::config::Config;
-use hjr::sets::{BoxSet, InputSet};
+use hjr::app::config::Config;
+use hjr::model::sets::{BoxSet, InputSet};
 use hjr::{AffineTerms, Dims, Dynamics, ErrorKind, Silent, System};
 
 struct Broken(Box<dyn InputSet>);

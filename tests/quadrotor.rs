@@ -3,10 +3,10 @@
 
 mod common;
 use common::{example, Lcg};
-use hjr::config::Config;
-use hjr::decomposition::combined_value;
-use hjr::run::{solve_job, Solved};
-use hjr::warm_start::{OnTighter, WarmStart};
+use hjr::app::config::Config;
+use hjr::app::run::{solve_job, Solved};
+use hjr::solve::decomposition::combined_value;
+use hjr::solve::warm_start::{OnTighter, WarmStart};
 use hjr::Silent;
 
 fn solve_all(name: &str, overrides: &[String], warm: Option<&[Solved]>) -> Vec<Solved> {
@@ -139,7 +139,7 @@ fn quad2d_safe_set_matches_its_braking_closed_form() {
 fn identical_subsystems_are_solved_once() {
     let overrides = ["grid.shape=[9,9,9,9,9,9,9,9,11,11]".to_string(), "solve.horizon=0.3".to_string()];
     let config = Config::from_toml(&example("quad10d_small.toml"), &overrides).unwrap();
-    let solved = hjr::run::solve_config(&config, &mut Silent).unwrap();
+    let solved = hjr::app::run::solve_config(&config, &mut Silent).unwrap();
     assert_eq!(solved[0].same_as, None);
     assert_eq!(solved[1].same_as.as_deref(), Some("quad10d_small_x"));
     assert_eq!(solved[1].problem.name, "quad10d_small_y");
@@ -152,6 +152,6 @@ fn identical_subsystems_are_solved_once() {
     let mut other = overrides.to_vec();
     other.push("disturbance.hi=[0.3, 0.4, 0.3]".into());
     let config = Config::from_toml(&example("quad10d_small.toml"), &other).unwrap();
-    let solved = hjr::run::solve_config(&config, &mut Silent).unwrap();
+    let solved = hjr::app::run::solve_config(&config, &mut Silent).unwrap();
     assert_eq!(solved[1].same_as, None);
 }

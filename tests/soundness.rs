@@ -7,9 +7,10 @@
 
 mod common;
 use common::{zero_crossings, Lcg};
-use hjr::config::Config;
-use hjr::dynamics::RowTerms;
-use hjr::sets::{BoxSet, InputSet};
+use hjr::app::config::Config;
+use hjr::model::dynamics::RowTerms;
+use hjr::model::sets::{BoxSet, InputSet};
+use hjr::numerics::field::DisturbanceBounds;
 use hjr::{AffineTerms, Dims, Dynamics, DynamicsSpec, Grid, Result, Silent, System};
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
@@ -62,12 +63,12 @@ fn solve_in(dir: &Path, text: &str, overrides: &[&str], warm: Option<&Path>) -> 
     std::fs::write(&config, text).unwrap();
     let overrides: Vec<String> = overrides.iter().map(|s| s.to_string()).collect();
     let out = dir.join("out");
-    hjr::run::solve_file(&config, &overrides, &out, warm, &mut Silent)?;
+    hjr::app::run::solve_file(&config, &overrides, &out, warm, &mut Silent)?;
     Ok(serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).unwrap()).unwrap())
 }
 
 fn values(dir: &Path, name: &str) -> Vec<f64> {
-    hjr::output::read_npy(&dir.join("out").join(format!("{name}.npy"))).unwrap().1.to_f64()
+    hjr::app::output::read_npy(&dir.join("out").join(format!("{name}.npy"))).unwrap().1.to_f64()
 }
 
 #[test]
@@ -126,7 +127,8 @@ fn decomposition_outside_viability_is_refused_and_not_the_default() {
     }
     let jobs = Config::from_toml(&drifts("reach", None), &[]).unwrap().jobs().unwrap();
     assert_eq!(jobs.len(), 1, "a tube is solved whole by default");
-    let solved = hjr::run::solve_config(&Config::from_toml(&drifts("reach", None), &[]).unwrap(), &mut Silent).unwrap();
+    let solved =
+        hjr::app::run::solve_config(&Config::from_toml(&drifts("reach", None), &[]).unwrap(), &mut Silent).unwrap();
     let (grid, v) = (&solved[0].problem.grid, solved[0].outcome.values.to_f64());
     assert!(grid.interpolate(&v, &[-1.0, 0.0]) > 0.0, "(-1, 0) never reaches the box");
     assert!(grid.interpolate(&v, &[-1.0, -1.0]) <= 0.0, "(-1, -1) does, at t = 1");
@@ -315,7 +317,7 @@ fn a_viability_level_that_did_not_converge_does_not_hand_its_clock_to_the_next()
     let over = ["grid.shape=[101,101]", "solve.horizon=0.5", "solve.tolerance=1e-4"];
     let refined: Vec<String> = over.iter().map(|s| s.to_string()).chain(["solve.refine=[[51,51]]".into()]).collect();
     let config = Config::from_toml(&base, &refined).unwrap();
-    let solved = hjr::run::solve_config(&config, &mut Silent).unwrap();
+    let solved = hjr::app::run::solve_config(&config, &mut Silent).unwrap();
     let (_, cold) = common::solve(&base, &over);
     assert!(!solved[0].levels[0].converged, "the coarse level must not converge for this test");
     assert!(!solved[0].outcome.converged && !cold.converged);
@@ -355,13 +357,13 @@ fn a_projected_gp_bound_holds_the_learned_maximum_over_the_missing_coordinate() 
     // The oracle: the same GP's node bounds on a dense (px, pz) grid (px every 5 mm). It fits
     // the GP, which the projection below then finds in the process's cache.
     let dense = Grid::new(&[-3.0, 0.0], &[3.0, 3.2], &[1201, 41], &[]).unwrap();
-    let full = model.project(&[2], &[0, 8], &ranges).unwrap().bounds(&dense).unwrap();
+    let full = DisturbanceBounds::of(&*model.project(&[2], &[0, 8], &ranges).unwrap(), &dense).unwrap();
     let z_grid = Grid::new(&[0.0, -4.0], &[3.2, 4.0], &[41, 41], &[]).unwrap();
     let clock = std::time::Instant::now();
-    let z = model.project(&[2], &[8, 9], &ranges).unwrap().bounds(&z_grid).unwrap();
+    let z = DisturbanceBounds::of(&*model.project(&[2], &[8, 9], &ranges).unwrap(), &z_grid).unwrap();
     let projection_seconds = clock.elapsed().as_secs_f64();
     let (projected, hdense) = match (&z, &full) {
-        (hjr::disturbance::DisturbanceBounds::PerNode(a), hjr::disturbance::DisturbanceBounds::PerNode(b)) => (a, b),
+        (DisturbanceBounds::PerNode(a), DisturbanceBounds::PerNode(b)) => (a, b),
         other => panic!("expected per-node bounds, got {other:?}"),
     };
     let mut worst_gap = f64::INFINITY;
@@ -484,8 +486,8 @@ fn verify_checks_the_bounds_that_were_solved_not_a_refit() {
     assert!(record.get("core_lo").map_or(true, ordered), "{record}");
     // Today's data file is gone: verify still checks what was solved.
     std::fs::remove_file(&data).unwrap();
-    let settings = hjr::verify::Settings { samples: 50, horizon: 1.0, margin: 0.064, ..Default::default() };
-    let verified = hjr::verify::verify_dir(&dir.join("out"), None, &settings).unwrap();
+    let settings = hjr::safety::verify::Settings { samples: 50, horizon: 1.0, margin: 0.064, ..Default::default() };
+    let verified = hjr::app::verify_dir::verify_dir(&dir.join("out"), None, &settings).unwrap();
     assert_eq!(verified.problems[0].violations, 0);
 }
 
@@ -554,7 +556,7 @@ decompose = {decompose}
         ) {
             let solve = |decompose: bool| {
                 let text = system([a0, a1], [b0, b1], [e0, e1], d, decompose);
-                hjr::run::solve_config(&Config::from_toml(&text, &[]).unwrap(), &mut Silent).unwrap()
+                hjr::app::run::solve_config(&Config::from_toml(&text, &[]).unwrap(), &mut Silent).unwrap()
             };
             let (split, whole) = (solve(true), solve(false));
             let (grid, v) = (&whole[0].problem.grid, whole[0].outcome.values.to_f64());

@@ -1,7 +1,7 @@
 //! Each upwind scheme's order of accuracy on a smooth periodic function: the max error of
 //! both one-sided derivatives must fall by 2^order when the grid is halved.
 
-use hjr::stencil::{Spatial, Window};
+use hjr::numerics::stencil::{Spatial, Window};
 
 fn f(x: f64) -> f64 {
     (x).sin() + 0.3 * (2.0 * x + 0.4).cos()

@@ -3,7 +3,7 @@
 
 mod common;
 use common::Lcg;
-use hjr::sets::{support_by_conic_program, BallSet, BoxSet, InputSet, PolytopeSet};
+use hjr::model::sets::{support_by_conic_program, BallSet, BoxSet, InputSet, PolytopeSet};
 
 fn check(set: &dyn InputSet, rng: &mut Lcg) {
     let shape = set.compile().unwrap();

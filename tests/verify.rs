@@ -3,8 +3,9 @@
 //! and a deliberately wrong value function is caught.
 
 mod common;
-use hjr::control::DisturbancePolicy;
-use hjr::verify::{verify_dir, Settings};
+use hjr::app::verify_dir::verify_dir;
+use hjr::safety::control::DisturbancePolicy;
+use hjr::safety::verify::Settings;
 use hjr_plugins as _;
 use std::path::PathBuf;
 
@@ -13,7 +14,7 @@ fn solved(config: &str, overrides: &[&str], name: &str) -> PathBuf {
     let _ = std::fs::remove_dir_all(&dir);
     let overrides: Vec<String> = overrides.iter().map(|s| s.to_string()).collect();
     let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("examples/configs").join(config);
-    hjr::run::solve_file(&path, &overrides, &dir, None, &mut hjr::Silent).unwrap();
+    hjr::app::run::solve_file(&path, &overrides, &dir, None, &mut hjr::Silent).unwrap();
     dir
 }
 
@@ -63,9 +64,9 @@ fn the_examples_safe_sets_hold_under_worst_case_and_random_disturbances() {
 fn a_wrong_value_function_is_caught() {
     let dir = solved("double_integrator.toml", &["grid.shape=[61,61]"], "verify_wrong");
     // Replace V by the constraint function itself: every state in K looks safe.
-    let grid = hjr::output::Report::load(&dir, None).unwrap().1;
+    let grid = hjr::app::output::Report::load(&dir, None).unwrap().1;
     let c: Vec<f64> = grid.map_nodes(|x| (-1.0 - x[0]).max(x[0] - 1.0));
-    hjr::output::write_npy(&dir.join("double_integrator.npy"), grid.shape(), &hjr::Values::F64(c)).unwrap();
+    hjr::app::output::write_npy(&dir.join("double_integrator.npy"), grid.shape(), &hjr::Values::F64(c)).unwrap();
     let report = verify_dir(&dir, None, &settings(0.0, DisturbancePolicy::WorstCase)).unwrap();
     let p = &report.problems[0];
     assert!(p.violations > 30, "{} violations", p.violations);

@@ -2,9 +2,9 @@
 
 mod common;
 use common::example;
-use hjr::config::Config;
-use hjr::run::{solve_job, Solved};
-use hjr::warm_start::{BoundChange, OnTighter, WarmStart};
+use hjr::app::config::Config;
+use hjr::app::run::{solve_job, Solved};
+use hjr::solve::warm_start::{BoundChange, OnTighter, WarmStart};
 use hjr::{Grid, Silent};
 
 fn solve(overrides: &[&str], warm: Option<&WarmStart>, policy: OnTighter) -> Solved {

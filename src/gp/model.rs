@@ -1,4 +1,5 @@
-//! The `GaussianProcess` disturbance model: learned, state-dependent bounds per grid node.
+//! The `GaussianProcess` disturbance model: learned, state-dependent bounds at every state
+//! of a lattice (a grid's nodes).
 //!
 //! Each disturbance component with data gets its own GP over chosen state coordinates; its
 //! bound at a state is `mean ± confidence·std` (std of a new measurement) inside the data's
@@ -12,9 +13,8 @@
 //! nothing.
 
 use super::{GaussianProcess, Settings, Table};
-use crate::disturbance::{DisturbanceBounds, DisturbanceModel, NodeBoxes};
 use crate::error::{Error, Result};
-use crate::grid::Grid;
+use crate::model::disturbance::{Bound, DisturbanceModel};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 use std::collections::HashMap;
@@ -377,14 +377,14 @@ impl DisturbanceModel for GaussianProcessModel {
         self.prior.lo.len()
     }
 
-    fn bounds(&self, grid: &Grid) -> Result<DisturbanceBounds> {
+    fn bounds(&self, lattice: &[Vec<f64>]) -> Result<Bound> {
         let learned = self.learned()?;
         if learned.is_empty() {
             // Nothing learned (e.g. a subsystem whose components have no data): the prior.
-            let prior = crate::sets::BoxSet { lo: self.prior.lo.clone(), hi: self.prior.hi.clone() };
-            return Ok(DisturbanceBounds::Uniform(crate::sets::InputSet::compile(&prior)?));
+            let prior = crate::model::sets::BoxSet { lo: self.prior.lo.clone(), hi: self.prior.hi.clone() };
+            return Ok(Bound::Uniform(crate::model::sets::InputSet::compile(&prior)?));
         }
-        let nodes = grid.len();
+        let nodes: usize = lattice.iter().map(Vec::len).product();
         let d = self.dim();
         let mut lo: Vec<f64> = self.prior.lo.iter().flat_map(|&l| std::iter::repeat(l).take(nodes)).collect();
         let mut hi: Vec<f64> = self.prior.hi.iter().flat_map(|&h| std::iter::repeat(h).take(nodes)).collect();
@@ -393,15 +393,15 @@ impl DisturbanceModel for GaussianProcessModel {
             let slots: Vec<Option<usize>> =
                 c.axes.clone().unwrap_or_else(|| c.inputs.iter().map(|&k| Some(k)).collect());
             let on_grid: Vec<usize> = slots.iter().flatten().copied().collect();
-            if let Some(&bad) = on_grid.iter().find(|&&k| k >= grid.ndim()) {
+            if let Some(&bad) = on_grid.iter().find(|&&k| k >= lattice.len()) {
                 return Err(Error::input(
                     format!("{key}.inputs"),
-                    format!("state {bad} is out of range: the grid has {} axes", grid.ndim()),
+                    format!("state {bad} is out of range: the grid has {} axes", lattice.len()),
                 ));
             }
             let gp = self.fitted(c, &key)?;
             // The distinct input tuples: the product of the input axes' coordinates.
-            let axes: Vec<Vec<f64>> = on_grid.iter().map(|&k| grid.axis_coordinates(k)).collect();
+            let axes: Vec<Vec<f64>> = on_grid.iter().map(|&k| lattice[k].clone()).collect();
             // Fitted GPs live in the fit cache for the process, so the pointer names the data
             // and settings.
             let id = format!(
@@ -428,15 +428,19 @@ impl DisturbanceModel for GaussianProcessModel {
                     t
                 }
             };
-            let mut index = vec![0usize; grid.ndim()];
+            let mut index = vec![0usize; lattice.len()];
             for n in 0..nodes {
-                grid.unravel(n, &mut index);
+                let mut rest = n;
+                for k in (0..lattice.len()).rev() {
+                    index[k] = rest % lattice[k].len();
+                    rest /= lattice[k].len();
+                }
                 let t = on_grid.iter().zip(&axes).fold(0, |acc, (&k, axis)| acc * axis.len() + index[k]);
                 lo[j * nodes + n] = table.0[t];
                 hi[j * nodes + n] = table.1[t];
             }
         }
-        Ok(DisturbanceBounds::PerNode(NodeBoxes { dim: d, nodes, lo, hi }))
+        Ok(Bound::Boxes { dim: d, lo, hi })
     }
 
     fn project(

@@ -1,7 +1,7 @@
 //! Helpers shared by the integration tests.
 #![allow(dead_code)]
 
-use hjr::config::Config;
+use hjr::app::config::Config;
 use hjr::{Outcome, Problem, Silent};
 use hjr_plugins as _;
 

@@ -1,7 +1,7 @@
 //! `hjr bench`: nanoseconds per grid node per Runge–Kutta stage of the fused kernel, on a
 //! 4-D linearized near-hover quadrotor subsystem (px, vx, θx, ωx) in viability mode.
 
-use hjr::config::Config;
+use hjr::app::config::Config;
 use hjr::{Error, Result, Silent};
 
 #[derive(clap::Args)]

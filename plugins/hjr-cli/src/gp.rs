@@ -2,8 +2,8 @@
 //! hyper-parameters, and predict bounds at query points.
 
 use clap::{Args, Subcommand};
+use hjr::app::output::write_atomically;
 use hjr::gp::{data::read_points, Covariance, GaussianProcess, Hyper, PriorMean, Settings, Table};
-use hjr::output::write_atomically;
 use hjr::{Error, Result};
 use serde::Serialize;
 use std::io::Write;

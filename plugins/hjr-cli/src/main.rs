@@ -111,7 +111,7 @@ fn run(cli: Cli) -> hjr::Result<()> {
     match cli.command {
         Command::Solve { config, out, set, quiet, log, warm_start } => {
             let mut observer = progress::Bar::new(!quiet, log);
-            let report = hjr::run::solve_file(&config, &set, &out, warm_start.as_deref(), &mut observer)?;
+            let report = hjr::app::run::solve_file(&config, &set, &out, warm_start.as_deref(), &mut observer)?;
             observer.finish();
             for p in &report.problems {
                 // Always on stderr, --quiet or not: the set there is the extrapolation's.
@@ -158,9 +158,9 @@ fn run(cli: Cli) -> hjr::Result<()> {
         Command::Table { config, out, set, update_set, quiet } => {
             let text = std::fs::read_to_string(&config).map_err(|e| hjr::Error::io(&config, e))?;
             let update = if update_set.is_empty() {
-                let mut table: hjr::config::TomlTable = toml_table(&text, &config)?;
-                hjr::config::apply_overrides(&mut table, &set)?;
-                hjr::table::default_update(&table)?
+                let mut table: hjr::app::config::TomlTable = toml_table(&text, &config)?;
+                hjr::app::config::apply_overrides(&mut table, &set)?;
+                hjr::app::table::default_update(&table)?
             } else {
                 update_set
             };
@@ -168,7 +168,7 @@ fn run(cli: Cli) -> hjr::Result<()> {
                 return Err(hjr::Error::input("--out", format!("{} exists and is not a directory", out.display())));
             }
             // One line per measured solve on stderr: the paper-grid table runs for minutes.
-            let mut progress = |r: &hjr::table::Row| {
+            let mut progress = |r: &hjr::app::table::Row| {
                 if !quiet {
                     let how = match &r.same_as {
                         Some(twin) => format!("same as {twin}"),
@@ -182,10 +182,12 @@ fn run(cli: Cli) -> hjr::Result<()> {
                     eprintln!("{} {} {}: {how}", r.subsystem, r.phase, r.method);
                 }
             };
-            let table = hjr::table::computation_table_with(&text, &set, &update, &mut progress)?;
+            let table = hjr::app::table::computation_table_with(&text, &set, &update, &mut progress)?;
             std::fs::create_dir_all(&out).map_err(|e| hjr::Error::io(&out, e))?;
             let json = serde_json::to_string_pretty(&table).map_err(|e| hjr::Error::io(&out, e))?;
-            hjr::output::write_atomically(&out.join("table.json"), |w| std::io::Write::write_all(w, json.as_bytes()))?;
+            hjr::app::output::write_atomically(&out.join("table.json"), |w| {
+                std::io::Write::write_all(w, json.as_bytes())
+            })?;
             println!("update: {}\n\n{}", table.update.join(" "), table.markdown());
             Ok(())
         }
@@ -193,10 +195,10 @@ fn run(cli: Cli) -> hjr::Result<()> {
         Command::Gp(command) => gp::run(&command),
         Command::Verify { dir, name, samples, horizon, disturbance, margin, seed, control_period, plot } => {
             let policy = match disturbance.as_str() {
-                "worst" => hjr::control::DisturbancePolicy::WorstCase,
-                "random" => hjr::control::DisturbancePolicy::Random { seed },
-                "gaussian" => hjr::control::DisturbancePolicy::Gaussian { seed },
-                "zero" => hjr::control::DisturbancePolicy::Zero,
+                "worst" => hjr::safety::control::DisturbancePolicy::WorstCase,
+                "random" => hjr::safety::control::DisturbancePolicy::Random { seed },
+                "gaussian" => hjr::safety::control::DisturbancePolicy::Gaussian { seed },
+                "zero" => hjr::safety::control::DisturbancePolicy::Zero,
                 other => {
                     return Err(hjr::Error::input(
                         "--disturbance",
@@ -216,9 +218,16 @@ fn run(cli: Cli) -> hjr::Result<()> {
                     format!("expected seconds > 0, got {control_period}"),
                 ));
             }
-            let settings =
-                hjr::verify::Settings { samples, horizon, policy, margin, seed, control_period, ..Default::default() };
-            let report = hjr::verify::verify_dir(&dir, name.as_deref(), &settings)?;
+            let settings = hjr::safety::verify::Settings {
+                samples,
+                horizon,
+                policy,
+                margin,
+                seed,
+                control_period,
+                ..Default::default()
+            };
+            let report = hjr::app::verify_dir::verify_dir(&dir, name.as_deref(), &settings)?;
             for p in &report.problems {
                 println!(
                     "{}: {} of {} rollouts from {{V <= -{}}} left the constraint set ({} disturbance, {} s); \
@@ -246,8 +255,8 @@ fn run(cli: Cli) -> hjr::Result<()> {
     }
 }
 
-fn toml_table(text: &str, path: &std::path::Path) -> hjr::Result<hjr::config::TomlTable> {
-    hjr::config::parse_table(text).map_err(|mut e| {
+fn toml_table(text: &str, path: &std::path::Path) -> hjr::Result<hjr::app::config::TomlTable> {
+    hjr::app::config::parse_table(text).map_err(|mut e| {
         e.key = path.display().to_string();
         e
     })

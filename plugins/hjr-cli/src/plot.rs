@@ -1,6 +1,6 @@
 //! `hjr plot`: a 2-D slice of a value function as a heat map with its zero level set.
 
-use hjr::output::Report;
+use hjr::app::output::Report;
 use hjr::{Error, Grid, Result};
 use plotters::prelude::*;
 use plotters::style::FontStyle;

@@ -2,8 +2,8 @@
 //! frame: `x' = −v_e + v_p cos ψ + u y`, `y' = v_p sin ψ − u x`, `ψ' = d − u`, with the
 //! evader's turn rate `u` the control and the pursuer's turn rate `d` the disturbance.
 
-use hjr::dynamics::RowTerms;
-use hjr::sets::{BoxSet, InputSet};
+use hjr::model::dynamics::RowTerms;
+use hjr::model::sets::{BoxSet, InputSet};
 use hjr::{AffineTerms, Dims, Dynamics, DynamicsSpec, Error, Result, System};
 use serde::{Deserialize, Serialize};
 

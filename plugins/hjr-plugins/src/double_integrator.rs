@@ -1,7 +1,7 @@
 //! `x1' = x2`, `x2' = u + d`: the textbook system whose safe set has a closed form.
 
-use hjr::dynamics::RowTerms;
-use hjr::sets::{BoxSet, InputSet};
+use hjr::model::dynamics::RowTerms;
+use hjr::model::sets::{BoxSet, InputSet};
 use hjr::{AffineTerms, Dims, Dynamics, DynamicsSpec, Result, System};
 use serde::{Deserialize, Serialize};
 

@@ -1,8 +1,8 @@
 //! Linear time-invariant systems `x' = A x + B u + E d`, given by their matrices.
 
-use hjr::dynamics::{RowTerms, Subsystem};
-use hjr::dynamics::{MAX_INPUT, MAX_STATE};
-use hjr::sets::InputSet;
+use hjr::model::dynamics::{RowTerms, Subsystem};
+use hjr::model::dynamics::{MAX_INPUT, MAX_STATE};
+use hjr::model::sets::InputSet;
 use hjr::{AffineTerms, Dims, Dynamics, DynamicsSpec, Error, Result, System};
 use serde::{Deserialize, Serialize};
 

@@ -1,8 +1,8 @@
 //! Quadrotor models of the seed paper: the vertical 2-D quadrotor and Bouffard's 10-D
 //! near-hover model, which splits into two lateral 4-D subsystems and a vertical 2-D one.
 
-use hjr::dynamics::{RowTerms, Subsystem};
-use hjr::sets::{BoxSet, InputSet};
+use hjr::model::dynamics::{RowTerms, Subsystem};
+use hjr::model::sets::{BoxSet, InputSet};
 use hjr::{AffineTerms, Dims, Dynamics, DynamicsSpec, Error, Result, System};
 use serde::{Deserialize, Serialize};
 
@@ -56,33 +56,6 @@ impl Default for QuadVertical2D {
     }
 }
 
-impl Dynamics for QuadVertical2D {
-    fn dims(&self) -> Dims {
-        Dims { state: 2, control: 1, disturbance: 1 }
-    }
-    fn control_set(&self) -> &dyn InputSet {
-        &*self.control
-    }
-    fn state_names(&self) -> Vec<String> {
-        vec!["z".into(), "vz".into()]
-    }
-    #[inline(always)]
-    fn affine(&self, x: &[f64], t: &mut AffineTerms) -> bool {
-        t.f0[0] = x[1];
-        t.f0[1] = self.gravity + self.k_0;
-        t.set_g(1, 0, self.k_t);
-        t.set_h(1, 0, 1.0);
-        true
-    }
-    fn affine_row(&self, _x: &mut [f64], vz: &[f64], rows: &mut RowTerms) -> bool {
-        rows.f0_mut(0).copy_from_slice(vz);
-        rows.f0_mut(1).fill(self.gravity + self.k_0);
-        rows.g_mut(1, 0).fill(self.k_t);
-        rows.h_mut(1, 0).fill(1.0);
-        true
-    }
-}
-
 #[typetag::serde]
 impl DynamicsSpec for QuadVertical2D {
     fn build(&self) -> Result<System> {
@@ -90,7 +63,8 @@ impl DynamicsSpec for QuadVertical2D {
         if !(self.k_0.is_finite() && self.gravity.is_finite()) {
             return Err(Error::input("k_0", "expected finite k_0 and gravity"));
         }
-        System::new(self.clone())
+        let axis = VerticalAxis { accel: self.k_t, offset: self.gravity + self.k_0 };
+        System::new(Vertical { axis, control: self.control.clone(), names: ["z", "vz"] })
     }
 }
 
@@ -171,19 +145,11 @@ impl Dynamics for NearHover {
         ["px", "vx", "thx", "wx", "py", "vy", "thy", "wy", "pz", "vz"].iter().map(|s| s.to_string()).collect()
     }
     fn affine(&self, x: &[f64], t: &mut AffineTerms) -> bool {
-        let p = &self.spec;
-        for (base, c) in [(0usize, 0usize), (4, 1)] {
-            t.f0[base] = x[base + 1];
-            t.f0[base + 1] = p.gravity * x[base + 2].tan();
-            t.f0[base + 2] = -p.d1 * x[base + 2] + x[base + 3];
-            t.f0[base + 3] = -p.d0 * x[base + 2];
-            t.set_g(base + 3, c, p.n0);
-            t.set_h(base + 1, c, 1.0);
-        }
-        t.f0[8] = x[9];
-        t.f0[9] = -p.gravity;
-        t.set_g(9, 2, p.k_t / p.mass);
-        t.set_h(9, 2, 1.0);
+        // The subsystems' own terms, at their offsets: one definition of each axis.
+        let (lateral, vertical) = self.spec.axes();
+        lateral.write(x, 0, 0, t);
+        lateral.write(x, 4, 1, t);
+        vertical.write(x, 8, 2, t);
         true
     }
     fn subsystems(&self) -> Vec<Subsystem> {
@@ -195,20 +161,25 @@ impl Dynamics for NearHover {
         };
         vec![sub("x", vec![0, 1, 2, 3], 0), sub("y", vec![4, 5, 6, 7], 1), sub("z", vec![8, 9], 2)]
     }
-    fn subsystem_model(&self, index: usize) -> Option<Result<System>> {
-        let (p, BoxSet { lo, hi }) = (&self.spec, &self.control);
+}
+
+impl NearHover {
+    /// The dedicated models of the declared subsystems: the lateral `x`, `y` and vertical `z`.
+    fn subsystem_models(&self) -> Result<Vec<Option<System>>> {
+        let (lateral, vertical) = self.spec.axes();
+        let BoxSet { lo, hi } = &self.control;
         let control = |j: usize| BoxSet { lo: vec![lo[j]], hi: vec![hi[j]] };
-        Some(match index {
-            0 | 1 => System::new(NearHoverLateral {
-                gravity: p.gravity,
-                d0: p.d0,
-                d1: p.d1,
-                n0: p.n0,
-                control: control(index),
-                axis: if index == 0 { "x" } else { "y" },
-            }),
-            _ => System::new(NearHoverVertical { accel: p.k_t / p.mass, offset: -p.gravity, control: control(2) }),
-        })
+        let side = |j: usize, a: &'static str| System::new(Lateral { axis: lateral, control: control(j), name: a });
+        let up = System::new(Vertical { axis: vertical, control: Box::new(control(2)), names: ["pz", "vz"] });
+        Ok(vec![Some(side(0, "x")?), Some(side(1, "y")?), Some(up?)])
+    }
+}
+
+impl NearHoverQuad10D {
+    /// The lateral axis (the same for x and y) and the vertical one.
+    fn axes(&self) -> (LateralAxis, VerticalAxis) {
+        let lateral = LateralAxis { gravity: self.gravity, d0: self.d0, d1: self.d1, n0: self.n0 };
+        (lateral, VerticalAxis { accel: self.k_t / self.mass, offset: -self.gravity })
     }
 }
 
@@ -223,29 +194,69 @@ impl DynamicsSpec for NearHoverQuad10D {
             match &self.control {
                 None => self.default_control(),
                 Some(set) => match set.compile().map_err(|e| e.under("control"))? {
-                    hjr::sets::SetShape::Box { lo, hi } if lo.len() == 3 => BoxSet { lo, hi },
+                    hjr::model::sets::SetShape::Box { lo, hi } if lo.len() == 3 => BoxSet { lo, hi },
                     _ => return Err(Error::input(
                         "control",
                         "expected a Box of 3 components (Sx, Sy, Tz): the decomposition needs a product of intervals",
                     )),
                 },
             };
-        System::new(NearHover { spec: self.clone(), control })
+        let model = NearHover { spec: self.clone(), control };
+        let subsystems = model.subsystem_models()?;
+        Ok(System::new(model)?.with_subsystem_models(subsystems))
     }
 }
 
-/// One lateral subsystem `(p, v, θ, ω)` of the near-hover model.
-#[derive(Debug, Clone)]
-struct NearHoverLateral {
+/// One lateral axis `(p, v, θ, ω)` of the near-hover model: `p' = v`, `v' = g tan θ + d`,
+/// `θ' = −d1 θ + ω`, `ω' = −d0 θ + n0 S`.
+#[derive(Debug, Clone, Copy)]
+struct LateralAxis {
     gravity: f64,
     d0: f64,
     d1: f64,
     n0: f64,
-    control: BoxSet,
-    axis: &'static str,
 }
 
-impl Dynamics for NearHoverLateral {
+impl LateralAxis {
+    /// Its terms for the states `base..base + 4`, driven by input `input` of each kind.
+    #[inline(always)]
+    fn write(&self, x: &[f64], base: usize, input: usize, t: &mut AffineTerms) {
+        t.f0[base] = x[base + 1];
+        t.f0[base + 1] = self.gravity * x[base + 2].tan();
+        t.f0[base + 2] = -self.d1 * x[base + 2] + x[base + 3];
+        t.f0[base + 3] = -self.d0 * x[base + 2];
+        t.set_g(base + 3, input, self.n0);
+        t.set_h(base + 1, input, 1.0);
+    }
+}
+
+/// A vertical axis `(p, v)`: `p' = v`, `v' = accel·u + offset + d`.
+#[derive(Debug, Clone, Copy)]
+struct VerticalAxis {
+    accel: f64,
+    offset: f64,
+}
+
+impl VerticalAxis {
+    /// Its terms for the states `base..base + 2`, driven by input `input` of each kind.
+    #[inline(always)]
+    fn write(&self, x: &[f64], base: usize, input: usize, t: &mut AffineTerms) {
+        t.f0[base] = x[base + 1];
+        t.f0[base + 1] = self.offset;
+        t.set_g(base + 1, input, self.accel);
+        t.set_h(base + 1, input, 1.0);
+    }
+}
+
+/// A lateral subsystem of the near-hover model on its own.
+#[derive(Debug, Clone)]
+struct Lateral {
+    axis: LateralAxis,
+    control: BoxSet,
+    name: &'static str,
+}
+
+impl Dynamics for Lateral {
     fn dims(&self) -> Dims {
         Dims { state: 4, control: 1, disturbance: 1 }
     }
@@ -253,64 +264,57 @@ impl Dynamics for NearHoverLateral {
         &self.control
     }
     fn state_names(&self) -> Vec<String> {
-        let a = self.axis;
+        let a = self.name;
         vec![format!("p{a}"), format!("v{a}"), format!("th{a}"), format!("w{a}")]
     }
     #[inline(always)]
     fn affine(&self, x: &[f64], t: &mut AffineTerms) -> bool {
-        t.f0[0] = x[1];
-        t.f0[1] = self.gravity * x[2].tan();
-        t.f0[2] = -self.d1 * x[2] + x[3];
-        t.f0[3] = -self.d0 * x[2];
-        t.set_g(3, 0, self.n0);
-        t.set_h(1, 0, 1.0);
+        self.axis.write(x, 0, 0, t);
         true
     }
     fn affine_row(&self, x: &mut [f64], omega: &[f64], rows: &mut RowTerms) -> bool {
         // Along a row only ω moves.
+        let a = &self.axis;
         rows.f0_mut(0).fill(x[1]);
-        rows.f0_mut(1).fill(self.gravity * x[2].tan());
-        let tilt = -self.d1 * x[2];
+        rows.f0_mut(1).fill(a.gravity * x[2].tan());
+        let tilt = -a.d1 * x[2];
         for (f, &w) in rows.f0_mut(2).iter_mut().zip(omega) {
             *f = tilt + w;
         }
-        rows.f0_mut(3).fill(-self.d0 * x[2]);
-        rows.g_mut(3, 0).fill(self.n0);
+        rows.f0_mut(3).fill(-a.d0 * x[2]);
+        rows.g_mut(3, 0).fill(a.n0);
         rows.h_mut(1, 0).fill(1.0);
         true
     }
 }
 
-/// The vertical subsystem `(pz, vz)`: `vz' = accel·Tz + offset + dz`.
+/// A vertical model on its own: the 2-D quadrotor, and the near-hover model's `z`.
 #[derive(Debug, Clone)]
-struct NearHoverVertical {
-    accel: f64,
-    offset: f64,
-    control: BoxSet,
+struct Vertical {
+    axis: VerticalAxis,
+    control: Box<dyn InputSet>,
+    names: [&'static str; 2],
 }
 
-impl Dynamics for NearHoverVertical {
+impl Dynamics for Vertical {
     fn dims(&self) -> Dims {
         Dims { state: 2, control: 1, disturbance: 1 }
     }
     fn control_set(&self) -> &dyn InputSet {
-        &self.control
+        &*self.control
     }
     fn state_names(&self) -> Vec<String> {
-        vec!["pz".into(), "vz".into()]
+        self.names.iter().map(|s| s.to_string()).collect()
     }
     #[inline(always)]
     fn affine(&self, x: &[f64], t: &mut AffineTerms) -> bool {
-        t.f0[0] = x[1];
-        t.f0[1] = self.offset;
-        t.set_g(1, 0, self.accel);
-        t.set_h(1, 0, 1.0);
+        self.axis.write(x, 0, 0, t);
         true
     }
-    fn affine_row(&self, _x: &mut [f64], vz: &[f64], rows: &mut RowTerms) -> bool {
-        rows.f0_mut(0).copy_from_slice(vz);
-        rows.f0_mut(1).fill(self.offset);
-        rows.g_mut(1, 0).fill(self.accel);
+    fn affine_row(&self, _x: &mut [f64], v: &[f64], rows: &mut RowTerms) -> bool {
+        rows.f0_mut(0).copy_from_slice(v);
+        rows.f0_mut(1).fill(self.axis.offset);
+        rows.g_mut(1, 0).fill(self.axis.accel);
         rows.h_mut(1, 0).fill(1.0);
         true
     }

@@ -1,9 +1,9 @@
 //! Numerical schemes a config can choose (`[scheme] type = "LaxFriedrichs"`).
 
-use crate::boundary::Boundary;
 use crate::error::{Error, Result};
-use crate::stencil::Spatial;
-use crate::time_integration::Integrator;
+use crate::numerics::boundary::Boundary;
+use crate::numerics::stencil::Spatial;
+use crate::numerics::time_integration::Integrator;
 use serde::{Deserialize, Serialize};
 use std::fmt::Debug;
 

@@ -1,6 +1,6 @@
 //! Ghost values beyond the non-periodic faces of the grid (periodic axes wrap instead).
 
-use crate::scalar::Real;
+use crate::numerics::scalar::Real;
 use serde::{Deserialize, Serialize};
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]

@@ -7,7 +7,7 @@
 //! in), so the loops are plain elementwise code the compiler vectorizes. It writes the
 //! left (`D⁻`) and right (`D⁺`) derivatives.
 
-use crate::scalar::Real;
+use crate::numerics::scalar::Real;
 use serde::{Deserialize, Serialize};
 
 /// Values at offsets −3..=3 along the differentiation axis; `w[3]` is the node itself.

@@ -1,96 +1,11 @@
-//! The min–max Hamiltonian `H(x, p) = ext_u ext_d p·f(x, u, d)` in closed form for
-//! control-affine models, and the partial-derivative bounds Lax–Friedrichs needs.
-//!
-//! With `f = f0 + G u + H d`: `H(x,p) = p·f0 + ext_{u∈U} (Gᵀp)·u + ext_{d∈D} (Hᵀp)·d`,
-//! where `max_{u∈U} c·u = σ_U(c)` and `min_{u∈U} c·u = −σ_U(−c)`.
+//! The Hamiltonian along a whole grid row at once, as elementwise loops over
+//! structure-of-arrays buffers: the input terms and the local Lax–Friedrichs dissipation
+//! the fused kernel adds per node (the pointwise forms are `hamiltonian`).
 
-use crate::disturbance::NodeBoxes;
-use crate::dynamics::{AffineTerms, RowTerms};
-use crate::sets::SetShape;
-
-pub use crate::dynamics::MAX_INPUT;
-
-/// Which way a player optimizes the Hamiltonian.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Goal {
-    Minimize,
-    Maximize,
-}
-
-impl Goal {
-    /// `ext_{u ∈ S} c·u` and the extremizer.
-    #[inline]
-    pub fn extremize(self, set: &SetShape, c: &mut [f64], arg: &mut [f64]) -> f64 {
-        match self {
-            Goal::Maximize => set.support(c, arg),
-            Goal::Minimize => {
-                c.iter_mut().for_each(|v| *v = -*v);
-                -set.support(c, arg)
-            }
-        }
-    }
-
-    /// `ext_{u ∈ S} c·u` without the extremizer, for sets that are not boxes.
-    #[inline]
-    fn extreme_value(self, set: &SetShape, c: &mut [f64]) -> f64 {
-        match self {
-            Goal::Maximize => set.support_value(c),
-            Goal::Minimize => {
-                c.iter_mut().for_each(|v| *v = -*v);
-                -set.support_value(c)
-            }
-        }
-    }
-
-    /// The better of two values for this player (no NaN handling: the hot path).
-    #[inline(always)]
-    fn pick(self, a: f64, b: f64) -> f64 {
-        match self {
-            Goal::Maximize => {
-                if a > b {
-                    a
-                } else {
-                    b
-                }
-            }
-            Goal::Minimize => {
-                if a < b {
-                    a
-                } else {
-                    b
-                }
-            }
-        }
-    }
-}
-
-/// `ext_{w ∈ S} (Mᵀp)·w` for a term matrix `M` (rows = states, `cols` inputs). Boxes are
-/// separable, so each input is extremized alone with no scratch vector (a masked store to
-/// a stack array followed by scalar loads stalls store forwarding in the per-node loop).
-#[inline(always)]
-fn input_term(mat: &[[f64; MAX_INPUT]], cols: usize, p: &[f64], set: &SetShape, goal: Goal) -> f64 {
-    if let SetShape::Box { lo, hi } = set {
-        let mut total = 0.0;
-        for j in 0..cols {
-            let mut c = 0.0;
-            for (row, &pk) in mat.iter().zip(p) {
-                c += row[j] * pk;
-            }
-            total += goal.pick(c * lo[j], c * hi[j]);
-        }
-        return total;
-    }
-    let mut c = [0.0; MAX_INPUT];
-    transpose_times(mat, cols, p, &mut c);
-    goal.extreme_value(set, &mut c[..cols])
-}
-
-/// The two players' goals.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub struct Players {
-    pub control: Goal,
-    pub disturbance: Goal,
-}
+use crate::model::dynamics::{AffineTerms, RowTerms, MAX_INPUT};
+use crate::model::sets::SetShape;
+use crate::numerics::field::NodeBoxes;
+use crate::numerics::hamiltonian::{partial_bounds, Goal, Players};
 
 /// The input sets and how each player uses them: what the row kernels need besides the
 /// model's terms.
@@ -104,83 +19,6 @@ pub(crate) struct Inputs<'a> {
     pub node_boxes: Option<(&'a NodeBoxes, usize)>,
 }
 
-/// `Mᵀp` for a term matrix `M` (rows = states) into `out[..cols]`.
-#[inline]
-fn transpose_times(mat: &[[f64; MAX_INPUT]], cols: usize, p: &[f64], out: &mut [f64; MAX_INPUT]) {
-    out[..cols].iter_mut().for_each(|v| *v = 0.0);
-    for (row, &pi) in mat.iter().zip(p) {
-        for j in 0..cols {
-            out[j] += row[j] * pi;
-        }
-    }
-}
-
-/// `H(x, p)` for control-affine terms evaluated at `x`.
-#[inline(always)]
-pub fn hamiltonian(t: &AffineTerms, p: &[f64], control: &SetShape, disturbance: &SetShape, players: Players) -> f64 {
-    let n = p.len();
-    let mut h: f64 = 0.0;
-    for k in 0..n {
-        h += t.f0[k] * p[k];
-    }
-    h += input_term(&t.g[..n], t.dims.control, p, control, players.control);
-    h += input_term(&t.h[..n], t.dims.disturbance, p, disturbance, players.disturbance);
-    h
-}
-
-/// The optimal control and disturbance for costate `p` (the safety controller's choice
-/// and the worst-case disturbance, in viability mode).
-pub fn optimal_inputs(
-    t: &AffineTerms,
-    p: &[f64],
-    control: &SetShape,
-    disturbance: &SetShape,
-    players: Players,
-    u: &mut [f64],
-    d: &mut [f64],
-) {
-    let n = p.len();
-    let mut c = [0.0; MAX_INPUT];
-    let m = t.dims.control;
-    if m > 0 {
-        transpose_times(&t.g[..n], m, p, &mut c);
-        players.control.extremize(control, &mut c[..m], u);
-    }
-    let q = t.dims.disturbance;
-    if q > 0 {
-        transpose_times(&t.h[..n], q, p, &mut c);
-        players.disturbance.extremize(disturbance, &mut c[..q], d);
-    }
-}
-
-/// `α_k(x) = max_{u,d} |f_k(x,u,d)| ≥ |∂H/∂p_k|`, exactly: `f_k` ranges over
-/// `[f0_k − σ_U(−g_k) − σ_D(−h_k), f0_k + σ_U(g_k) + σ_D(h_k)]` (`g_k`, `h_k` the rows of `G`,
-/// `H`), so `α_k` is the larger magnitude of the two ends. Tighter than
-/// `|f0_k| + max|g_k·u| + max|h_k·d|` whenever the drift and the inputs point differently
-/// (gravity against thrust), which lengthens the CFL step.
-#[inline]
-pub fn partial_bounds(t: &AffineTerms, control: &SetShape, disturbance: &SetShape, out: &mut [f64]) {
-    let (m, q) = (t.dims.control, t.dims.disturbance);
-    let mut c = [0.0; MAX_INPUT];
-    // (σ(r), σ(−r)) of a row over a set.
-    let extent = |set: &SetShape, row: &[f64], c: &mut [f64; MAX_INPUT]| {
-        let k = row.len();
-        if k == 0 {
-            return (0.0, 0.0);
-        }
-        c[..k].copy_from_slice(row);
-        let up = set.support_value(&c[..k]);
-        c[..k].iter_mut().for_each(|v| *v = -*v);
-        (up, set.support_value(&c[..k]))
-    };
-    for (i, o) in out.iter_mut().enumerate() {
-        let (gu, gd) = extent(control, &t.g[i][..m], &mut c);
-        let (hu, hd) = extent(disturbance, &t.h[i][..q], &mut c);
-        let (lo, hi) = (t.f0[i] - gd - hd, t.f0[i] + gu + hu);
-        *o = lo.abs().max(hi.abs());
-    }
-}
-
 /// Which entries of `G` and `H` are non-zero somewhere on the grid (found by probing every
 /// node once), so the row kernels skip the structural zeros.
 #[derive(Debug, Clone, PartialEq)]
@@ -190,12 +28,12 @@ pub struct Sparsity {
 }
 
 impl Sparsity {
-    pub fn empty(dims: crate::Dims) -> Self {
+    pub fn empty(dims: crate::model::dynamics::Dims) -> Self {
         Sparsity { g: vec![false; dims.state * dims.control], h: vec![false; dims.state * dims.disturbance] }
     }
     /// Marks the non-zeros of `t`.
     pub fn record(&mut self, t: &AffineTerms) {
-        let crate::Dims { state, control, disturbance } = t.dims;
+        let crate::model::dynamics::Dims { state, control, disturbance } = t.dims;
         for k in 0..state {
             for j in 0..control {
                 self.g[k * control + j] |= t.g[k][j] != 0.0;
@@ -296,27 +134,6 @@ fn input_term_row(
     }
 }
 
-/// `H(x_i, p_i)` for every node `i` of a row (`p` holds the `p_k` rows), into `out`.
-#[cfg(test)]
-pub(crate) fn hamiltonian_row(
-    rows: &RowTerms,
-    sparsity: &Sparsity,
-    p: &[f64],
-    inputs: Inputs,
-    scratch: &mut RowScratch,
-    out: &mut [f64],
-) {
-    let len = rows.len;
-    out.fill(0.0);
-    for k in 0..rows.dims.state {
-        let (f, pk) = (rows.f0(k), &p[k * len..][..len]);
-        for i in 0..len {
-            out[i] += f[i] * pk[i];
-        }
-    }
-    add_input_terms_row(rows, sparsity, p, inputs, scratch, out);
-}
-
 /// Adds the control and disturbance terms of the Hamiltonian along a row to `out` (the
 /// drift term `p·f0` is fused into the kernel's derivative loop).
 #[inline(always)]
@@ -330,7 +147,7 @@ pub(crate) fn add_input_terms_row(
 ) {
     let Inputs { control, disturbance, players, node_boxes } = inputs;
     let len = rows.len;
-    let crate::Dims { control: m, disturbance: q, .. } = rows.dims;
+    let crate::model::dynamics::Dims { control: m, disturbance: q, .. } = rows.dims;
     let (g, h) = (&rows.g, &rows.h);
     input_term_row(|k, j| (k * m + j) * len, g, &sparsity.g, m, p, (control, None), players.control, scratch, out);
     let d = (disturbance, node_boxes);
@@ -356,7 +173,7 @@ pub(crate) fn local_dissipation_row(
     let dims = rows.dims;
     let n = dims.state;
     let mut t = AffineTerms::new(dims);
-    let mut a = [0.0; crate::grid::MAX_DIM];
+    let mut a = [0.0; crate::numerics::grid::MAX_DIM];
     let mut here_box = disturbance.clone();
     for i in 0..len {
         for k in 0..n {
@@ -394,7 +211,7 @@ fn local_dissipation_row_boxes(
     out: &mut [f64],
 ) {
     let len = rows.len;
-    let crate::Dims { state: n, control: m, disturbance: q } = rows.dims;
+    let crate::model::dynamics::Dims { state: n, control: m, disturbance: q } = rows.dims;
     out[..len].fill(0.0);
     let (up, down) = scratch.cs.split_at_mut(len);
     let (up, down) = (&mut up[..len], &mut down[..len]);
@@ -443,28 +260,27 @@ fn local_dissipation_row_boxes(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::dynamics::Dims;
+    use crate::model::dynamics::Dims;
+    use crate::numerics::hamiltonian::hamiltonian;
 
-    fn di_terms() -> AffineTerms {
-        // x1' = x2, x2' = u + d at x = (0, 2).
-        let mut t = AffineTerms::new(Dims { state: 2, control: 1, disturbance: 1 });
-        t.f0[0] = 2.0;
-        t.set_g(1, 0, 1.0);
-        t.set_h(1, 0, 1.0);
-        t
-    }
-
-    #[test]
-    fn viability_hamiltonian_brakes_against_the_worst_disturbance() {
-        let u = SetShape::Box { lo: vec![-1.0], hi: vec![1.0] };
-        let d = SetShape::Box { lo: vec![-0.2], hi: vec![0.2] };
-        let players = Players { control: Goal::Minimize, disturbance: Goal::Maximize };
-        // p = (1, 1): p·f0 = 2, min_u u = -1, max_d d = 0.2.
-        let h = hamiltonian(&di_terms(), &[1.0, 1.0], &u, &d, players);
-        assert!((h - 1.2).abs() < 1e-12);
-        let (mut us, mut ds) = ([0.0], [0.0]);
-        optimal_inputs(&di_terms(), &[1.0, -1.0], &u, &d, players, &mut us, &mut ds);
-        assert_eq!((us[0], ds[0]), (1.0, -0.2));
+    /// `H(x_i, p_i)` for every node `i` of a row (`p` holds the `p_k` rows), into `out`.
+    fn hamiltonian_row(
+        rows: &RowTerms,
+        sparsity: &Sparsity,
+        p: &[f64],
+        inputs: Inputs,
+        scratch: &mut RowScratch,
+        out: &mut [f64],
+    ) {
+        let len = rows.len;
+        out.fill(0.0);
+        for k in 0..rows.dims.state {
+            let (f, pk) = (rows.f0(k), &p[k * len..][..len]);
+            for i in 0..len {
+                out[i] += f[i] * pk[i];
+            }
+        }
+        add_input_terms_row(rows, sparsity, p, inputs, scratch, out);
     }
 
     #[test]
@@ -565,24 +381,5 @@ mod tests {
         for i in 0..len {
             assert!((fast[i] - slow[i]).abs() < 1e-12, "node {i}: {} vs {}", fast[i], slow[i]);
         }
-    }
-
-    #[test]
-    fn partial_bounds_are_the_largest_rate_magnitudes() {
-        let u = SetShape::Box { lo: vec![-1.0], hi: vec![0.5] };
-        let d = SetShape::Ball { center: vec![0.0], radius: 0.2 };
-        let mut a = [0.0; 2];
-        partial_bounds(&di_terms(), &u, &d, &mut a);
-        // x2' = u + d ranges over [−1.2, 0.7].
-        assert!((a[0] - 2.0).abs() < 1e-12 && (a[1] - 1.2).abs() < 1e-12);
-        // Drift against the input: x2' = −3.69 + 7.47 u + d, u ∈ [0, 1], |d| ≤ 0.3 ranges over
-        // [−3.99, 4.08], not ±11.46.
-        let mut t = di_terms();
-        t.f0[1] = -3.69;
-        t.set_g(1, 0, 7.47);
-        let u = SetShape::Box { lo: vec![0.0], hi: vec![1.0] };
-        let d = SetShape::Box { lo: vec![-0.3], hi: vec![0.3] };
-        partial_bounds(&t, &u, &d, &mut a);
-        assert!((a[1] - 4.08).abs() < 1e-12, "{}", a[1]);
     }
 }

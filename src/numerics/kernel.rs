@@ -6,13 +6,14 @@
 //! along any axis are again contiguous rows, so every stencil is elementwise code over
 //! slices. Ghost rows are materialised only at non-periodic faces.
 
-use crate::boundary::Boundary;
-use crate::dynamics::{Dynamics, RowTerms};
-use crate::grid::{Grid, MAX_DIM};
-use crate::hamiltonian::{add_input_terms_row, local_dissipation_row, Inputs, Players, RowScratch, Sparsity};
-use crate::scalar::Real;
-use crate::sets::SetShape;
-use crate::stencil::{Spatial, Window, GHOST};
+use crate::model::dynamics::{Dynamics, RowTerms};
+use crate::model::sets::SetShape;
+use crate::numerics::boundary::Boundary;
+use crate::numerics::grid::{Grid, MAX_DIM};
+use crate::numerics::hamiltonian::Players;
+use crate::numerics::hamiltonian_row::{add_input_terms_row, local_dissipation_row, Inputs, RowScratch, Sparsity};
+use crate::numerics::scalar::Real;
+use crate::numerics::stencil::{Spatial, Window, GHOST};
 use rayon::prelude::*;
 
 /// Lax–Friedrichs dissipation coefficients.
@@ -32,7 +33,7 @@ pub(crate) struct Operator<'a, D: Dynamics> {
     /// The disturbance set; with per-node bounds, a box holding them all.
     pub disturbance: &'a SetShape,
     /// Per-node disturbance boxes, when the bound is state dependent.
-    pub node_boxes: Option<&'a crate::disturbance::NodeBoxes>,
+    pub node_boxes: Option<&'a crate::numerics::field::NodeBoxes>,
     pub players: Players,
     pub spatial: Spatial,
     pub boundary: Boundary,

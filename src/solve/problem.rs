@@ -1,11 +1,10 @@
 //! A fully resolved problem (grid, model, sets, settings) and what solving it returns.
 
-use crate::disturbance::DisturbanceBounds;
-use crate::dynamics::{AffineTerms, Dims, Dynamics};
-use crate::grid::Grid;
-use crate::hamiltonian::{Goal, Players};
-use crate::scheme::SchemeSettings;
-use crate::sets::{ConicForm, SetShape};
+use crate::numerics::field::DisturbanceBounds;
+use crate::numerics::grid::Grid;
+use crate::numerics::hamiltonian::{Goal, Players};
+use crate::numerics::scalar::{Precision, Values};
+use crate::numerics::scheme::SchemeSettings;
 use serde::{Deserialize, Serialize};
 
 /// What is being computed. Sign conventions: `V ≤ 0` is the computed set in every mode.
@@ -57,15 +56,6 @@ impl Mode {
     }
 }
 
-/// Storage precision of the value function.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
-#[serde(rename_all = "lowercase")]
-pub enum Precision {
-    #[default]
-    F64,
-    F32,
-}
-
 /// How the march chooses its time steps.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
@@ -93,41 +83,9 @@ pub struct StopRule {
     /// (default 0: none). Fine grids with WENO noise need a little slack.
     pub flip_share: f64,
     /// The nodes near the zero level set where ΔV is measured.
-    pub band: crate::convergence::Band,
+    pub band: crate::solve::convergence::Band,
     /// Uniform or per-node steps; the horizon and the checks count the uniform (smallest) step.
     pub time_steps: TimeSteps,
-}
-
-/// A value function in the problem's precision.
-#[derive(Debug, Clone, PartialEq)]
-pub enum Values {
-    F64(Vec<f64>),
-    F32(Vec<f32>),
-}
-
-impl Values {
-    pub fn len(&self) -> usize {
-        match self {
-            Values::F64(v) => v.len(),
-            Values::F32(v) => v.len(),
-        }
-    }
-    pub fn is_empty(&self) -> bool {
-        self.len() == 0
-    }
-    /// The values widened to f64.
-    pub fn to_f64(&self) -> Vec<f64> {
-        match self {
-            Values::F64(v) => v.clone(),
-            Values::F32(v) => v.iter().map(|&x| x as f64).collect(),
-        }
-    }
-    pub fn precision(&self) -> Precision {
-        match self {
-            Values::F64(_) => Precision::F64,
-            Values::F32(_) => Precision::F32,
-        }
-    }
 }
 
 /// Where a march starts: a value function on the problem's grid and the backward time it
@@ -207,56 +165,3 @@ pub trait Observer {
 /// An observer that ignores everything.
 pub struct Silent;
 impl Observer for Silent {}
-
-/// The operations a [`crate::dynamics::System`] offers, with the model type erased.
-pub(crate) trait ErasedModel: Send + Sync {
-    fn dims(&self) -> Dims;
-    fn state_names(&self) -> Vec<String>;
-    fn control(&self) -> &SetShape;
-    fn control_conic(&self) -> &ConicForm;
-    fn affine(&self, x: &[f64], terms: &mut AffineTerms) -> bool;
-    fn rate(&self, x: &[f64], u: &[f64], d: &[f64], out: &mut [f64]);
-    fn solve(&self, problem: &Problem, start: Option<Start>, observer: &mut dyn Observer) -> crate::Result<Outcome>;
-    fn declared_subsystems(&self) -> Vec<crate::dynamics::Subsystem>;
-    fn subsystem_model(&self, index: usize) -> Option<crate::Result<crate::dynamics::System>>;
-}
-
-pub(crate) struct Model<D> {
-    pub model: std::sync::Arc<D>,
-    pub control: SetShape,
-    pub conic: ConicForm,
-}
-
-impl<D: Dynamics> ErasedModel for Model<D> {
-    fn dims(&self) -> Dims {
-        self.model.dims()
-    }
-    fn state_names(&self) -> Vec<String> {
-        self.model.state_names()
-    }
-    fn control(&self) -> &SetShape {
-        &self.control
-    }
-    fn control_conic(&self) -> &ConicForm {
-        &self.conic
-    }
-    fn affine(&self, x: &[f64], terms: &mut AffineTerms) -> bool {
-        terms.clear();
-        self.model.affine(x, terms)
-    }
-    fn rate(&self, x: &[f64], u: &[f64], d: &[f64], out: &mut [f64]) {
-        self.model.rate(x, u, d, out)
-    }
-    fn solve(&self, problem: &Problem, start: Option<Start>, observer: &mut dyn Observer) -> crate::Result<Outcome> {
-        match problem.precision {
-            Precision::F64 => crate::solver::solve::<D, f64>(&*self.model, &self.control, problem, start, observer),
-            Precision::F32 => crate::solver::solve::<D, f32>(&*self.model, &self.control, problem, start, observer),
-        }
-    }
-    fn declared_subsystems(&self) -> Vec<crate::dynamics::Subsystem> {
-        self.model.subsystems()
-    }
-    fn subsystem_model(&self, index: usize) -> Option<crate::Result<crate::dynamics::System>> {
-        self.model.subsystem_model(index)
-    }
-}

@@ -1,13 +1,15 @@
 //! The library's front door: config in, solved problems and files out. The CLI and the
 //! examples call these. Coarse-to-fine levels and warm starts are driven here.
 
-use crate::config::{Config, Job};
-use crate::disturbance::DisturbanceBounds;
-use crate::dynamics::System;
+use crate::app::config::Config;
+use crate::app::output::{write_npy, LevelReport, ProblemReport, Report};
+use crate::app::resolve::Job;
 use crate::error::{Error, Result};
-use crate::output::{write_npy, LevelReport, ProblemReport, Report};
-use crate::problem::{Observer, Outcome, Problem, Start, Values};
-use crate::warm_start::{prepare, OnTighter, WarmReport, WarmStart};
+use crate::numerics::field::DisturbanceBounds;
+use crate::numerics::scalar::Values;
+use crate::solve::problem::{Observer, Outcome, Problem, Start};
+use crate::solve::system::System;
+use crate::solve::warm_start::{prepare, OnTighter, WarmReport, WarmStart};
 use std::path::Path;
 use std::time::Instant;
 
@@ -165,7 +167,8 @@ pub(crate) fn same_job(a: &Job, b: &Job) -> bool {
         (0..grid.len()).into_par_iter().all(|n| {
             let mut x = vec![0.0; grid.ndim()];
             grid.node(n, &mut x);
-            let (mut s, mut t) = (crate::AffineTerms::new(dims), crate::AffineTerms::new(dims));
+            let (mut s, mut t) =
+                (crate::model::dynamics::AffineTerms::new(dims), crate::model::dynamics::AffineTerms::new(dims));
             a.system.affine(&x, &mut s) && b.system.affine(&x, &mut t) && s.f0 == t.f0 && s.g == t.g && s.h == t.h
         })
     })
@@ -233,6 +236,8 @@ pub fn solve_file(
     let effective = Config::effective_toml(&text, overrides)?;
     let solved = solve_config_from(&config, warm_start, observer)?;
     let report = write_outputs(out, &solved, clock.elapsed().as_secs_f64())?;
-    crate::output::write_atomically(&out.join("config.toml"), |w| std::io::Write::write_all(w, effective.as_bytes()))?;
+    crate::app::output::write_atomically(&out.join("config.toml"), |w| {
+        std::io::Write::write_all(w, effective.as_bytes())
+    })?;
     Ok(report)
 }

@@ -1,17 +1,19 @@
 //! The backward-time march: CFL time step, Runge–Kutta stages, the viability floor, and
 //! the convergence test every `check_every` seconds of horizon.
 
-use crate::convergence::{compare, Comparison};
-use crate::disturbance::{DisturbanceBounds, NodeBoxes};
-use crate::dynamics::{AffineTerms, Dynamics, RowTerms};
 use crate::error::{Error, Result};
-use crate::grid::{Grid, MAX_DIM};
-use crate::hamiltonian::{partial_bounds, Sparsity};
-use crate::kernel::{Dissipation, Operator, ScratchPool, Stage};
-use crate::problem::{Mode, Observer, Outcome, Problem, Progress, Start, TimeSteps, Values};
-use crate::scalar::Real;
-use crate::scheme::DissipationKind;
-use crate::sets::SetShape;
+use crate::model::dynamics::{AffineTerms, Dynamics, RowTerms};
+use crate::model::sets::SetShape;
+use crate::numerics::field::{DisturbanceBounds, NodeBoxes};
+use crate::numerics::grid::{Grid, MAX_DIM};
+use crate::numerics::hamiltonian::partial_bounds;
+use crate::numerics::hamiltonian_row::Sparsity;
+use crate::numerics::kernel::{Dissipation, Operator, ScratchPool, Stage};
+use crate::numerics::scalar::Real;
+use crate::numerics::scalar::Values;
+use crate::numerics::scheme::DissipationKind;
+use crate::solve::convergence::{compare, Comparison};
+use crate::solve::problem::{Mode, Observer, Outcome, Problem, Progress, Start, TimeSteps};
 use rayon::prelude::*;
 use std::time::Instant;
 

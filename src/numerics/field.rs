@@ -1,27 +1,10 @@
-//! Disturbance models: what bounds `d ∈ D(x)` the solver assumes at each state.
+//! Per-node fields over a grid: the disturbance boxes the kernels read at each node, and
+//! a disturbance model's bound put on a grid.
 
-use crate::error::Result;
-use crate::grid::Grid;
-use crate::sets::{BoxSet, InputSet, SetShape};
-use serde::{Deserialize, Serialize};
-use std::fmt::Debug;
-
-/// A disturbance bound, possibly state dependent (learned models come later).
-#[typetag::serde(tag = "type")]
-pub trait DisturbanceModel: Debug + Send + Sync {
-    fn dim(&self) -> usize;
-    /// The bound on `grid` (keys in errors are relative to the model's table).
-    fn bounds(&self, grid: &Grid) -> Result<DisturbanceBounds>;
-    /// The model of the `components` seen by a subsystem with `states` (a state-dependent
-    /// bound takes the worst case over the coordinates the subsystem does not have, which
-    /// range over `ranges`: `(lo, hi)` of every state of the full model).
-    fn project(
-        &self,
-        components: &[usize],
-        states: &[usize],
-        ranges: &[(f64, f64)],
-    ) -> Result<Box<dyn DisturbanceModel>>;
-}
+use crate::error::{Error, Result};
+use crate::model::disturbance::{Bound, DisturbanceModel};
+use crate::model::sets::SetShape;
+use crate::numerics::grid::Grid;
 
 /// The disturbance set the kernels see.
 #[derive(Debug, Clone, PartialEq)]
@@ -86,6 +69,23 @@ impl NodeBoxes {
 }
 
 impl DisturbanceBounds {
+    /// `model`'s bound at every node of `grid` (errors keyed as the model's).
+    pub fn of(model: &dyn DisturbanceModel, grid: &Grid) -> Result<Self> {
+        let axes: Vec<Vec<f64>> = (0..grid.ndim()).map(|k| grid.axis_coordinates(k)).collect();
+        Ok(match model.bounds(&axes)? {
+            Bound::Uniform(set) => DisturbanceBounds::Uniform(set),
+            Bound::Boxes { dim, lo, hi } => {
+                if lo.len() != dim * grid.len() || hi.len() != lo.len() {
+                    return Err(Error::input(
+                        "",
+                        format!("the model gave {} bounds for {dim} components at {} nodes", lo.len(), grid.len()),
+                    ));
+                }
+                DisturbanceBounds::PerNode(NodeBoxes { dim, nodes: grid.len(), lo, hi })
+            }
+        })
+    }
+
     /// No disturbance at all (a model without disturbance inputs).
     pub fn none() -> Self {
         DisturbanceBounds::Uniform(SetShape::Box { lo: vec![], hi: vec![] })
@@ -113,36 +113,5 @@ impl DisturbanceBounds {
             DisturbanceBounds::Uniform(s) => s.clone(),
             DisturbanceBounds::PerNode(b) => b.hull(grid.cell_corners(x).into_iter()),
         }
-    }
-}
-
-/// A constant box `lo ≤ d ≤ hi`.
-#[derive(Debug, Clone, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct BoxDisturbance {
-    pub lo: Vec<f64>,
-    pub hi: Vec<f64>,
-}
-
-#[typetag::serde(name = "Box")]
-impl DisturbanceModel for BoxDisturbance {
-    fn dim(&self) -> usize {
-        self.lo.len()
-    }
-    fn project(
-        &self,
-        components: &[usize],
-        _states: &[usize],
-        _ranges: &[(f64, f64)],
-    ) -> Result<Box<dyn DisturbanceModel>> {
-        crate::error::check::len("hi", self.hi.len(), self.lo.len(), "as many as `lo`")?;
-        Ok(Box::new(BoxDisturbance {
-            lo: components.iter().map(|&j| self.lo[j]).collect(),
-            hi: components.iter().map(|&j| self.hi[j]).collect(),
-        }))
-    }
-    fn bounds(&self, _grid: &Grid) -> Result<DisturbanceBounds> {
-        let set = BoxSet { lo: self.lo.clone(), hi: self.hi.clone() }.compile()?;
-        Ok(DisturbanceBounds::Uniform(set))
     }
 }

@@ -1,11 +1,12 @@
 //! The optimal safety control `u*(x)` from the interpolated value gradient, the worst-case
 //! disturbance, and RK4 rollouts under a disturbance policy.
 
-use crate::dynamics::{AffineTerms, System};
 use crate::error::{Error, Result};
-use crate::grid::Grid;
-use crate::hamiltonian::{optimal_inputs, Goal, Players};
-use crate::sets::{conic_support, SetShape};
+use crate::model::dynamics::AffineTerms;
+use crate::model::sets::{conic_support, SetShape};
+use crate::numerics::grid::Grid;
+use crate::numerics::hamiltonian::{optimal_inputs, Goal, Players};
+use crate::solve::system::System;
 
 /// How the disturbance behaves in a rollout.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -60,13 +61,13 @@ pub struct SafetyController<'a> {
     pub system: &'a System,
     pub grid: &'a Grid,
     pub values: &'a [f64],
-    pub disturbance: &'a crate::disturbance::DisturbanceBounds,
+    pub disturbance: &'a crate::numerics::field::DisturbanceBounds,
     pub players: Players,
 }
 
 impl<'a> SafetyController<'a> {
     /// The controller of a solved problem: its model, grid, disturbance bound and players.
-    pub fn new(system: &'a System, problem: &'a crate::Problem, values: &'a [f64]) -> Self {
+    pub fn new(system: &'a System, problem: &'a crate::solve::problem::Problem, values: &'a [f64]) -> Self {
         SafetyController {
             system,
             grid: &problem.grid,

@@ -7,8 +7,8 @@
 //! a set that was still shrinking was declared converged. An empty band never converges.
 
 use crate::error::{Error, Result};
-use crate::grid::{Grid, MAX_DIM};
-use crate::scalar::Real;
+use crate::numerics::grid::{Grid, MAX_DIM};
+use crate::numerics::scalar::Real;
 use rayon::prelude::*;
 
 /// Which nodes count as "near the zero level set".

@@ -6,9 +6,10 @@
 //! control is the per-subsystem controls. Each subsystem is solved on its own grid; the
 //! full grid is never built.
 
-use crate::dynamics::{AffineTerms, Dims, Dynamics, Subsystem, System};
 use crate::error::{Error, Result};
-use crate::sets::{BoxSet, InputSet, SetShape};
+use crate::model::dynamics::{AffineTerms, Dims, Dynamics, Subsystem};
+use crate::model::sets::{BoxSet, InputSet, SetShape};
+use crate::solve::system::System;
 
 /// A model restricted to one of its subsystems (the generic projection, used when the
 /// model offers no dedicated subsystem model).
@@ -36,7 +37,7 @@ impl Dynamics for Projected {
     fn affine(&self, x: &[f64], t: &mut AffineTerms) -> bool {
         // Coordinates outside the subsystem do not matter (checked when it is built); zero.
         let dims = self.full.dims();
-        let mut full_x = [0.0; crate::dynamics::MAX_STATE];
+        let mut full_x = [0.0; crate::model::dynamics::MAX_STATE];
         for (k, &s) in self.sub.states.iter().enumerate() {
             full_x[s] = x[k];
         }
@@ -89,7 +90,7 @@ fn probe_states(n: usize, count: usize) -> Vec<Vec<f64>> {
 
 /// The model's subsystems with checked models, for [`System::subsystems`].
 pub(crate) fn subsystems(model: &System) -> Result<Vec<(Subsystem, System)>> {
-    let subs = model.inner.declared_subsystems();
+    let subs = model.declared_subsystems();
     let control = model.control();
     if subs.is_empty() {
         return Ok(Vec::new());
@@ -107,8 +108,8 @@ pub(crate) fn subsystems(model: &System) -> Result<Vec<(Subsystem, System)>> {
         check_indices(&key, &sub.states, dims.state, "state", &mut states)?;
         check_indices(&key, &sub.controls, dims.control, "control", &mut controls)?;
         check_indices(&key, &sub.disturbances, dims.disturbance, "disturbance", &mut disturbances)?;
-        let system = match model.inner.subsystem_model(i) {
-            Some(system) => system?,
+        let system = match model.dedicated_subsystem(i) {
+            Some(system) => system.clone(),
             None => {
                 let SetShape::Box { lo, hi } = control else {
                     return Err(Error::input(

@@ -1,6 +1,7 @@
 //! The floating-point types value functions are stored in (f64 by default, f32 on request).
 
 use num_traits::Float;
+use serde::{Deserialize, Serialize};
 
 /// A storage scalar for value functions and stencils.
 pub trait Real: Float + Send + Sync + Copy + std::fmt::Debug + std::iter::Sum + 'static {
@@ -13,7 +14,7 @@ pub trait Real: Float + Send + Sync + Copy + std::fmt::Debug + std::iter::Sum + 
     fn from_f64(v: f64) -> Self;
     fn to_f64_lossy(self) -> f64;
     /// Tags a value function of this precision (a move, no copy).
-    fn into_values(v: Vec<Self>) -> crate::problem::Values;
+    fn into_values(v: Vec<Self>) -> Values;
 }
 
 impl Real for f64 {
@@ -27,8 +28,8 @@ impl Real for f64 {
     fn to_f64_lossy(self) -> f64 {
         self
     }
-    fn into_values(v: Vec<Self>) -> crate::problem::Values {
-        crate::problem::Values::F64(v)
+    fn into_values(v: Vec<Self>) -> Values {
+        Values::F64(v)
     }
 }
 
@@ -43,7 +44,48 @@ impl Real for f32 {
     fn to_f64_lossy(self) -> f64 {
         self as f64
     }
-    fn into_values(v: Vec<Self>) -> crate::problem::Values {
-        crate::problem::Values::F32(v)
+    fn into_values(v: Vec<Self>) -> Values {
+        Values::F32(v)
+    }
+}
+
+/// Storage precision of the value function.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Precision {
+    #[default]
+    F64,
+    F32,
+}
+
+/// A value function in the problem's precision.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Values {
+    F64(Vec<f64>),
+    F32(Vec<f32>),
+}
+
+impl Values {
+    pub fn len(&self) -> usize {
+        match self {
+            Values::F64(v) => v.len(),
+            Values::F32(v) => v.len(),
+        }
+    }
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+    /// The values widened to f64.
+    pub fn to_f64(&self) -> Vec<f64> {
+        match self {
+            Values::F64(v) => v.clone(),
+            Values::F32(v) => v.iter().map(|&x| x as f64).collect(),
+        }
+    }
+    pub fn precision(&self) -> Precision {
+        match self {
+            Values::F64(_) => Precision::F64,
+            Values::F32(_) => Precision::F32,
+        }
     }
 }

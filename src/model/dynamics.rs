@@ -1,14 +1,8 @@
-//! System models.
-//!
-//! [`Dynamics`] is the statically dispatched model the kernels call per grid node.
-//! [`DynamicsSpec`] is what a config names (`[dynamics] type = "..."`): a typetag-registered
-//! value that builds a [`System`], which erases the model type *once per solve* so the hot
-//! path stays monomorphic.
+//! System models: [`Dynamics`], the statically dispatched model the kernels call per grid
+//! node, its control-affine terms, and the subsystems it declares. (What a config names and
+//! how a model is erased for the solver is `solve::system`.)
 
-use crate::error::{Error, Result};
-use crate::sets::{ConicForm, InputSet, SetShape};
-use std::fmt::Debug;
-use std::sync::Arc;
+use crate::model::sets::InputSet;
 
 /// Dimensions of a model.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -163,11 +157,6 @@ pub trait Dynamics: Send + Sync + 'static {
     fn subsystems(&self) -> Vec<Subsystem> {
         Vec::new()
     }
-    /// A dedicated (faster) model for subsystem `index`; `None` lets hjr project this model
-    /// onto the subsystem generically. Either way hjr checks it against this model.
-    fn subsystem_model(&self, _index: usize) -> Option<Result<System>> {
-        None
-    }
     /// Names of the state coordinates, for reports and plots.
     fn state_names(&self) -> Vec<String> {
         (0..self.dims().state).map(|k| format!("x{k}")).collect()
@@ -197,98 +186,4 @@ pub struct Subsystem {
     pub controls: Vec<usize>,
     #[serde(default)]
     pub disturbances: Vec<usize>,
-}
-
-/// What a config's `[dynamics]` table deserializes into.
-///
-/// Implement it for a model with one line: `fn build(&self) -> Result<System> {
-/// System::new(self.clone()) }`, under `#[typetag::serde]`.
-#[typetag::serde(tag = "type")]
-pub trait DynamicsSpec: Debug + Send + Sync {
-    fn build(&self) -> Result<System>;
-}
-
-/// A model with its type erased once; every operation below runs monomorphic code.
-#[derive(Clone)]
-pub struct System {
-    pub(crate) inner: Arc<dyn crate::problem::ErasedModel>,
-}
-
-impl System {
-    /// Wraps a model, checking its control set.
-    pub fn new<D: Dynamics>(model: D) -> Result<System> {
-        let dims = model.dims();
-        if dims.state == 0 || dims.state > MAX_STATE {
-            return Err(Error::input("dynamics", format!("a model needs 1 to {MAX_STATE} states, got {}", dims.state)));
-        }
-        if dims.control > MAX_INPUT || dims.disturbance > MAX_INPUT {
-            return Err(Error::input(
-                "dynamics",
-                format!("a model may have at most {MAX_INPUT} controls and disturbances"),
-            ));
-        }
-        // Keys are relative to `[dynamics]`; the config layer re-roots them.
-        let control = model.control_set().compile().map_err(|e| e.under("control"))?;
-        if control.dim() != dims.control {
-            return Err(Error::input(
-                "control",
-                format!("expected a set of dimension {} (the model's controls), got {}", dims.control, control.dim()),
-            ));
-        }
-        let conic = model.control_set().conic();
-        Ok(System { inner: Arc::new(crate::problem::Model { model: Arc::new(model), control, conic }) })
-    }
-
-    pub fn dims(&self) -> Dims {
-        self.inner.dims()
-    }
-    pub fn state_names(&self) -> Vec<String> {
-        self.inner.state_names()
-    }
-    pub fn control(&self) -> &SetShape {
-        self.inner.control()
-    }
-    /// The control set as a conic program (for Clarabel point queries).
-    pub fn control_conic(&self) -> &ConicForm {
-        self.inner.control_conic()
-    }
-    /// Writes the control-affine terms at `x`; `false` if the model has none.
-    pub fn affine(&self, x: &[f64], terms: &mut AffineTerms) -> bool {
-        self.inner.affine(x, terms)
-    }
-    /// `f(x, u, d)`.
-    pub fn rate(&self, x: &[f64], u: &[f64], d: &[f64], out: &mut [f64]) {
-        self.inner.rate(x, u, d, out)
-    }
-    /// The model's subsystems with a model for each (dedicated or projected), each checked
-    /// to be self-contained and to agree with this model. Empty when not decomposable.
-    pub fn subsystems(&self) -> Result<Vec<(Subsystem, System)>> {
-        crate::decomposition::subsystems(self)
-    }
-    /// Solves a problem with this model (monomorphic inside), from `start` or from `c`. A
-    /// start here is a fresh march: its clock starts at 0 (see [`System::solve_from`]).
-    pub fn solve(
-        &self,
-        problem: &crate::problem::Problem,
-        start: Option<&crate::problem::Values>,
-        observer: &mut dyn crate::problem::Observer,
-    ) -> Result<crate::problem::Outcome> {
-        let start = start.map(|values| crate::problem::Start { values, elapsed: 0.0 });
-        self.inner.solve(problem, start, observer)
-    }
-    /// Solves from a start that has already covered `start.elapsed` of the horizon.
-    pub fn solve_from(
-        &self,
-        problem: &crate::problem::Problem,
-        start: Option<crate::problem::Start>,
-        observer: &mut dyn crate::problem::Observer,
-    ) -> Result<crate::problem::Outcome> {
-        self.inner.solve(problem, start, observer)
-    }
-}
-
-impl Debug for System {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        write!(f, "System({:?})", self.dims())
-    }
 }

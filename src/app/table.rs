@@ -3,11 +3,11 @@
 //! `prior` (cold start on the fine grid), `warm` (warm start on the fine grid, update only)
 //! and `new` (coarse-to-fine, warm-started in the update) — per (sub)problem.
 
-use crate::config::Config;
+use crate::app::config::Config;
+use crate::app::run::{same_job, solve_job, Solved};
 use crate::error::{Error, Result};
-use crate::problem::Silent;
-use crate::run::{same_job, solve_job, Solved};
-use crate::warm_start::{OnTighter, WarmStart};
+use crate::solve::problem::Silent;
+use crate::solve::warm_start::{OnTighter, WarmStart};
 use serde::{Deserialize, Serialize};
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -86,7 +86,7 @@ pub fn computation_table_with(
     let initial = Config::from_toml(text, overrides)?;
     // Warm starts from another bound and coarse levels speed up converging viability solves
     // only; elsewhere they are refused or dropped, and the table would measure nothing.
-    if initial.solve.mode != crate::Mode::Viability || initial.solve.tolerance == 0.0 {
+    if initial.solve.mode != crate::solve::problem::Mode::Viability || initial.solve.tolerance == 0.0 {
         return Err(Error::input(
             "solve.mode",
             format!(
@@ -101,7 +101,7 @@ pub fn computation_table_with(
     with_update.extend(update.iter().cloned());
     let updated = Config::from_toml(text, &with_update)?;
     // The `new` method's levels: the config's `solve.refine`, or one level at half resolution.
-    let staged = |set: &[String]| -> Result<Vec<crate::config::Job>> {
+    let staged = |set: &[String]| -> Result<Vec<crate::app::resolve::Job>> {
         let c = Config::from_toml(text, set)?;
         if !c.solve.refine.is_empty() {
             return c.jobs();
@@ -112,7 +112,7 @@ pub fn computation_table_with(
         Config::from_toml(text, &set)?.jobs()
     };
     // Refinement is a property of the `new` method only.
-    let fine = |c: &Config, key: &str| -> Result<Vec<crate::config::Job>> {
+    let fine = |c: &Config, key: &str| -> Result<Vec<crate::app::resolve::Job>> {
         let mut jobs = c.jobs()?;
         for j in &mut jobs {
             let last = j.levels.pop().ok_or_else(|| Error::input(key, "no levels"))?;

@@ -8,11 +8,12 @@
 //! `w` and the march can stall at the old, smaller safe set: still safe, not tight. The
 //! [`OnTighter`] policy decides what to do then.
 
-use crate::disturbance::{DisturbanceBounds, NodeBoxes};
 use crate::error::{Error, Result};
-use crate::grid::Grid;
-use crate::problem::{Mode, Outcome, Problem, Values};
-use crate::sets::SetShape;
+use crate::model::sets::SetShape;
+use crate::numerics::field::{DisturbanceBounds, NodeBoxes};
+use crate::numerics::grid::Grid;
+use crate::numerics::scalar::Values;
+use crate::solve::problem::{Mode, Outcome, Problem};
 use serde::{Deserialize, Serialize};
 
 /// What a warm start does when the new disturbance bound is tighter somewhere.
@@ -72,10 +73,10 @@ impl BoundRecord {
     }
 
     /// The record of any disturbance bound.
-    pub fn of_bounds(bounds: &crate::disturbance::DisturbanceBounds) -> Self {
+    pub fn of_bounds(bounds: &crate::numerics::field::DisturbanceBounds) -> Self {
         match bounds {
-            crate::disturbance::DisturbanceBounds::Uniform(set) => BoundRecord::of(set),
-            crate::disturbance::DisturbanceBounds::PerNode(b) => {
+            crate::numerics::field::DisturbanceBounds::Uniform(set) => BoundRecord::of(set),
+            crate::numerics::field::DisturbanceBounds::PerNode(b) => {
                 let range = |j: usize| &b.lo[j * b.nodes..(j + 1) * b.nodes];
                 let upper = |j: usize| &b.hi[j * b.nodes..(j + 1) * b.nodes];
                 let fold = |v: &[f64], f: fn(f64, f64) -> f64, init: f64| v.iter().cloned().fold(init, f);
@@ -411,7 +412,7 @@ pub fn prepare(warm: &WarmStart, problem: &Problem, policy: OnTighter) -> Result
             // Reset to c where the bound tightened, grown by the stencil reach; keep the rest.
             // Starting from any w ≥ c stays conservative; c ≤ V*_new where reset.
             (Some((tighter, _)), true) => {
-                let reset = grid.dilate(tighter, crate::stencil::GHOST);
+                let reset = grid.dilate(tighter, crate::numerics::stencil::GHOST);
                 let everywhere = !reset.contains(&false);
                 let mut v = on_grid()?;
                 v.iter_mut()
@@ -454,7 +455,7 @@ mod tests {
 
     #[test]
     fn state_dependent_bounds_compare_by_hull_and_core() {
-        use crate::disturbance::{DisturbanceBounds, NodeBoxes};
+        use crate::numerics::field::{DisturbanceBounds, NodeBoxes};
         // Two nodes: [-0.2, 0.1] and [-0.4, 0.3]; hull [-0.4, 0.3], core [-0.2, 0.1].
         let nodes = BoundRecord::of_bounds(&DisturbanceBounds::PerNode(NodeBoxes {
             dim: 1,

@@ -8,11 +8,11 @@
 //! interpolated `V` is `≤ −margin` (or, for the outside set, `V > 0` and `c ≤ 0`). The draws
 //! are uniform over the set, up to the interpolation of `V`.
 
-use crate::constraint::Shape;
-use crate::control::{DisturbancePolicy, SafetyController};
-use crate::dynamics::System;
 use crate::error::{Error, Result};
-use crate::problem::Problem;
+use crate::model::shape::Shape;
+use crate::safety::control::{DisturbancePolicy, SafetyController};
+use crate::solve::problem::Problem;
+use crate::solve::system::System;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 use std::time::Instant;
@@ -76,11 +76,16 @@ pub struct Verification {
 const EXAMPLE_PATHS: usize = 8;
 
 /// Uniform draws in the grid's box accepted by `keep`, from the seeded stream `seed`.
-fn draw(grid: &crate::Grid, n: usize, seed: u64, keep: &(dyn Fn(&[f64]) -> bool + Sync)) -> Vec<Vec<f64>> {
+fn draw(
+    grid: &crate::numerics::grid::Grid,
+    n: usize,
+    seed: u64,
+    keep: &(dyn Fn(&[f64]) -> bool + Sync),
+) -> Vec<Vec<f64>> {
     let d = grid.ndim();
     // Enough tries for sets down to 0.1 % of the box.
     let tries = 1000 * n.max(1);
-    let mut rng = crate::control::SplitMix(seed);
+    let mut rng = crate::safety::control::SplitMix(seed);
     let mut out = Vec::with_capacity(n);
     let mut x = vec![0.0; d];
     for _ in 0..tries {
@@ -198,7 +203,7 @@ pub fn verify(
     if !(settings.horizon >= 0.0 && settings.control_period > 0.0 && settings.margin >= 0.0) {
         return Err(Error::input("verify", "expected --horizon >= 0, a control period > 0 and --margin >= 0"));
     }
-    if problem.mode != crate::Mode::Viability {
+    if problem.mode != crate::solve::problem::Mode::Viability {
         return Err(Error::input(
             "verify",
             format!("only viability problems have a safe set to check, not {}", problem.mode.name()),
@@ -248,7 +253,7 @@ pub fn verify(
 pub fn verify_joint(
     name: &str,
     full: &System,
-    parts: &[(crate::dynamics::Subsystem, SafetyController)],
+    parts: &[(crate::model::dynamics::Subsystem, SafetyController)],
     shape: &dyn Shape,
     settings: &Settings,
 ) -> Result<Verification> {
@@ -284,10 +289,10 @@ pub fn verify_joint(
         .par_iter()
         .enumerate()
         .map(|(j, x0)| -> Result<Outcome> {
-            let mut rng = crate::control::SplitMix(settings.seed.wrapping_add(j as u64));
+            let mut rng = crate::safety::control::SplitMix(settings.seed.wrapping_add(j as u64));
             let mut x = x0.clone();
             let (mut u, mut d) = (vec![0.0; dims.control], vec![0.0; dims.disturbance]);
-            let mut rk4 = crate::control::Rk4::new(dims.state);
+            let mut rk4 = crate::safety::control::Rk4::new(dims.state);
             let mut watch = Watch::default();
             watch.see(shape.value(&x), 0.0)?;
             for p in 1..=periods {
@@ -307,94 +312,4 @@ pub fn verify_joint(
         })
         .collect::<Result<_>>()?;
     Ok(summarize(name, &starts, &results, settings, clock))
-}
-
-/// The verification of a whole output directory.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct Report {
-    pub problems: Vec<Verification>,
-}
-
-/// Checks every viability problem of an output directory (or the one named `name`), using
-/// the config `hjr solve` saved there (`DIR/config.toml`); writes `DIR/verify.json`.
-pub fn verify_dir(dir: &std::path::Path, name: Option<&str>, settings: &Settings) -> Result<Report> {
-    let config_path = dir.join("config.toml");
-    let text = std::fs::read_to_string(&config_path).map_err(|_| {
-        Error::input(
-            config_path.display().to_string(),
-            "missing: `hjr verify` reads the config that `hjr solve` saves beside its outputs (re-run the solve)",
-        )
-    })?;
-    let mut config = crate::config::Config::from_toml(&text, &[])?;
-    // Only the config's own grid is checked: coarse levels need not be rebuilt.
-    config.solve.refine.clear();
-    let report = crate::output::Report::read(dir)?;
-    // Check against the bounds that were solved, not a refit of today's data file.
-    let mut recorded = std::collections::HashMap::new();
-    for entry in &report.problems {
-        if let Some(bounds) = entry.read_bounds(dir, &entry.grid.grid()?)? {
-            recorded.insert(entry.name.clone(), (entry.grid.grid()?, bounds));
-        }
-    }
-    if let Some(n) = name {
-        if !report.problems.iter().any(|p| p.name == n) {
-            let names: Vec<&str> = report.problems.iter().map(|p| p.name.as_str()).collect();
-            return Err(Error::input(
-                "--name",
-                format!("no problem `{n}` in {}; it has {}", dir.display(), names.join(", ")),
-            ));
-        }
-    }
-    if config.solve.mode != crate::Mode::Viability {
-        return Err(Error::input(
-            "solve.mode",
-            format!("only viability problems have a safe set to check, not {}", config.solve.mode.name()),
-        ));
-    }
-    let full_shape =
-        config.constraint.as_deref().ok_or_else(|| Error::input("constraint", "the saved config has no constraint"))?;
-    let mut out = Vec::new();
-    let jobs = config.jobs_with_bounds(&|name, grid| {
-        recorded
-            .get(name)
-            .filter(|(g, _)| g == grid)
-            .map(|(_, b)| crate::disturbance::DisturbanceBounds::PerNode(b.clone()))
-    })?;
-    let mut parts_data = Vec::new();
-    for job in &jobs {
-        let problem = job.fine();
-        if name.is_some_and(|n| n != problem.name) || !report.problems.iter().any(|p| p.name == problem.name) {
-            continue;
-        }
-        let (_, grid, values) = crate::output::Report::load(dir, Some(&problem.name))?;
-        if grid != problem.grid {
-            return Err(Error::input(problem.name.clone(), "the value file's grid differs from the saved config's"));
-        }
-        let projected;
-        let shape: &dyn Shape = match &job.subsystem {
-            Some(sub) => {
-                projected = full_shape.project(&sub.states)?;
-                &*projected
-            }
-            None => full_shape,
-        };
-        let values = values.to_f64();
-        out.push(verify(&job.system, problem, shape, &values, settings)?);
-        if let Some(sub) = &job.subsystem {
-            parts_data.push((sub.clone(), job, values));
-        }
-    }
-    // Decomposed: also check the full model with all subsystem controllers at once.
-    if name.is_none() && !parts_data.is_empty() && parts_data.len() == jobs.len() {
-        let full = config.dynamics.build()?;
-        let parts: Vec<(crate::dynamics::Subsystem, SafetyController)> = parts_data
-            .iter()
-            .map(|(sub, job, values)| (sub.clone(), SafetyController::new(&job.system, job.fine(), values)))
-            .collect();
-        out.push(verify_joint(&format!("{} (joint)", config.name), &full, &parts, full_shape, settings)?);
-    }
-    let report = Report { problems: out };
-    let json = serde_json::to_string_pretty(&report).map_err(|e| Error::io(dir, e))?;
-    crate::output::write_atomically(&dir.join("verify.json"), |w| std::io::Write::write_all(w, json.as_bytes()))?;
-    Ok(report)
 }

@@ -2,8 +2,9 @@
 //! renamed, so an interrupted run never leaves a half-written file.
 
 use crate::error::{Error, Result};
-use crate::grid::Grid;
-use crate::problem::{Outcome, Problem, Values};
+use crate::numerics::grid::Grid;
+use crate::numerics::scalar::Values;
+use crate::solve::problem::{Outcome, Problem};
 use ndarray::{ArrayD, ArrayViewD, IxDyn};
 use ndarray_npy::{ReadNpyExt, WriteNpyExt};
 use serde::{Deserialize, Serialize};
@@ -113,13 +114,13 @@ pub struct ProblemReport {
     pub scheme: String,
     /// The disturbance bound the problem was solved for (compared by later warm starts).
     #[serde(default)]
-    pub disturbance: Option<crate::warm_start::BoundRecord>,
+    pub disturbance: Option<crate::solve::warm_start::BoundRecord>,
     /// Per refinement level, coarsest first; the last is the config's grid.
     #[serde(default)]
     pub levels: Vec<LevelReport>,
     /// How a warm start was used, if any.
     #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub warm_start: Option<crate::warm_start::WarmReport>,
+    pub warm_start: Option<crate::solve::warm_start::WarmReport>,
     /// The earlier problem this one was identical to (its solution is reused, seconds 0).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub same_as: Option<String>,
@@ -143,7 +144,7 @@ pub struct ProblemReport {
 impl ProblemReport {
     /// The per-node disturbance bounds this problem was solved for (`<name>.bounds.npy`),
     /// when they were state dependent.
-    pub fn read_bounds(&self, dir: &Path, grid: &Grid) -> Result<Option<crate::disturbance::NodeBoxes>> {
+    pub fn read_bounds(&self, dir: &Path, grid: &Grid) -> Result<Option<crate::numerics::field::NodeBoxes>> {
         let Some(file) = &self.bounds_file else { return Ok(None) };
         let path = dir.join(file);
         let (shape, v) = read_npy(&path)?;
@@ -156,7 +157,7 @@ impl ProblemReport {
         }
         let v = v.to_f64();
         let half = v.len() / 2;
-        Ok(Some(crate::disturbance::NodeBoxes {
+        Ok(Some(crate::numerics::field::NodeBoxes {
             dim,
             nodes: grid.len(),
             lo: v[..half].to_vec(),
@@ -200,7 +201,7 @@ impl ProblemReport {
             },
             scheme: format!("LaxFriedrichs/{}/{}/{:?}/cfl={}", s.spatial.name(), s.time.name(), s.dissipation, s.cfl)
                 .to_lowercase(),
-            disturbance: Some(crate::warm_start::BoundRecord::of_bounds(&problem.disturbance)),
+            disturbance: Some(crate::solve::warm_start::BoundRecord::of_bounds(&problem.disturbance)),
             levels: Vec::new(),
             warm_start: None,
             same_as: None,

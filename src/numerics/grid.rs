@@ -6,7 +6,7 @@
 //! (last axis contiguous).
 
 use crate::error::{check, Error, Result};
-use crate::scalar::Real;
+use crate::numerics::scalar::Real;
 use serde::{Deserialize, Serialize};
 
 /// The largest dimension the engine accepts: O(N^D) memory makes more pointless.
@@ -255,10 +255,10 @@ impl Grid {
     pub fn upwind_gradients<T: Real>(
         &self,
         values: &[T],
-        spatial: crate::stencil::Spatial,
-        boundary: crate::boundary::Boundary,
+        spatial: crate::numerics::stencil::Spatial,
+        boundary: crate::numerics::boundary::Boundary,
     ) -> Vec<(Vec<T>, Vec<T>)> {
-        use crate::stencil::{Window, GHOST};
+        use crate::numerics::stencil::{Window, GHOST};
         (0..self.ndim())
             .map(|k| {
                 let (n, stride) = (self.shape[k], self.strides[k]);
@@ -391,8 +391,8 @@ mod tests {
 
     #[test]
     fn upwind_gradients_match_the_derivative_on_every_axis() {
-        use crate::boundary::Boundary;
-        use crate::stencil::Spatial;
+        use crate::numerics::boundary::Boundary;
+        use crate::numerics::stencil::Spatial;
         let tau = std::f64::consts::TAU;
         let g = Grid::new(&[0.0, -1.0], &[tau, 1.0], &[64, 41], &[0]).unwrap();
         let v: Vec<f64> = g.map_nodes(|x| x[0].sin() + x[1] * x[1]);

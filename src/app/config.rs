@@ -1,0 +1,251 @@
+//! Where a config is read: TOML text → [`Config`], with `--set` overrides, every error
+//! naming its key path. Validation and resolution into problems is `app::resolve`.
+
+use crate::error::{Error, Result};
+use crate::model::disturbance::DisturbanceModel;
+use crate::model::shape::Shape;
+use crate::numerics::scalar::Precision;
+use crate::numerics::scheme::{LaxFriedrichs, Scheme};
+use crate::solve::problem::Mode;
+use crate::solve::system::DynamicsSpec;
+use serde::Deserialize;
+use std::path::Path;
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Config {
+    pub name: String,
+    #[serde(default)]
+    pub precision: Precision,
+    pub dynamics: Box<dyn DynamicsSpec>,
+    #[serde(default)]
+    pub disturbance: Option<Box<dyn DisturbanceModel>>,
+    #[serde(default)]
+    pub constraint: Option<Box<dyn Shape>>,
+    #[serde(default)]
+    pub target: Option<Box<dyn Shape>>,
+    pub grid: GridConfig,
+    #[serde(default = "default_scheme")]
+    pub scheme: Box<dyn Scheme>,
+    pub solve: SolveConfig,
+}
+
+fn default_scheme() -> Box<dyn Scheme> {
+    Box::new(LaxFriedrichs::default())
+}
+
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct GridConfig {
+    pub lo: Vec<f64>,
+    pub hi: Vec<f64>,
+    pub shape: Vec<usize>,
+    #[serde(default)]
+    pub periodic: Vec<usize>,
+}
+
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SolveConfig {
+    pub mode: Mode,
+    pub horizon: f64,
+    #[serde(default = "default_check_every")]
+    pub check_every: f64,
+    #[serde(default = "default_tolerance")]
+    pub tolerance: f64,
+    /// Half-width of the convergence band in value units; default: the nodes within
+    /// `band_cells` cells of the zero level set.
+    #[serde(default)]
+    pub band: Option<f64>,
+    #[serde(default = "two")]
+    pub band_cells: usize,
+    /// Share of the nodes that may still change sides at a converged check (default 0).
+    #[serde(default)]
+    pub flip_share: f64,
+    /// Viability values are clipped at this level: the largest `c` on the grid by default,
+    /// and no lower (a higher cap is allowed). In the continuum any cap `M > 0` leaves the
+    /// sub-zero level sets alone; the discrete scheme is not cap-invariant, and on the
+    /// double integrator (201², WENO5) caps below max c = 0.5 labelled 7 (0.1), 149 (0.02)
+    /// and 387 (0.005) unsafe nodes safe, while max c and every larger cap labelled none.
+    #[serde(default)]
+    pub value_cap: Option<f64>,
+    /// Coarser grid shapes to converge on first, coarsest first (coarse-to-fine).
+    #[serde(default)]
+    pub refine: Vec<Vec<usize>>,
+    /// What a warm start does when the new disturbance bound is tighter than the old.
+    #[serde(default)]
+    pub on_tighter: crate::solve::warm_start::OnTighter,
+    /// Solve a decomposable model per subsystem: by default in viability mode (the only
+    /// mode where `V = max_i V_i` holds); `true` in another mode is refused, `false` solves
+    /// the model whole.
+    #[serde(default)]
+    pub decompose: Option<bool>,
+    /// `"uniform"` (default, time-accurate) or `"local"` (per-node pseudo-time steps).
+    #[serde(default)]
+    pub time_steps: crate::solve::problem::TimeSteps,
+}
+
+fn two() -> usize {
+    2
+}
+
+fn default_check_every() -> f64 {
+    0.1
+}
+fn default_tolerance() -> f64 {
+    1e-4
+}
+
+/// Parses a `--set KEY=VALUE` value as TOML (`[0.5]`, `1e-3`, `"weno5"`); a bare word that is
+/// not TOML is taken as a string, so `--set scheme.spatial=eno2` works unquoted.
+fn parse_override_value(key: &str, text: &str) -> Result<toml::Value> {
+    match toml::from_str::<toml::Table>(&format!("v = {text}")) {
+        Ok(mut t) => Ok(t.remove("v").expect("the table has the key it was parsed with")),
+        Err(_) if !text.is_empty() && text.chars().all(|c| c.is_alphanumeric() || "_-.".contains(c)) => {
+            Ok(toml::Value::String(text.to_string()))
+        }
+        Err(e) => Err(Error::input(key, format!("`--set` value `{text}` is not a TOML value: {}", e.message()))),
+    }
+}
+
+/// A TOML table, as configs are parsed before deserialization.
+pub type TomlTable = toml::Table;
+
+/// Parses config text into a TOML table; syntax errors give the line and column.
+pub fn parse_table(text: &str) -> Result<TomlTable> {
+    toml::from_str(text).map_err(|e| {
+        let at = e.span().map(|s| line_col(text, s.start)).unwrap_or_default();
+        Error::input("", format!("invalid TOML{at}: {}", e.message()))
+    })
+}
+
+/// Applies `KEY=VALUE` overrides (dotted key paths, created as needed) to a TOML table.
+pub fn apply_overrides(table: &mut toml::Table, overrides: &[String]) -> Result<()> {
+    for item in overrides {
+        let (key, text) =
+            item.split_once('=').ok_or_else(|| Error::input("--set", format!("expected KEY=VALUE, got `{item}`")))?;
+        let key = key.trim();
+        let value = parse_override_value(key, text.trim())?;
+        let parts: Vec<&str> = key.split('.').collect();
+        if parts.iter().any(|p| p.is_empty()) {
+            return Err(Error::input("--set", format!("`{key}` is not a dotted key path")));
+        }
+        let mut node = &mut *table;
+        for (depth, part) in parts[..parts.len() - 1].iter().enumerate() {
+            let entry = node.entry(part.to_string()).or_insert_with(|| toml::Value::Table(toml::Table::new()));
+            node = entry.as_table_mut().ok_or_else(|| {
+                Error::input(
+                    parts[..=depth].join("."),
+                    format!("`--set {key}` needs a table here, the config has a value"),
+                )
+            })?;
+        }
+        node.insert(parts[parts.len() - 1].to_string(), value);
+    }
+    Ok(())
+}
+
+impl Config {
+    /// Reads a config file, applies `--set` overrides and deserializes it.
+    pub fn from_file(path: &Path, overrides: &[String]) -> Result<Config> {
+        let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
+        Config::from_toml(&text, overrides).map_err(|mut e| {
+            if e.key.is_empty() {
+                e.key = path.display().to_string();
+            }
+            e
+        })
+    }
+
+    /// The config text with `overrides` applied, as TOML (what `hjr solve` saves beside
+    /// its outputs, so that later commands see exactly what was solved).
+    pub fn effective_toml(text: &str, overrides: &[String]) -> Result<String> {
+        let mut table = parse_table(text)?;
+        apply_overrides(&mut table, overrides)?;
+        toml::to_string(&table).map_err(|e| Error::input("", format!("the config cannot be written back: {e}")))
+    }
+
+    /// Parses TOML text with overrides.
+    pub fn from_toml(text: &str, overrides: &[String]) -> Result<Config> {
+        let mut table = parse_table(text)?;
+        apply_overrides(&mut table, overrides)?;
+        Config::from_table(table)
+    }
+
+    /// Deserializes a TOML table, reporting the key path of the first error.
+    pub fn from_table(mut table: toml::Table) -> Result<Config> {
+        // `[scheme]` may omit `type`: Lax–Friedrichs is the default scheme.
+        if let Some(scheme) = table.get_mut("scheme").and_then(toml::Value::as_table_mut) {
+            scheme.entry("type").or_insert_with(|| toml::Value::String("LaxFriedrichs".into()));
+        }
+        let value = toml::Value::Table(table);
+        serde_path_to_error::deserialize(value.clone()).map_err(|e| {
+            let path = e.path().to_string();
+            let key = if path == "." { String::new() } else { path };
+            let message = e.into_inner().message().to_string();
+            Error::input(refine_key(&value, key, &message), message)
+        })
+    }
+}
+
+/// Plugin tables (`type = "..."`) are buffered by typetag, which hides the inner key from
+/// the path tracker; recover it from the message where it names the field or the value.
+fn refine_key(root: &toml::Value, key: String, message: &str) -> String {
+    let quoted = |prefix: &str| message.strip_prefix(prefix).and_then(|m| m.split('`').next()).map(str::to_string);
+    if let Some(field) = quoted("unknown field `").or_else(|| quoted("missing field `")) {
+        if key.rsplit('.').next() == Some(field.as_str()) {
+            return key; // the path tracker already reached the field
+        }
+    }
+    let mut node = root;
+    for part in key.split('.').filter(|p| !p.is_empty()) {
+        match node.get(part) {
+            Some(next) => node = next,
+            None => return key,
+        }
+    }
+    let Some(table) = node.as_table() else { return key };
+    let join = |field: &str| if key.is_empty() { field.to_string() } else { format!("{key}.{field}") };
+    if let Some(field) = quoted("unknown field `").or_else(|| quoted("missing field `")) {
+        return join(&field);
+    }
+    if let Some(variant) = quoted("unknown variant `") {
+        if let Some((field, _)) = table.iter().find(|(_, v)| v.as_str() == Some(variant.as_str())) {
+            return join(field);
+        }
+    }
+    key
+}
+
+fn line_col(text: &str, offset: usize) -> String {
+    let before = &text[..offset.min(text.len())];
+    let line = before.matches('\n').count() + 1;
+    let col = before.rsplit('\n').next().map_or(0, |l| l.chars().count()) + 1;
+    format!(" at line {line}, column {col}")
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn overrides_set_nested_keys_with_toml_values() {
+        let mut t: toml::Table = toml::from_str("[disturbance]\nlo = [-0.2]\n").unwrap();
+        apply_overrides(
+            &mut t,
+            &["disturbance.hi=[0.5]".into(), "scheme.spatial=eno2".into(), "solve.horizon = 3".into()],
+        )
+        .unwrap();
+        assert_eq!(t["disturbance"]["hi"].as_array().unwrap()[0].as_float(), Some(0.5));
+        assert_eq!(t["scheme"]["spatial"].as_str(), Some("eno2"));
+        assert_eq!(t["solve"]["horizon"].as_integer(), Some(3));
+    }
+
+    #[test]
+    fn overrides_reject_paths_through_values() {
+        let mut t: toml::Table = toml::from_str("name = \"x\"\n").unwrap();
+        let e = apply_overrides(&mut t, &["name.inner=1".into()]).unwrap_err();
+        assert_eq!(e.key, "name");
+        assert_eq!(apply_overrides(&mut t, &["novalue".into()]).unwrap_err().key, "--set");
+    }
+}

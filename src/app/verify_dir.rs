@@ -1,0 +1,99 @@
+//! `hjr verify` on an output directory: rebuild each problem from the config `hjr solve`
+//! saved there, with the disturbance bounds that were solved, check it by simulation
+//! (`safety::verify`), and write `verify.json`.
+
+use crate::error::{Error, Result};
+use crate::model::shape::Shape;
+use crate::safety::control::SafetyController;
+use crate::safety::verify::{verify, verify_joint, Settings, Verification};
+use serde::{Deserialize, Serialize};
+
+/// The verification of a whole output directory.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Report {
+    pub problems: Vec<Verification>,
+}
+
+/// Checks every viability problem of an output directory (or the one named `name`), using
+/// the config `hjr solve` saved there (`DIR/config.toml`); writes `DIR/verify.json`.
+pub fn verify_dir(dir: &std::path::Path, name: Option<&str>, settings: &Settings) -> Result<Report> {
+    let config_path = dir.join("config.toml");
+    let text = std::fs::read_to_string(&config_path).map_err(|_| {
+        Error::input(
+            config_path.display().to_string(),
+            "missing: `hjr verify` reads the config that `hjr solve` saves beside its outputs (re-run the solve)",
+        )
+    })?;
+    let mut config = crate::app::config::Config::from_toml(&text, &[])?;
+    // Only the config's own grid is checked: coarse levels need not be rebuilt.
+    config.solve.refine.clear();
+    let report = crate::app::output::Report::read(dir)?;
+    // Check against the bounds that were solved, not a refit of today's data file.
+    let mut recorded = std::collections::HashMap::new();
+    for entry in &report.problems {
+        if let Some(bounds) = entry.read_bounds(dir, &entry.grid.grid()?)? {
+            recorded.insert(entry.name.clone(), (entry.grid.grid()?, bounds));
+        }
+    }
+    if let Some(n) = name {
+        if !report.problems.iter().any(|p| p.name == n) {
+            let names: Vec<&str> = report.problems.iter().map(|p| p.name.as_str()).collect();
+            return Err(Error::input(
+                "--name",
+                format!("no problem `{n}` in {}; it has {}", dir.display(), names.join(", ")),
+            ));
+        }
+    }
+    if config.solve.mode != crate::solve::problem::Mode::Viability {
+        return Err(Error::input(
+            "solve.mode",
+            format!("only viability problems have a safe set to check, not {}", config.solve.mode.name()),
+        ));
+    }
+    let full_shape =
+        config.constraint.as_deref().ok_or_else(|| Error::input("constraint", "the saved config has no constraint"))?;
+    let mut out = Vec::new();
+    let jobs = config.jobs_with_bounds(&|name, grid| {
+        recorded
+            .get(name)
+            .filter(|(g, _)| g == grid)
+            .map(|(_, b)| crate::numerics::field::DisturbanceBounds::PerNode(b.clone()))
+    })?;
+    let mut parts_data = Vec::new();
+    for job in &jobs {
+        let problem = job.fine();
+        if name.is_some_and(|n| n != problem.name) || !report.problems.iter().any(|p| p.name == problem.name) {
+            continue;
+        }
+        let (_, grid, values) = crate::app::output::Report::load(dir, Some(&problem.name))?;
+        if grid != problem.grid {
+            return Err(Error::input(problem.name.clone(), "the value file's grid differs from the saved config's"));
+        }
+        let projected;
+        let shape: &dyn Shape = match &job.subsystem {
+            Some(sub) => {
+                projected = full_shape.project(&sub.states)?;
+                &*projected
+            }
+            None => full_shape,
+        };
+        let values = values.to_f64();
+        out.push(verify(&job.system, problem, shape, &values, settings)?);
+        if let Some(sub) = &job.subsystem {
+            parts_data.push((sub.clone(), job, values));
+        }
+    }
+    // Decomposed: also check the full model with all subsystem controllers at once.
+    if name.is_none() && !parts_data.is_empty() && parts_data.len() == jobs.len() {
+        let full = config.dynamics.build()?;
+        let parts: Vec<(crate::model::dynamics::Subsystem, SafetyController)> = parts_data
+            .iter()
+            .map(|(sub, job, values)| (sub.clone(), SafetyController::new(&job.system, job.fine(), values)))
+            .collect();
+        out.push(verify_joint(&format!("{} (joint)", config.name), &full, &parts, full_shape, settings)?);
+    }
+    let report = Report { problems: out };
+    let json = serde_json::to_string_pretty(&report).map_err(|e| Error::io(dir, e))?;
+    crate::app::output::write_atomically(&dir.join("verify.json"), |w| std::io::Write::write_all(w, json.as_bytes()))?;
+    Ok(report)
+}

@@ -1,0 +1,171 @@
+//! The type-erased model the solver runs ([`System`]) and what a config names to build one
+//! ([`DynamicsSpec`]).
+//!
+//! [`DynamicsSpec`] is a typetag-registered value (`[dynamics] type = "..."`) that builds a
+//! [`System`], which erases the model type *once per solve*, so the per-node code stays
+//! monomorphic in the model and the precision.
+
+use crate::error::{Error, Result};
+use crate::model::dynamics::{AffineTerms, Dims, Dynamics, Subsystem, MAX_INPUT, MAX_STATE};
+use crate::model::sets::{ConicForm, SetShape};
+use crate::numerics::scalar::{Precision, Values};
+use crate::solve::problem::{Observer, Outcome, Problem, Start};
+use std::fmt::Debug;
+use std::sync::Arc;
+
+/// What a config's `[dynamics]` table deserializes into.
+///
+/// Implement it for a model with one line: `fn build(&self) -> Result<System> {
+/// System::new(self.clone()) }`, under `#[typetag::serde]`.
+#[typetag::serde(tag = "type")]
+pub trait DynamicsSpec: Debug + Send + Sync {
+    fn build(&self) -> Result<System>;
+}
+
+/// A model with its type erased once; every operation below runs monomorphic code.
+#[derive(Clone)]
+pub struct System {
+    inner: Arc<dyn ErasedModel>,
+    /// Dedicated (faster) models of the declared subsystems, by index; `None` entries are
+    /// projected from this model generically. Either way they are checked against it.
+    dedicated: Arc<Vec<Option<System>>>,
+}
+
+impl System {
+    /// Wraps a model, checking its control set.
+    pub fn new<D: Dynamics>(model: D) -> Result<System> {
+        let dims = model.dims();
+        if dims.state == 0 || dims.state > MAX_STATE {
+            return Err(Error::input("dynamics", format!("a model needs 1 to {MAX_STATE} states, got {}", dims.state)));
+        }
+        if dims.control > MAX_INPUT || dims.disturbance > MAX_INPUT {
+            return Err(Error::input(
+                "dynamics",
+                format!("a model may have at most {MAX_INPUT} controls and disturbances"),
+            ));
+        }
+        // Keys are relative to `[dynamics]`; the config layer re-roots them.
+        let control = model.control_set().compile().map_err(|e| e.under("control"))?;
+        if control.dim() != dims.control {
+            return Err(Error::input(
+                "control",
+                format!("expected a set of dimension {} (the model's controls), got {}", dims.control, control.dim()),
+            ));
+        }
+        let conic = model.control_set().conic();
+        Ok(System {
+            inner: Arc::new(Model { model: Arc::new(model), control, conic }),
+            dedicated: Arc::new(Vec::new()),
+        })
+    }
+
+    /// This system with dedicated models for its declared subsystems (by index, `None` for
+    /// one hjr should project generically), as a model whose subsystems have a faster form
+    /// of their own offers them (the quadrotors' lateral and vertical models).
+    pub fn with_subsystem_models(mut self, models: Vec<Option<System>>) -> System {
+        self.dedicated = Arc::new(models);
+        self
+    }
+
+    /// The subsystems the model declares.
+    pub(crate) fn declared_subsystems(&self) -> Vec<Subsystem> {
+        self.inner.declared_subsystems()
+    }
+
+    /// The dedicated model of subsystem `index`, if one was given.
+    pub(crate) fn dedicated_subsystem(&self, index: usize) -> Option<&System> {
+        self.dedicated.get(index).and_then(Option::as_ref)
+    }
+
+    pub fn dims(&self) -> Dims {
+        self.inner.dims()
+    }
+    pub fn state_names(&self) -> Vec<String> {
+        self.inner.state_names()
+    }
+    pub fn control(&self) -> &SetShape {
+        self.inner.control()
+    }
+    /// The control set as a conic program (for Clarabel point queries).
+    pub fn control_conic(&self) -> &ConicForm {
+        self.inner.control_conic()
+    }
+    /// Writes the control-affine terms at `x`; `false` if the model has none.
+    pub fn affine(&self, x: &[f64], terms: &mut AffineTerms) -> bool {
+        self.inner.affine(x, terms)
+    }
+    /// `f(x, u, d)`.
+    pub fn rate(&self, x: &[f64], u: &[f64], d: &[f64], out: &mut [f64]) {
+        self.inner.rate(x, u, d, out)
+    }
+    /// The model's subsystems with a model for each (dedicated or projected), each checked
+    /// to be self-contained and to agree with this model. Empty when not decomposable.
+    pub fn subsystems(&self) -> Result<Vec<(Subsystem, System)>> {
+        crate::solve::decomposition::subsystems(self)
+    }
+    /// Solves a problem with this model (monomorphic inside), from `start` or from `c`. A
+    /// start here is a fresh march: its clock starts at 0 (see [`System::solve_from`]).
+    pub fn solve(&self, problem: &Problem, start: Option<&Values>, observer: &mut dyn Observer) -> Result<Outcome> {
+        let start = start.map(|values| Start { values, elapsed: 0.0 });
+        self.inner.solve(problem, start, observer)
+    }
+    /// Solves from a start that has already covered `start.elapsed` of the horizon.
+    pub fn solve_from(&self, problem: &Problem, start: Option<Start>, observer: &mut dyn Observer) -> Result<Outcome> {
+        self.inner.solve(problem, start, observer)
+    }
+}
+
+impl Debug for System {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "System({:?})", self.dims())
+    }
+}
+
+/// The operations a [`System`] offers, with the model type erased.
+trait ErasedModel: Send + Sync {
+    fn dims(&self) -> Dims;
+    fn state_names(&self) -> Vec<String>;
+    fn control(&self) -> &SetShape;
+    fn control_conic(&self) -> &ConicForm;
+    fn affine(&self, x: &[f64], terms: &mut AffineTerms) -> bool;
+    fn rate(&self, x: &[f64], u: &[f64], d: &[f64], out: &mut [f64]);
+    fn solve(&self, problem: &Problem, start: Option<Start>, observer: &mut dyn Observer) -> Result<Outcome>;
+    fn declared_subsystems(&self) -> Vec<Subsystem>;
+}
+
+struct Model<D> {
+    model: Arc<D>,
+    control: SetShape,
+    conic: ConicForm,
+}
+
+impl<D: Dynamics> ErasedModel for Model<D> {
+    fn dims(&self) -> Dims {
+        self.model.dims()
+    }
+    fn state_names(&self) -> Vec<String> {
+        self.model.state_names()
+    }
+    fn control(&self) -> &SetShape {
+        &self.control
+    }
+    fn control_conic(&self) -> &ConicForm {
+        &self.conic
+    }
+    fn affine(&self, x: &[f64], terms: &mut AffineTerms) -> bool {
+        terms.clear();
+        self.model.affine(x, terms)
+    }
+    fn rate(&self, x: &[f64], u: &[f64], d: &[f64], out: &mut [f64]) {
+        self.model.rate(x, u, d, out)
+    }
+    fn solve(&self, problem: &Problem, start: Option<Start>, observer: &mut dyn Observer) -> Result<Outcome> {
+        match problem.precision {
+            Precision::F64 => super::march::solve::<D, f64>(&*self.model, &self.control, problem, start, observer),
+            Precision::F32 => super::march::solve::<D, f32>(&*self.model, &self.control, problem, start, observer),
+        }
+    }
+    fn declared_subsystems(&self) -> Vec<Subsystem> {
+        self.model.subsystems()
+    }
+}
