@@ -100,6 +100,20 @@ impl SetShape {
         }
     }
 
+    /// Whether `p` lies in the set, up to `tol` (a polytope asks Clarabel whether `p` is a
+    /// convex combination of its vertices).
+    pub fn contains(&self, p: &[f64], tol: f64) -> bool {
+        match self {
+            SetShape::Box { lo, hi } => {
+                p.iter().zip(lo.iter().zip(hi)).all(|(v, (l, h))| *v >= l - tol && *v <= h + tol)
+            }
+            SetShape::Ball { center, radius } => {
+                p.iter().zip(center).map(|(a, c)| (a - c).powi(2)).sum::<f64>().sqrt() <= radius + tol
+            }
+            SetShape::Polytope { dim, vertices } => in_hull(*dim, vertices, p, tol),
+        }
+    }
+
     /// Support value only, without the maximizer.
     #[inline]
     pub fn support_value(&self, c: &[f64]) -> f64 {
@@ -117,6 +131,46 @@ impl SetShape {
                 .fold(f64::NEG_INFINITY, f64::max),
         }
     }
+}
+
+/// Whether `p` is within `tol` of the convex hull of `vertices` (a feasibility LP over the
+/// convex weights, the components' residual bounded by `tol`).
+fn in_hull(dim: usize, vertices: &[f64], p: &[f64], tol: f64) -> bool {
+    use clarabel::algebra::CscMatrix;
+    use clarabel::solver::{DefaultSettingsBuilder, DefaultSolver, IPSolver, SolverStatus, SupportedConeT};
+    let k = vertices.len() / dim;
+    // Rows: Σλ = 1 (zero cone); ±(Vᵀλ − p) ≤ tol (2·dim nonnegative rows); −λ ≤ 0.
+    let mut rows: Vec<Vec<f64>> = vec![vec![1.0; k]];
+    let mut b = vec![1.0];
+    for j in 0..dim {
+        let col: Vec<f64> = (0..k).map(|i| vertices[i * dim + j]).collect();
+        rows.push(col.clone());
+        b.push(p[j] + tol);
+        rows.push(col.iter().map(|v| -v).collect());
+        b.push(tol - p[j]);
+    }
+    for i in 0..k {
+        rows.push((0..k).map(|c| if c == i { -1.0 } else { 0.0 }).collect());
+        b.push(0.0);
+    }
+    let (mut colptr, mut rowval, mut nzval) = (vec![0usize], Vec::new(), Vec::new());
+    for col in 0..k {
+        for (r, row) in rows.iter().enumerate() {
+            if row[col] != 0.0 {
+                rowval.push(r);
+                nzval.push(row[col]);
+            }
+        }
+        colptr.push(rowval.len());
+    }
+    let a = CscMatrix::new(rows.len(), k, colptr, rowval, nzval);
+    let cones = [SupportedConeT::ZeroConeT(1), SupportedConeT::NonnegativeConeT(2 * dim + k)];
+    let Ok(settings) = DefaultSettingsBuilder::default().verbose(false).build() else { return false };
+    let Ok(mut solver) = DefaultSolver::new(&CscMatrix::zeros((k, k)), &vec![0.0; k], &a, &b, &cones, settings) else {
+        return false;
+    };
+    solver.solve();
+    matches!(solver.solution.status, SolverStatus::Solved | SolverStatus::AlmostSolved)
 }
 
 /// Conic description of a set for Clarabel: variables `z` (the first `dim` are `u`),

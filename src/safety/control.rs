@@ -77,7 +77,8 @@ impl<'a> SafetyController<'a> {
         }
     }
 
-    fn terms(&self, x: &[f64]) -> Result<(AffineTerms, Vec<f64>)> {
+    /// The control-affine terms at `x` and the value gradient `∇V(x)` there (interpolated).
+    pub fn terms(&self, x: &[f64]) -> Result<(AffineTerms, Vec<f64>)> {
         let dims = self.system.dims();
         if x.len() != dims.state {
             return Err(Error::input("state", format!("expected {} components, got {}", dims.state, x.len())));
