@@ -5,4 +5,5 @@ pub mod contraction;
 pub mod control;
 pub mod filter;
 pub mod measure;
+pub mod online;
 pub mod verify;

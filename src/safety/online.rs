@@ -1,0 +1,247 @@
+//! Online updates of a safe set: the current value function and its bound, replaced in the
+//! background while control continues.
+//!
+//! An update runs on its own thread: it computes the new bound (a GP refit and its grid
+//! evaluation, whatever the caller hands it), warm-starts the solve from the current value
+//! function (`solve::warm_start::prepare`, so a tighter bound follows `on_tighter` and a wider
+//! one is exact), and sends the result back; [`OnlineSafety::poll`] swaps it in, one `Arc`
+//! store, between two control steps. The control thread never waits for a solve, and an
+//! update that fails leaves the current value function in place. Off the critical path the
+//! same thread then solves the new bound cold, so warm and cold are timed on the same data.
+
+use crate::error::{Error, Result};
+use crate::numerics::field::DisturbanceBounds;
+use crate::solve::problem::{Problem, Silent, Start};
+use crate::solve::system::System;
+use crate::solve::warm_start::{prepare, OnTighter, WarmReport, WarmStart};
+use std::sync::mpsc::{channel, Receiver};
+use std::sync::Arc;
+use std::thread::JoinHandle;
+use std::time::Instant;
+
+/// A value function in force, with the problem (grid, bound) it was solved for.
+#[derive(Debug, Clone)]
+pub struct Live {
+    pub problem: Problem,
+    pub values: Vec<f64>,
+    /// Counts the updates swapped in (0: the initial solve).
+    pub version: usize,
+}
+
+/// How one update went.
+#[derive(Debug, Clone, PartialEq)]
+pub struct UpdateReport {
+    /// Why it was asked for (the caller's word: "schedule", "contraction", ...).
+    pub trigger: String,
+    /// Seconds from the request to the new bound (GP work).
+    pub bound_seconds: f64,
+    /// Seconds of the warm-started solve.
+    pub solve_seconds: f64,
+    /// Request to result ready: the latency of the update, GP work included.
+    pub latency_seconds: f64,
+    pub steps: usize,
+    pub converged: bool,
+    pub safe_fraction: f64,
+    pub warm_start: WarmReport,
+}
+
+/// The cold solve of an update's bound, done after the warm one (not on the critical path).
+#[derive(Debug, Clone, PartialEq)]
+pub struct ColdReport {
+    pub trigger: String,
+    pub seconds: f64,
+    pub steps: usize,
+    pub safe_fraction: f64,
+}
+
+/// What [`OnlineSafety::poll`] found.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Event {
+    /// An update landed and is now live.
+    Swapped(UpdateReport),
+    /// An update failed; the value function in force stays.
+    Failed { trigger: String, error: Error },
+    /// The cold recompute of a landed update finished.
+    Cold(ColdReport),
+}
+
+enum Message {
+    Warm(Box<(Live, UpdateReport)>),
+    Failed(String, Error),
+    Cold(ColdReport),
+}
+
+/// The current value function, and at most one update in flight.
+pub struct OnlineSafety {
+    system: System,
+    live: Arc<Live>,
+    policy: OnTighter,
+    /// Whether to solve each update cold too (for the comparison).
+    pub compare_cold: bool,
+    inbox: Option<Receiver<Message>>,
+    worker: Option<JoinHandle<()>>,
+}
+
+impl OnlineSafety {
+    /// Starts from a solved problem (a viability value function on `problem.grid`).
+    pub fn new(system: System, problem: Problem, values: Vec<f64>, policy: OnTighter) -> Result<Self> {
+        if values.len() != problem.grid.len() {
+            return Err(Error::input(
+                "values",
+                format!("expected {} values, got {}", problem.grid.len(), values.len()),
+            ));
+        }
+        Ok(OnlineSafety {
+            system,
+            live: Arc::new(Live { problem, values, version: 0 }),
+            policy,
+            compare_cold: true,
+            inbox: None,
+            worker: None,
+        })
+    }
+
+    /// The value function in force (cheap: a reference count).
+    pub fn live(&self) -> Arc<Live> {
+        self.live.clone()
+    }
+
+    pub fn system(&self) -> &System {
+        &self.system
+    }
+
+    /// Whether an update (or its cold recompute) is still running.
+    pub fn busy(&self) -> bool {
+        self.worker.as_ref().is_some_and(|w| !w.is_finished())
+    }
+
+    /// Starts an update in the background: `bound` computes the new bound on the live grid
+    /// (it runs on the update's thread, so its cost is part of the latency). Returns `false`
+    /// and does nothing while another update is in flight.
+    pub fn request<F>(&mut self, trigger: &str, bound: F) -> bool
+    where
+        F: FnOnce(&Problem) -> Result<DisturbanceBounds> + Send + 'static,
+    {
+        if self.busy() {
+            return false;
+        }
+        let (send, inbox) = channel();
+        let (system, live, policy, cold) = (self.system.clone(), self.live.clone(), self.policy, self.compare_cold);
+        let trigger = trigger.to_string();
+        self.inbox = Some(inbox);
+        self.worker = Some(std::thread::spawn(move || {
+            let clock = Instant::now();
+            let warm = update(&system, &live, policy, &trigger, bound, clock);
+            let problem = match warm {
+                Ok((next, report)) => {
+                    let problem = next.problem.clone();
+                    if send.send(Message::Warm(Box::new((next, report)))).is_err() {
+                        return;
+                    }
+                    problem
+                }
+                Err(e) => {
+                    let _ = send.send(Message::Failed(trigger, e));
+                    return;
+                }
+            };
+            if cold {
+                let clock = Instant::now();
+                if let Ok(outcome) = system.solve(&problem, None, &mut Silent) {
+                    let report = ColdReport {
+                        trigger,
+                        seconds: clock.elapsed().as_secs_f64(),
+                        steps: outcome.steps,
+                        safe_fraction: outcome.safe_fraction,
+                    };
+                    let _ = send.send(Message::Cold(report));
+                }
+            }
+        }));
+        true
+    }
+
+    /// Takes what the update thread has sent since the last call, swapping a landed update
+    /// in. Never blocks.
+    pub fn poll(&mut self) -> Vec<Event> {
+        let mut messages = Vec::new();
+        if let Some(inbox) = &self.inbox {
+            // Empty or disconnected: nothing more for now.
+            while let Ok(message) = inbox.try_recv() {
+                messages.push(message);
+            }
+        }
+        messages.into_iter().map(|m| self.take(m)).collect()
+    }
+
+    /// Waits for the update in flight (and its cold recompute) and takes its events: for a
+    /// deterministic clock, which lands updates at modelled times instead of wall-clock ones.
+    pub fn wait(&mut self) -> Vec<Event> {
+        if let Some(worker) = self.worker.take() {
+            let _ = worker.join();
+        }
+        self.poll()
+    }
+
+    fn take(&mut self, message: Message) -> Event {
+        match message {
+            Message::Warm(boxed) => {
+                let (mut next, report) = *boxed;
+                next.version = self.live.version + 1;
+                self.live = Arc::new(next);
+                Event::Swapped(report)
+            }
+            Message::Failed(trigger, error) => Event::Failed { trigger, error },
+            Message::Cold(report) => Event::Cold(report),
+        }
+    }
+}
+
+/// The warm-started update of `live` to the bound `bound` computes.
+fn update<F>(
+    system: &System,
+    live: &Live,
+    policy: OnTighter,
+    trigger: &str,
+    bound: F,
+    clock: Instant,
+) -> Result<(Live, UpdateReport)>
+where
+    F: FnOnce(&Problem) -> Result<DisturbanceBounds>,
+{
+    let old = &live.problem;
+    let disturbance = bound(old)?;
+    let bound_seconds = clock.elapsed().as_secs_f64();
+    let mut problem = old.clone();
+    problem.disturbance = disturbance;
+    let warm = WarmStart {
+        grid: old.grid.clone(),
+        values: crate::numerics::scalar::Values::F64(live.values.clone()),
+        bound: Some(crate::solve::warm_start::BoundRecord::of_bounds(&old.disturbance)),
+        node_bounds: match &old.disturbance {
+            DisturbanceBounds::PerNode(b) => Some(b.clone()),
+            DisturbanceBounds::Uniform(_) => None,
+        },
+        fingerprint: Some(old.fingerprint.clone()),
+        // A new bound is a fresh march from the old fixed point (its clock starts at 0).
+        horizon: 0.0,
+        converged: true,
+        source: format!("live value function {}", live.version),
+    };
+    let (start, warm_start) = prepare(&warm, &problem, policy)?;
+    let solve_clock = Instant::now();
+    let from = start.as_ref().map(|(values, elapsed)| Start { values, elapsed: *elapsed });
+    let outcome = system.solve_from(&problem, from, &mut Silent)?;
+    let solve_seconds = solve_clock.elapsed().as_secs_f64();
+    let report = UpdateReport {
+        trigger: trigger.to_string(),
+        bound_seconds,
+        solve_seconds,
+        latency_seconds: clock.elapsed().as_secs_f64(),
+        steps: outcome.steps,
+        converged: outcome.converged,
+        safe_fraction: outcome.safe_fraction,
+        warm_start,
+    };
+    Ok((Live { problem, values: outcome.values.to_f64(), version: 0 }, report))
+}

@@ -1,0 +1,75 @@
+//! Online updates: a new bound is solved in the background from the live value function and
+//! swapped in; control never waits, failures keep the old value function, and the cold
+//! recompute of the same bound is timed beside the warm one.
+
+mod common;
+use hjr::app::config::Config;
+use hjr::model::sets::SetShape;
+use hjr::numerics::field::DisturbanceBounds;
+use hjr::safety::online::{Event, OnlineSafety};
+use hjr::solve::warm_start::{prepare, OnTighter, WarmStart};
+use hjr::{Error, Silent, Start};
+
+fn widened(_: &hjr::Problem) -> hjr::Result<DisturbanceBounds> {
+    Ok(DisturbanceBounds::Uniform(SetShape::Box { lo: vec![-0.5], hi: vec![0.5] }))
+}
+
+#[test]
+fn an_update_lands_in_the_background_and_equals_the_warm_solve() {
+    let (system, problem) = Config::from_toml(&common::example("quad2d.toml"), &[]).unwrap().resolve().unwrap();
+    let initial = system.solve(&problem, None, &mut Silent).unwrap();
+    let mut online =
+        OnlineSafety::new(system.clone(), problem.clone(), initial.values.to_f64(), OnTighter::Cold).unwrap();
+    assert!(online.request("schedule", widened));
+    assert!(!online.request("again", widened), "one update at a time");
+    // The control thread keeps reading the live value function meanwhile.
+    let mut polls = 0;
+    let swapped = loop {
+        let events = online.poll();
+        if let Some(Event::Swapped(r)) = events.iter().find(|e| matches!(e, Event::Swapped(_))) {
+            break r.clone();
+        }
+        assert_eq!(online.live().version, 0);
+        polls += 1;
+        std::thread::sleep(std::time::Duration::from_millis(1));
+    };
+    eprintln!("landed after {polls} polls: {swapped:?}");
+    assert_eq!(online.live().version, 1);
+    assert!(swapped.converged && swapped.warm_start.used && !swapped.warm_start.conservative, "{swapped:?}");
+    assert!(swapped.latency_seconds >= swapped.solve_seconds);
+    // The same warm start done here, synchronously.
+    let mut wider = problem.clone();
+    wider.disturbance = widened(&problem).unwrap();
+    let (start, _) = prepare(&WarmStart::of(&problem, &initial, "here"), &wider, OnTighter::Cold).unwrap();
+    let start = start.unwrap();
+    let direct = system.solve_from(&wider, Some(Start { values: &start.0, elapsed: start.1 }), &mut Silent).unwrap();
+    assert_eq!(online.live().values, direct.values.to_f64());
+    // Then the cold recompute of the same bound, for the comparison.
+    let cold = online.wait().into_iter().find_map(|e| match e {
+        Event::Cold(c) => Some(c),
+        _ => None,
+    });
+    let cold = cold.expect("a cold report");
+    let reference = system.solve(&wider, None, &mut Silent).unwrap();
+    assert_eq!((cold.steps, cold.safe_fraction), (reference.steps, reference.safe_fraction));
+    eprintln!(
+        "warm {:.3} s ({} steps), cold {:.3} s ({} steps)",
+        swapped.solve_seconds, swapped.steps, cold.seconds, cold.steps
+    );
+}
+
+#[test]
+fn a_failed_update_keeps_the_live_value_function() {
+    let (system, problem) =
+        Config::from_toml(&common::example("quad2d.toml"), &["grid.shape=[41,41]".into()]).unwrap().resolve().unwrap();
+    let values = system.solve(&problem, None, &mut Silent).unwrap().values.to_f64();
+    let mut online = OnlineSafety::new(system, problem, values.clone(), OnTighter::Cold).unwrap();
+    assert!(online.request("contraction", |_| Err(Error::numerical("the GP fit failed from every start"))));
+    let events = online.wait();
+    assert!(matches!(&events[..], [Event::Failed { trigger, .. }] if trigger == "contraction"), "{events:?}");
+    assert_eq!((online.live().version, &online.live().values), (0, &values));
+    // The next update can still run.
+    assert!(online.request("schedule", widened));
+    assert!(online.wait().iter().any(|e| matches!(e, Event::Swapped(_))));
+    assert_eq!(online.live().version, 1);
+}
