@@ -40,6 +40,33 @@ pub struct Component {
     /// The range `(lo, hi)` of each missing coordinate (in `axes` order of the `None` entries).
     #[serde(skip)]
     pub missing: Vec<(f64, f64)>,
+    /// A GP fitted already (online learning): used instead of fitting `data`.
+    #[serde(skip)]
+    pub fitted: Option<Fitted>,
+}
+
+/// A GP handed to a [`Component`] in memory; two are equal when they are the same fit.
+#[derive(Debug, Clone)]
+pub struct Fitted(pub Arc<GaussianProcess>);
+
+impl PartialEq for Fitted {
+    fn eq(&self, other: &Self) -> bool {
+        Arc::ptr_eq(&self.0, &other.0)
+    }
+}
+
+impl Component {
+    /// A component learned online: `gp` over the state coordinates `inputs`.
+    pub fn fitted(component: usize, inputs: Vec<usize>, gp: Arc<GaussianProcess>) -> Self {
+        Component {
+            component: Some(component),
+            data: PathBuf::new(),
+            inputs,
+            axes: None,
+            missing: Vec::new(),
+            fitted: Some(Fitted(gp)),
+        }
+    }
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -139,6 +166,7 @@ impl GaussianProcessModel {
                     inputs: inputs.clone(),
                     axes: None,
                     missing: Vec::new(),
+                    fitted: None,
                 },
             )),
             (None, None) => {}
@@ -164,6 +192,9 @@ impl GaussianProcessModel {
 
     /// The fitted GP of a component (cached by file content and settings).
     fn fitted(&self, c: &Component, key: &str) -> Result<Arc<GaussianProcess>> {
+        if let Some(Fitted(gp)) = &c.fitted {
+            return Ok(gp.clone());
+        }
         let text = std::fs::read_to_string(&c.data).map_err(|e| Error::io(&c.data, e))?;
         let id = format!("{:?}|{:?}|{}", self.settings, c.inputs, text);
         if let Some(gp) = fits().lock().expect("no panics while holding the cache").get(&id) {
@@ -415,7 +446,13 @@ impl DisturbanceModel for GaussianProcessModel {
                 self.support_margin,
                 self.projection_resolution
             );
-            let cached = evaluations().lock().expect("no panics while holding the cache").get(&id).cloned();
+            // In-memory fits are not cached: their address may be reused once dropped.
+            let cacheable = c.fitted.is_none();
+            let cached = if cacheable {
+                evaluations().lock().expect("no panics while holding the cache").get(&id).cloned()
+            } else {
+                None
+            };
             let table = match cached {
                 Some(t) => t,
                 None => {
@@ -424,7 +461,9 @@ impl DisturbanceModel for GaussianProcessModel {
                     } else {
                         self.projected_table(*j, &gp, &slots, &axes, &c.missing)
                     });
-                    evaluations().lock().expect("no panics while holding the cache").insert(id, t.clone());
+                    if cacheable {
+                        evaluations().lock().expect("no panics while holding the cache").insert(id, t.clone());
+                    }
                     t
                 }
             };

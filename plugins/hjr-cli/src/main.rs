@@ -8,6 +8,7 @@ use std::process::ExitCode;
 
 mod bench;
 mod gp;
+mod learn;
 mod plot;
 mod progress;
 
@@ -102,6 +103,21 @@ enum Command {
         #[arg(long, value_name = "FILE.png")]
         plot: Option<PathBuf>,
     },
+    /// The safe-learning loop: fly, learn the disturbance, update the safe set while flying.
+    Learn {
+        config: PathBuf,
+        #[arg(long)]
+        out: PathBuf,
+        /// Seeds the run (the config's run.seed otherwise).
+        #[arg(long)]
+        seed: Option<u64>,
+        /// Override a config key (TOML values; repeatable).
+        #[arg(long = "set", value_name = "KEY=VALUE")]
+        set: Vec<String>,
+        /// No progress output.
+        #[arg(long)]
+        quiet: bool,
+    },
     /// Gaussian-process disturbance models: fit measured disturbances, predict bounds.
     #[command(subcommand)]
     Gp(gp::GpCommand),
@@ -192,6 +208,7 @@ fn run(cli: Cli) -> hjr::Result<()> {
             Ok(())
         }
         Command::Bench(args) => bench::run(&args),
+        Command::Learn { config, out, seed, set, quiet } => learn::run(&config, &out, seed, &set, quiet),
         Command::Gp(command) => gp::run(&command),
         Command::Verify { dir, name, samples, horizon, disturbance, margin, seed, control_period, plot } => {
             let policy = match disturbance.as_str() {

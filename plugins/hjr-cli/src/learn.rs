@@ -1,0 +1,90 @@
+//! `hjr learn`: run the safe-learning loop and write its log, its updates and its summary.
+
+use hjr::app::output::write_atomically;
+use hjr::{Error, Result};
+use hjr_learn::experiment::{Step, UpdateRow};
+use std::io::Write;
+use std::path::Path;
+
+pub fn run(config: &Path, out: &Path, seed: Option<u64>, set: &[String], quiet: bool) -> Result<()> {
+    let mut overrides = set.to_vec();
+    if let Some(seed) = seed {
+        overrides.push(format!("run.seed={seed}"));
+    }
+    let config = hjr_learn::LearnConfig::from_file(config, &overrides)?;
+    if out.exists() && !out.is_dir() {
+        return Err(Error::input("--out", format!("{} exists and is not a directory", out.display())));
+    }
+    let mut progress = |t: f64, total: f64| {
+        if !quiet {
+            eprint!("\r{}: t = {t:.1} / {total:.1} s", config.name);
+        }
+    };
+    let outcome = hjr_learn::experiment::run(&config, &mut progress)?;
+    if !quiet {
+        eprintln!();
+    }
+    std::fs::create_dir_all(out).map_err(|e| Error::io(out, e))?;
+    write_atomically(&out.join("log.csv"), |w| write_log(w, &outcome.steps))?;
+    write_atomically(&out.join("updates.csv"), |w| write_updates(w, &outcome.updates))?;
+    let json = serde_json::to_string_pretty(&outcome.summary).map_err(|e| Error::io(out, e))?;
+    write_atomically(&out.join("summary.json"), |w| w.write_all(json.as_bytes()))?;
+    let s = &outcome.summary;
+    println!(
+        "{}: {} violations in {} steps; overrides {:.1}% -> {:.1}% (first/last tenth of training); tracking RMSE {:.3} -> {:.3} m; \
+         {} updates (warm {:.3} s, cold {:.3} s, latency median {:.3} s), {} contractions; {:.1} s -> {}",
+        config.name,
+        s.violations,
+        s.steps,
+        100.0 * s.override_fraction_first_tenth,
+        100.0 * s.override_fraction_last_tenth,
+        s.rmse_early,
+        s.rmse_late,
+        s.updates,
+        s.update_seconds_warm,
+        s.update_seconds_cold,
+        s.update_latency_median,
+        s.contractions,
+        s.wall_seconds,
+        out.display()
+    );
+    Ok(())
+}
+
+fn write_log(w: &mut dyn Write, steps: &[Step]) -> std::io::Result<()> {
+    writeln!(w, "t,z,vz,ref,u_perf,u,override,value,level,d_meas,d_lo,d_hi,wind,z_safe_lo,z_safe_hi")?;
+    for s in steps {
+        writeln!(
+            w,
+            "{:.2},{:.6},{:.6},{:.6},{:.6},{:.6},{},{:.6},{:.6},{:.6},{:.6},{:.6},{:.6},{:.4},{:.4}",
+            s.t,
+            s.z,
+            s.vz,
+            s.reference,
+            s.u_perf,
+            s.u,
+            s.overridden as u8,
+            s.value,
+            s.level,
+            s.d_meas,
+            s.d_lo,
+            s.d_hi,
+            s.wind,
+            s.z_safe_lo,
+            s.z_safe_hi
+        )?;
+    }
+    Ok(())
+}
+
+fn write_updates(w: &mut dyn Write, updates: &[UpdateRow]) -> std::io::Result<()> {
+    writeln!(w, "t_start,t_end,seconds,method,steps,safe_fraction,trigger")?;
+    for u in updates {
+        writeln!(
+            w,
+            "{:.2},{:.3},{:.4},{},{},{:.5},{}",
+            u.t_start, u.t_end, u.seconds, u.method, u.steps, u.safe_fraction, u.trigger
+        )?;
+    }
+    Ok(())
+}

@@ -1,0 +1,232 @@
+//! `hjr learn` configs: the vehicle's safety analysis (an `hjr solve` config), the run, the
+//! filter, the wind, the reference, the controller and how disturbances are learned.
+
+use crate::controller::ControllerSpec;
+use crate::reference::Reference;
+use crate::wind::Wind;
+use hjr::solve::warm_start::OnTighter;
+use hjr::{Error, Result};
+use serde::Deserialize;
+use std::path::{Path, PathBuf};
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct LearnConfig {
+    pub name: String,
+    /// The safety analysis: an `hjr solve` config in viability mode (path relative to the
+    /// working directory), with `--set`-style overrides.
+    pub safety: PathBuf,
+    #[serde(default)]
+    pub safety_set: Vec<String>,
+    pub run: Run,
+    #[serde(default)]
+    pub filter: Filter,
+    pub wind: Wind,
+    #[serde(default = "default_reference")]
+    pub reference: Reference,
+    pub controller: Box<dyn ControllerSpec>,
+    #[serde(default)]
+    pub learning: Learning,
+}
+
+fn default_reference() -> Reference {
+    toml::from_str("").expect("every reference key has a default")
+}
+
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Run {
+    /// Simulated seconds.
+    pub duration: f64,
+    #[serde(default = "hundredth")]
+    pub control_period: f64,
+    #[serde(default)]
+    pub seed: u64,
+    #[serde(default)]
+    pub clock: Clock,
+    /// RK4 steps per control period.
+    #[serde(default = "four")]
+    pub substeps: usize,
+    /// The altitude and speed the vehicle starts at.
+    #[serde(default = "start")]
+    pub start: [f64; 2],
+}
+
+fn hundredth() -> f64 {
+    0.01
+}
+fn four() -> usize {
+    4
+}
+fn start() -> [f64; 2] {
+    [1.5, 0.0]
+}
+
+/// When an update lands.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Clock {
+    /// The simulation runs as fast as it can; an update lands `steps · seconds_per_step`
+    /// simulated seconds after its request (its work still really runs, and is timed).
+    /// Bit-identical runs for a seed.
+    #[default]
+    Deterministic,
+    /// Control steps are paced to the wall clock and updates land when they finish, as on a
+    /// robot.
+    Realtime,
+}
+
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Filter {
+    #[serde(default)]
+    pub rule: FilterRule,
+    /// Switch: the filter engages at `V ≥ L − margin`; QP: the band it is active in.
+    #[serde(default = "tenth")]
+    pub margin: f64,
+}
+
+impl Default for Filter {
+    fn default() -> Self {
+        Filter { rule: FilterRule::default(), margin: tenth() }
+    }
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum FilterRule {
+    #[default]
+    Switch,
+    Qp,
+}
+
+fn tenth() -> f64 {
+    0.1
+}
+
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Learning {
+    /// Measurements averaged per GP sample (a moving average over control periods).
+    #[serde(default = "five")]
+    pub window: usize,
+    /// Seconds between GP samples.
+    #[serde(default = "twentieth")]
+    pub sample_every: f64,
+    /// Seconds between scheduled updates (besides those a contraction triggers).
+    #[serde(default = "ten")]
+    pub refit_every: f64,
+    /// The GP keeps at most this many of the newest samples.
+    #[serde(default = "three_hundred")]
+    pub max_samples: usize,
+    /// Learned bound: mean ± confidence·std.
+    #[serde(default = "three")]
+    pub confidence: f64,
+    /// The learned interval is never narrower.
+    #[serde(default = "tenth")]
+    pub min_width: f64,
+    /// The bound outside the data (and before any): `[-prior, prior]`.
+    #[serde(default = "prior")]
+    pub prior: f64,
+    /// The GP's hyper-parameters are refitted every this many updates; between, it
+    /// re-conditions on the new samples with the last ones.
+    #[serde(default = "ten_updates")]
+    pub refit_hyper_every: usize,
+    /// Warm starts after a tighter bound.
+    #[serde(default = "relax")]
+    pub on_tighter: OnTighter,
+    /// Deterministic clock: simulated seconds an update's solve takes per time step.
+    #[serde(default = "per_step")]
+    pub seconds_per_step: f64,
+}
+
+impl Default for Learning {
+    fn default() -> Self {
+        toml::from_str("").expect("every learning key has a default")
+    }
+}
+
+fn ten_updates() -> usize {
+    10
+}
+fn five() -> usize {
+    5
+}
+fn twentieth() -> f64 {
+    0.05
+}
+fn ten() -> f64 {
+    10.0
+}
+fn three_hundred() -> usize {
+    300
+}
+fn three() -> f64 {
+    3.0
+}
+fn prior() -> f64 {
+    0.3
+}
+fn relax() -> OnTighter {
+    OnTighter::Relax
+}
+fn per_step() -> f64 {
+    5e-4
+}
+
+impl LearnConfig {
+    /// Reads a config with `--set` overrides; every error names its key.
+    pub fn from_file(path: &Path, overrides: &[String]) -> Result<LearnConfig> {
+        let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
+        let mut table = hjr::app::config::parse_table(&text).map_err(|mut e| {
+            e.key = path.display().to_string();
+            e
+        })?;
+        hjr::app::config::apply_overrides(&mut table, overrides)?;
+        let config: LearnConfig = serde_path_to_error::deserialize(toml::Value::Table(table)).map_err(|e| {
+            let key = e.path().to_string();
+            let key = if key == "." { String::new() } else { key };
+            Error::input(key, e.into_inner().message().to_string())
+        })?;
+        config.validate()?;
+        Ok(config)
+    }
+
+    fn validate(&self) -> Result<()> {
+        let r = &self.run;
+        let positive = |key: &str, v: f64| {
+            if v.is_finite() && v > 0.0 {
+                Ok(())
+            } else {
+                Err(Error::input(key, format!("expected a finite number > 0, got {v}")))
+            }
+        };
+        positive("run.duration", r.duration)?;
+        positive("run.control_period", r.control_period)?;
+        if r.control_period > r.duration {
+            return Err(Error::input("run.control_period", "expected a control period shorter than run.duration"));
+        }
+        if r.substeps == 0 {
+            return Err(Error::input("run.substeps", "expected at least 1 RK4 step per control period"));
+        }
+        positive("filter.margin", self.filter.margin)?;
+        self.wind.validate(r.duration)?;
+        self.reference.validate()?;
+        let l = &self.learning;
+        if l.refit_hyper_every == 0 {
+            return Err(Error::input("learning.refit_hyper_every", "expected at least 1"));
+        }
+        if l.window == 0 || l.max_samples < 2 {
+            return Err(Error::input("learning.window", "expected window >= 1 and max_samples >= 2"));
+        }
+        positive("learning.sample_every", l.sample_every)?;
+        positive("learning.refit_every", l.refit_every)?;
+        positive("learning.confidence", l.confidence)?;
+        positive("learning.prior", l.prior)?;
+        positive("learning.seconds_per_step", l.seconds_per_step)?;
+        if !(l.min_width.is_finite() && l.min_width >= 0.0) {
+            return Err(Error::input("learning.min_width", "expected a width >= 0"));
+        }
+        Ok(())
+    }
+}

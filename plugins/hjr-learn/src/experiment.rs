@@ -1,0 +1,495 @@
+//! One run of the safe-learning loop on the vertical quadrotor.
+//!
+//! Each control step (100 Hz by default): the controller proposes a thrust, the safety
+//! filter on the live value function passes or corrects it, the simulator integrates the
+//! true dynamics with the (hidden) wind for one period, and the loop measures the
+//! disturbance from the two states (`hjr::safety::measure`). A measurement outside the
+//! live bound contracts the level; GP samples are taken every `sample_every` seconds; an
+//! update (GP fit → bound on the grid → warm-started solve) is requested on a schedule and
+//! when the level contracts, runs on its own thread, and lands without stopping control.
+
+use crate::config::{Clock, FilterRule, LearnConfig};
+use crate::controller::Observation;
+use hjr::app::config::Config;
+use hjr::gp::model::{Component, GaussianProcessModel, Prior};
+use hjr::gp::{GaussianProcess, Hyper, Samples, Settings};
+use hjr::model::shape::Shape;
+use hjr::numerics::field::DisturbanceBounds;
+use hjr::safety::contraction::Contraction;
+use hjr::safety::control::SafetyController;
+use hjr::safety::filter::SafetyFilter;
+use hjr::safety::measure::DisturbanceMeter;
+use hjr::safety::online::{Event, Live, OnlineSafety};
+use hjr::{Error, Problem, Result, Silent, System};
+use serde::Serialize;
+use std::sync::{Arc, Mutex};
+use std::time::Instant;
+
+/// One control step of the log.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Step {
+    pub t: f64,
+    pub z: f64,
+    pub vz: f64,
+    pub reference: f64,
+    pub u_perf: f64,
+    pub u: f64,
+    pub overridden: bool,
+    pub value: f64,
+    pub level: f64,
+    pub d_meas: f64,
+    pub d_lo: f64,
+    pub d_hi: f64,
+    pub wind: f64,
+    /// The altitudes the live set `{V ≤ level}` spans at the current vertical speed.
+    pub z_safe_lo: f64,
+    pub z_safe_hi: f64,
+}
+
+/// One update of the safe set.
+#[derive(Debug, Clone, PartialEq)]
+pub struct UpdateRow {
+    pub t_start: f64,
+    pub t_end: f64,
+    pub seconds: f64,
+    pub method: &'static str,
+    pub steps: usize,
+    pub safe_fraction: f64,
+    pub trigger: String,
+}
+
+/// The run's figures (`summary.json`).
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Summary {
+    /// Control steps that ended outside the constraint set.
+    pub violations: usize,
+    pub override_fraction_first_tenth: f64,
+    pub override_fraction_last_tenth: f64,
+    /// Tracking RMSE over the first and last tenth of training (before the wind shift).
+    pub rmse_early: f64,
+    pub rmse_late: f64,
+    /// Mean seconds of the warm-started and of the cold solves of the same bounds.
+    pub update_seconds_warm: f64,
+    pub update_seconds_cold: f64,
+    /// Median seconds from an update's request to its value function being live (wall clock,
+    /// GP work included).
+    pub update_latency_median: f64,
+    pub updates: usize,
+    pub failed_updates: usize,
+    pub contractions: usize,
+    pub steps: usize,
+    pub wall_seconds: f64,
+}
+
+/// Everything a run produced.
+pub struct Outcome {
+    pub steps: Vec<Step>,
+    pub updates: Vec<UpdateRow>,
+    pub summary: Summary,
+}
+
+/// The altitudes of the grid's `z` nodes where `V(z, vz) ≤ level` (NaN when none).
+fn safe_altitudes(safety: &SafetyController, vz: f64, level: f64) -> (f64, f64) {
+    let zs = safety.grid.axis_coordinates(0);
+    let inside: Vec<f64> = zs.into_iter().filter(|&z| safety.value(&[z, vz]) <= level).collect();
+    match (inside.first(), inside.last()) {
+        (Some(&lo), Some(&hi)) => (lo, hi),
+        _ => (f64::NAN, f64::NAN),
+    }
+}
+
+/// A small seeded generator (SplitMix64) with normal draws, for the wind.
+struct Rng(u64);
+
+impl Rng {
+    fn uniform(&mut self) -> f64 {
+        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
+        let mut z = self.0;
+        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+        ((z ^ (z >> 31)) >> 11) as f64 / (1u64 << 53) as f64
+    }
+    fn normal(&mut self) -> f64 {
+        let (a, b) = (self.uniform().max(f64::MIN_POSITIVE), self.uniform());
+        (-2.0 * a.ln()).sqrt() * (2.0 * std::f64::consts::PI * b).cos()
+    }
+}
+
+fn rk4(system: &System, x: &mut [f64], u: &[f64], d: &[f64], h: f64) {
+    let n = x.len();
+    let rate = |y: &[f64]| {
+        let mut out = vec![0.0; n];
+        system.rate(y, u, d, &mut out);
+        out
+    };
+    let k1 = rate(x);
+    let y: Vec<f64> = (0..n).map(|i| x[i] + 0.5 * h * k1[i]).collect();
+    let k2 = rate(&y);
+    let y: Vec<f64> = (0..n).map(|i| x[i] + 0.5 * h * k2[i]).collect();
+    let k3 = rate(&y);
+    let y: Vec<f64> = (0..n).map(|i| x[i] + h * k3[i]).collect();
+    let k4 = rate(&y);
+    (0..n).for_each(|i| x[i] += h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]));
+}
+
+/// The hyper-parameters of the last full fit, and how many updates have re-used them.
+type HyperStore = Arc<Mutex<Option<(Hyper, usize)>>>;
+
+/// The GP-learned bound on `problem`'s grid from `samples` (altitude, measured `d`). The
+/// hyper-parameters are refitted every `refit_hyper_every` updates (and at the first);
+/// between, the GP re-conditions on the new samples with the last ones (`O(n³)` once, no
+/// likelihood search): the update's latency is then the solve's, not the fit's.
+fn learned_bound(
+    samples: &[(f64, f64)],
+    learning: &crate::config::Learning,
+    seed: u64,
+    hyper: &HyperStore,
+    problem: &Problem,
+) -> Result<DisturbanceBounds> {
+    let mut s = Samples::new(1);
+    for &(z, d) in samples {
+        s.push(&[z], d, 0.0)?;
+    }
+    let settings =
+        Settings { confidence: learning.confidence, max_samples: learning.max_samples, seed, ..Settings::default() };
+    let last = hyper.lock().expect("no panics while holding the store").clone();
+    let gp = match last {
+        Some((h, used)) if used < learning.refit_hyper_every => {
+            *hyper.lock().expect("no panics while holding the store") = Some((h.clone(), used + 1));
+            GaussianProcess::with_hyper(&s, settings.clone(), h)?
+        }
+        _ => {
+            let gp = GaussianProcess::fit(&s, settings.clone())?;
+            *hyper.lock().expect("no panics while holding the store") = Some((gp.hyper.clone(), 1));
+            gp
+        }
+    };
+    let model = GaussianProcessModel {
+        prior: Prior { lo: vec![-learning.prior], hi: vec![learning.prior] },
+        data: None,
+        inputs: None,
+        components: vec![Component::fitted(0, vec![0], Arc::new(gp))],
+        min_width: learning.min_width,
+        support_margin: 0.5,
+        projection_resolution: 32.0,
+        settings,
+    };
+    DisturbanceBounds::of(&model, &problem.grid)
+}
+
+/// An update that has been solved and waits for its modelled landing time.
+struct Pending {
+    lands_at: f64,
+    live: Arc<Live>,
+    samples_used: usize,
+}
+
+/// Runs the loop. `progress` is told the simulated time now and then.
+pub fn run(config: &LearnConfig, progress: &mut dyn FnMut(f64, f64)) -> Result<Outcome> {
+    let wall = Instant::now();
+    let within = |e: Error| {
+        if e.key.is_empty() || e.key == config.safety.display().to_string() {
+            Error { key: "safety".into(), message: format!("{}: {}", config.safety.display(), e.message), ..e }
+        } else {
+            Error { message: format!("{} (in the safety config {})", e.message, config.safety.display()), ..e }
+        }
+    };
+    let safety = Config::from_file(&config.safety, &config.safety_set).map_err(within)?;
+    let shape: &dyn Shape = safety
+        .constraint
+        .as_deref()
+        .ok_or_else(|| Error::input("safety", "expected a viability config (with a [constraint])"))?;
+    let (system, problem) = safety.resolve().map_err(within)?;
+    let dims = system.dims();
+    if (dims.state, dims.control, dims.disturbance) != (2, 1, 1) {
+        return Err(Error::input(
+            "safety",
+            format!("expected a vertical vehicle (2 states, 1 control, 1 disturbance), got {dims:?}"),
+        ));
+    }
+    let values = system.solve(&problem, None, &mut Silent)?.values.to_f64();
+    let mut online = OnlineSafety::new(system.clone(), problem.clone(), values, config.learning.on_tighter)?;
+    let mut live = online.live();
+    let filter = match config.filter.rule {
+        FilterRule::Switch => SafetyFilter::switch(config.filter.margin),
+        FilterRule::Qp => SafetyFilter::minimally_invasive(config.filter.margin),
+    };
+    let (run, learning, wind) = (&config.run, &config.learning, &config.wind);
+    let mut controller = config.controller.build(run.seed)?;
+    let mut rng = Rng(run.seed ^ 0x57_1D);
+    let mut meter = DisturbanceMeter::new(learning.window)?;
+    let mut contraction = Contraction::default();
+    let (mut contractions, mut contracted_at) = (0usize, 0usize);
+    let mut samples: Vec<(f64, f64)> = Vec::new();
+    let mut total_samples = 0usize;
+    let mut pending: Option<Pending> = None;
+    let mut in_flight: Option<(f64, usize)> = None; // (request time, samples used), realtime
+    let (mut log, mut updates) = (Vec::new(), Vec::new());
+    let (mut latencies, mut warm_seconds, mut cold_seconds, mut failed) = (Vec::new(), Vec::new(), Vec::new(), 0);
+    let dt = run.control_period;
+    let periods = (run.duration / dt).round() as usize;
+    let sample_stride = ((learning.sample_every / dt).round() as usize).max(1);
+    let refit_stride = ((learning.refit_every / dt).round() as usize).max(1);
+    let mut x = run.start.to_vec();
+    let mut violations = 0;
+    let mut requested_at: Vec<(String, f64)> = Vec::new();
+    let hyper: HyperStore = Arc::new(Mutex::new(None));
+    for k in 0..periods {
+        let t = k as f64 * dt;
+        // Updates land: modelled time (deterministic) or whenever they finish (realtime).
+        if let Some(p) = pending.as_ref().filter(|p| t >= p.lands_at) {
+            live = p.live.clone();
+            if contraction.contracted() && p.samples_used >= contracted_at {
+                contraction.release();
+            }
+            pending = None;
+        }
+        if run.clock == Clock::Realtime {
+            for event in online.poll() {
+                record(
+                    event,
+                    t,
+                    &requested_at,
+                    &mut updates,
+                    &mut latencies,
+                    &mut warm_seconds,
+                    &mut cold_seconds,
+                    &mut failed,
+                );
+                if online.live().version != live.version {
+                    live = online.live();
+                    if let Some((_, used)) = in_flight.take() {
+                        if contraction.contracted() && used >= contracted_at {
+                            contraction.release();
+                        }
+                    }
+                }
+            }
+        }
+        let reference = config.reference.at(t);
+        let obs = Observation { z: x[0], vz: x[1], reference };
+        let safety_now = SafetyController::new(&system, &live.problem, &live.values);
+        let u_perf = controller.act(&obs);
+        let filtered = filter.apply(&safety_now, contraction.level(), &x, &[u_perf])?;
+        let (mean, std) = wind.distribution(x[0], t);
+        let gust = mean + std * rng.normal();
+        let before = x.clone();
+        for _ in 0..run.substeps {
+            rk4(&system, &mut x, &filtered.u, &[gust], dt / run.substeps as f64);
+        }
+        if !x.iter().all(|v| v.is_finite()) {
+            return Err(Error::numerical("the simulated state left the representable range"));
+        }
+        violations += (shape.value(&x) > 0.0) as usize;
+        let d_meas = meter.push(&system, &before, &filtered.u, &x, dt)?[0];
+        let mid: Vec<f64> = before.iter().zip(&x).map(|(a, b)| 0.5 * (a + b)).collect();
+        let bound = live.problem.disturbance.at_point(&live.problem.grid, &mid);
+        let (d_lo, d_hi) = match &bound {
+            hjr::model::sets::SetShape::Box { lo, hi } => (lo[0], hi[0]),
+            other => (-other.support_value(&[-1.0]), other.support_value(&[1.0])),
+        };
+        let next = Observation { z: x[0], vz: x[1], reference: config.reference.at(t + dt) };
+        let reward = -(x[0] - reference).powi(2) - 0.1 * x[1].powi(2);
+        controller.learn(&obs, filtered.u[0], reward, &next);
+        let mut trigger = None;
+        if k % sample_stride == 0 && k >= learning.window {
+            samples.push((mid[0], d_meas));
+            total_samples += 1;
+            if samples.len() > learning.max_samples {
+                samples.remove(0);
+            }
+            if contraction.observe(filtered.value, &[d_meas], &bound, 1e-9) {
+                contractions += 1;
+                contracted_at = total_samples;
+                trigger = Some("contraction");
+            }
+        }
+        if trigger.is_none() && k > 0 && k % refit_stride == 0 {
+            trigger = Some("schedule");
+        }
+        let idle = pending.is_none() && in_flight.is_none() && !online.busy();
+        if let (Some(trigger), true, true) = (trigger, idle, samples.len() >= 2) {
+            let (snapshot, settings, seed, store) = (samples.clone(), learning.clone(), run.seed, hyper.clone());
+            let used = total_samples;
+            online.compare_cold = true;
+            if online.request(trigger, move |p: &Problem| learned_bound(&snapshot, &settings, seed, &store, p)) {
+                requested_at.push((trigger.to_string(), t));
+                match run.clock {
+                    Clock::Deterministic => {
+                        let mut lands_at = None;
+                        for event in online.wait() {
+                            if let Event::Swapped(r) = &event {
+                                lands_at = Some(t + r.steps as f64 * learning.seconds_per_step);
+                            }
+                            record(
+                                event,
+                                t,
+                                &requested_at,
+                                &mut updates,
+                                &mut latencies,
+                                &mut warm_seconds,
+                                &mut cold_seconds,
+                                &mut failed,
+                            );
+                        }
+                        if let Some(lands_at) = lands_at {
+                            if let Some(row) = updates.iter_mut().rev().find(|r| r.method == "warm") {
+                                row.t_end = lands_at;
+                            }
+                            pending = Some(Pending { lands_at, live: online.live(), samples_used: used });
+                        }
+                    }
+                    Clock::Realtime => in_flight = Some((t, used)),
+                }
+            }
+        }
+        let (z_safe_lo, z_safe_hi) = safe_altitudes(&safety_now, x[1], contraction.level());
+        log.push(Step {
+            t,
+            z: x[0],
+            vz: x[1],
+            reference,
+            u_perf,
+            u: filtered.u[0],
+            overridden: filtered.overridden,
+            value: filtered.value,
+            level: contraction.level(),
+            d_meas,
+            d_lo,
+            d_hi,
+            wind: gust,
+            z_safe_lo,
+            z_safe_hi,
+        });
+        if run.clock == Clock::Realtime {
+            let ahead = (t + dt) - wall.elapsed().as_secs_f64();
+            if ahead > 0.0 {
+                std::thread::sleep(std::time::Duration::from_secs_f64(ahead));
+            }
+        }
+        if k % 500 == 0 {
+            progress(t, run.duration);
+        }
+    }
+    for event in online.wait() {
+        record(
+            event,
+            run.duration,
+            &requested_at,
+            &mut updates,
+            &mut latencies,
+            &mut warm_seconds,
+            &mut cold_seconds,
+            &mut failed,
+        );
+    }
+    let summary = summarize(
+        &log,
+        wind.shift_time,
+        violations,
+        &latencies,
+        &warm_seconds,
+        &cold_seconds,
+        failed,
+        contractions,
+        wall.elapsed().as_secs_f64(),
+    );
+    Ok(Outcome { steps: log, updates, summary })
+}
+
+#[allow(clippy::too_many_arguments)]
+fn record(
+    event: Event,
+    t: f64,
+    requested: &[(String, f64)],
+    updates: &mut Vec<UpdateRow>,
+    latencies: &mut Vec<f64>,
+    warm: &mut Vec<f64>,
+    cold: &mut Vec<f64>,
+    failed: &mut usize,
+) {
+    let start = |trigger: &str, requested: &[(String, f64)]| {
+        requested.iter().rev().find(|(name, _)| name == trigger).map_or(t, |(_, at)| *at)
+    };
+    match event {
+        Event::Swapped(r) => {
+            latencies.push(r.latency_seconds);
+            warm.push(r.solve_seconds);
+            let t_start = start(&r.trigger, requested);
+            updates.push(UpdateRow {
+                t_start,
+                t_end: t,
+                seconds: r.latency_seconds,
+                method: "warm",
+                steps: r.steps,
+                safe_fraction: r.safe_fraction,
+                trigger: r.trigger,
+            });
+        }
+        Event::Cold(c) => {
+            cold.push(c.seconds);
+            let t_start = start(&c.trigger, requested);
+            updates.push(UpdateRow {
+                t_start,
+                t_end: t,
+                seconds: c.seconds,
+                method: "cold",
+                steps: c.steps,
+                safe_fraction: c.safe_fraction,
+                trigger: c.trigger,
+            });
+        }
+        Event::Failed { trigger, .. } => {
+            *failed += 1;
+            let t_start = start(&trigger, requested);
+            updates.push(UpdateRow {
+                t_start,
+                t_end: t,
+                seconds: 0.0,
+                method: "failed",
+                steps: 0,
+                safe_fraction: f64::NAN,
+                trigger,
+            });
+        }
+    }
+}
+
+#[allow(clippy::too_many_arguments)]
+fn summarize(
+    log: &[Step],
+    shift_time: f64,
+    violations: usize,
+    latencies: &[f64],
+    warm: &[f64],
+    cold: &[f64],
+    failed: usize,
+    contractions: usize,
+    wall_seconds: f64,
+) -> Summary {
+    let training: Vec<&Step> = log.iter().filter(|s| s.t < shift_time).collect();
+    let tenth = (training.len() / 10).max(1);
+    let (first, last) = (&training[..tenth.min(training.len())], &training[training.len().saturating_sub(tenth)..]);
+    let share = |s: &[&Step]| s.iter().filter(|s| s.overridden).count() as f64 / s.len().max(1) as f64;
+    let rmse =
+        |s: &[&Step]| (s.iter().map(|s| (s.z - s.reference).powi(2)).sum::<f64>() / s.len().max(1) as f64).sqrt();
+    let mean = |v: &[f64]| if v.is_empty() { f64::NAN } else { v.iter().sum::<f64>() / v.len() as f64 };
+    let mut sorted = latencies.to_vec();
+    sorted.sort_by(f64::total_cmp);
+    let median = if sorted.is_empty() { f64::NAN } else { sorted[sorted.len() / 2] };
+    Summary {
+        violations,
+        override_fraction_first_tenth: share(first),
+        override_fraction_last_tenth: share(last),
+        rmse_early: rmse(first),
+        rmse_late: rmse(last),
+        update_seconds_warm: mean(warm),
+        update_seconds_cold: mean(cold),
+        update_latency_median: median,
+        updates: warm.len(),
+        failed_updates: failed,
+        contractions,
+        steps: log.len(),
+        wall_seconds,
+    }
+}

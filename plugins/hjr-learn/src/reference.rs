@@ -1,0 +1,52 @@
+//! The altitude the performance controller is asked to track: it cycles between `low` and
+//! `high`, holding each for half a `period`, with cosine ramps of `ramp` seconds between.
+
+use serde::{Deserialize, Serialize};
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Reference {
+    #[serde(default = "low")]
+    pub low: f64,
+    #[serde(default = "high")]
+    pub high: f64,
+    #[serde(default = "period")]
+    pub period: f64,
+    #[serde(default = "ramp")]
+    pub ramp: f64,
+}
+
+fn low() -> f64 {
+    0.35
+}
+fn high() -> f64 {
+    2.3
+}
+fn period() -> f64 {
+    8.0
+}
+fn ramp() -> f64 {
+    1.0
+}
+
+impl Reference {
+    /// The reference altitude at time `t` (it starts at `high`).
+    pub fn at(&self, t: f64) -> f64 {
+        let half = 0.5 * self.period;
+        let phase = t.rem_euclid(self.period);
+        let (from, to, since) =
+            if phase < half { (self.low, self.high, phase) } else { (self.high, self.low, phase - half) };
+        if since >= self.ramp {
+            return to;
+        }
+        let s = 0.5 - 0.5 * (std::f64::consts::PI * since / self.ramp).cos();
+        from + (to - from) * s
+    }
+
+    pub fn validate(&self) -> hjr::Result<()> {
+        if !(self.period.is_finite() && self.period > 0.0 && self.ramp >= 0.0 && 2.0 * self.ramp <= self.period) {
+            return Err(hjr::Error::input("reference.period", "expected period > 0 and 0 <= ramp <= period / 2"));
+        }
+        Ok(())
+    }
+}

@@ -1,0 +1,98 @@
+//! The safe-learning loop, run short and deterministic: what it must never do (leave the
+//! constraint set, even under a policy that would at once), what it must do (contract on the
+//! wind shift and release after an update that learned it), and that a seed fixes the run.
+
+use hjr_learn::experiment::run;
+use hjr_learn::LearnConfig;
+use hjr_plugins as _;
+use std::path::Path;
+
+fn config(overrides: &[&str]) -> LearnConfig {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
+    let path = root.join("examples/configs/learn_quad2d.toml");
+    let mut set: Vec<String> = vec![
+        format!("safety=\"{}\"", root.join("examples/configs/quad2d.toml").display()),
+        "safety_set=[\"grid.shape=[61,61]\"]".into(),
+        "run.duration=24.0".into(),
+        "wind.shift_time=14.0".into(),
+        "learning.refit_every=5.0".into(),
+    ];
+    set.extend(overrides.iter().map(|s| s.to_string()));
+    LearnConfig::from_file(&path, &set).unwrap()
+}
+
+#[test]
+fn an_aggressive_policy_never_leaves_the_constraint_set_under_either_filter() {
+    for rule in ["switch", "qp"] {
+        for thrust in ["0.0", "1.0"] {
+            let c = config(&[
+                &format!("filter.rule=\"{rule}\""),
+                &format!("controller={{ type = \"Constant\", thrust = {thrust} }}"),
+                "run.duration=12.0",
+                "wind.shift_time=6.0",
+            ]);
+            let out = run(&c, &mut |_, _| {}).unwrap();
+            let s = &out.summary;
+            assert_eq!(s.violations, 0, "{rule}, thrust {thrust}: {s:?}");
+            assert!(s.override_fraction_first_tenth > 0.0, "{rule}, thrust {thrust}: the filter had to act");
+        }
+    }
+}
+
+#[test]
+fn the_wind_shift_contracts_the_level_and_an_update_releases_it() {
+    let out = run(&config(&[]), &mut |_, _| {}).unwrap();
+    let after: Vec<_> = out.steps.iter().filter(|s| s.t >= 14.0).collect();
+    let first = after.iter().position(|s| s.level < 0.0).expect("a contraction after the shift");
+    let released = after[first..].iter().position(|s| s.level == 0.0).expect("released later");
+    assert!(out.updates.iter().any(|u| u.trigger == "contraction" && u.method == "warm" && u.t_start >= 14.0));
+    eprintln!("contracted at {:.2} s, released {:.2} s later", after[first].t, released as f64 * 0.01);
+    assert_eq!(out.summary.violations, 0);
+    // The learned bound after the shift holds the fan's push near the floor.
+    let late = out.steps.last().unwrap();
+    assert!(late.d_hi > 0.3 || out.steps.iter().filter(|s| s.t > 20.0 && s.z < 0.8).all(|s| s.d_hi > 0.3));
+}
+
+#[test]
+fn a_seed_fixes_the_run() {
+    let (a, b) = (run(&config(&[]), &mut |_, _| {}).unwrap(), run(&config(&[]), &mut |_, _| {}).unwrap());
+    assert_eq!(a.steps, b.steps, "bit-identical logs");
+    let s = &a.summary;
+    let summary = format!(
+        "violations {}, overrides {:.4} -> {:.4}, rmse {:.4} -> {:.4}, updates {}, failed {}, contractions {}, steps {}",
+        s.violations,
+        s.override_fraction_first_tenth,
+        s.override_fraction_last_tenth,
+        s.rmse_early,
+        s.rmse_late,
+        s.updates,
+        s.failed_updates,
+        s.contractions,
+        s.steps
+    );
+    insta::assert_snapshot!(summary);
+    let other = run(&config(&["run.seed=1"]), &mut |_, _| {}).unwrap();
+    assert_ne!(a.steps, other.steps);
+}
+
+#[test]
+fn bad_configs_name_their_key() {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
+    let path = root.join("examples/configs/learn_quad2d.toml");
+    for (set, key) in [
+        ("controller={ kp = 1.0 }", "controller"),
+        ("run.control_period=-0.01", "run.control_period"),
+        ("wind.shift_time=500.0", "wind.shift_time"),
+        ("learning.window=0", "learning.window"),
+    ] {
+        let e = LearnConfig::from_file(&path, &[set.to_string()]).unwrap_err();
+        assert_eq!(e.exit_code(), 2, "{set}");
+        assert!(e.key.starts_with(key), "{set}: key {} ({e})", e.key);
+    }
+    let c = LearnConfig::from_file(&path, &["safety=\"/nonexistent.toml\"".into()]).unwrap();
+    let e = match run(&c, &mut |_, _| {}) {
+        Err(e) => e,
+        Ok(_) => panic!("ran without its safety config"),
+    };
+    assert_eq!(e.exit_code(), 2, "{e}");
+}
