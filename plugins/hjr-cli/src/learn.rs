@@ -3,7 +3,8 @@
 use hjr::app::output::write_atomically;
 use hjr::{Error, Result};
 use hjr_learn::experiment::{Step, UpdateRow};
-use std::io::Write;
+use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
+use std::io::{IsTerminal, Write};
 use std::path::Path;
 
 pub fn run(config: &Path, out: &Path, seed: Option<u64>, set: &[String], quiet: bool) -> Result<()> {
@@ -15,20 +16,33 @@ pub fn run(config: &Path, out: &Path, seed: Option<u64>, set: &[String], quiet: 
     if out.exists() && !out.is_dir() {
         return Err(Error::input("--out", format!("{} exists and is not a directory", out.display())));
     }
+    let bar = (!quiet && std::io::stderr().is_terminal()).then(|| {
+        let bar = ProgressBar::with_draw_target(Some(1000), ProgressDrawTarget::stderr());
+        bar.set_style(
+            ProgressStyle::with_template("{spinner} {msg} [{bar:30}] eta {eta}")
+                .expect("the template is valid")
+                .progress_chars("=> "),
+        );
+        bar
+    });
     let mut progress = |t: f64, total: f64| {
-        if !quiet {
-            eprint!("\r{}: t = {t:.1} / {total:.1} s", config.name);
+        if let Some(bar) = &bar {
+            bar.set_position((t / total * 1000.0) as u64);
+            bar.set_message(format!("{}: t {t:.0}/{total:.0} s", config.name));
         }
     };
-    let outcome = hjr_learn::experiment::run(&config, &mut progress)?;
-    if !quiet {
-        eprintln!();
+    let outcome = hjr_learn::experiment::run(&config, &mut progress);
+    if let Some(bar) = &bar {
+        bar.finish_and_clear();
     }
+    let outcome = outcome?;
     std::fs::create_dir_all(out).map_err(|e| Error::io(out, e))?;
     write_atomically(&out.join("log.csv"), |w| write_log(w, &outcome.steps))?;
     write_atomically(&out.join("updates.csv"), |w| write_updates(w, &outcome.updates))?;
     let json = serde_json::to_string_pretty(&outcome.summary).map_err(|e| Error::io(out, e))?;
     write_atomically(&out.join("summary.json"), |w| w.write_all(json.as_bytes()))?;
+    let (floor, ceiling) = outcome.constraint_altitudes;
+    crate::learn_plot::figures(out, &config.name, &outcome.steps, floor, ceiling, config.wind.shift_time)?;
     let s = &outcome.summary;
     println!(
         "{}: {} violations in {} steps; overrides {:.1}% -> {:.1}% (first/last tenth of training); tracking RMSE {:.3} -> {:.3} m; \

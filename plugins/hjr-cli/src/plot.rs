@@ -8,7 +8,7 @@ use std::path::Path;
 
 static FONT: &[u8] = include_bytes!("../assets/DejaVuSans.ttf");
 
-fn register_font() {
+pub(crate) fn register_font() {
     // Registering twice is harmless; failing only means an unreadable embedded font.
     let _ = plotters::style::register_font("sans-serif", FontStyle::Normal, FONT);
 }

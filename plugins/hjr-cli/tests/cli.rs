@@ -373,3 +373,83 @@ fn verify_checks_a_solve_and_writes_verify_json() {
         assert!(stderr(&o).contains(words), "{a:?}: {}", stderr(&o));
     }
 }
+
+#[test]
+fn learn_writes_its_log_updates_summary_and_figures() {
+    let out = scratch("learn_short");
+    let root = format!("{}/../..", env!("CARGO_MANIFEST_DIR"));
+    let run = |args: &[&str]| Command::new(env!("CARGO_BIN_EXE_hjr")).current_dir(&root).args(args).output().unwrap();
+    let o = run(&[
+        "learn",
+        "examples/configs/learn_quad2d.toml",
+        "--out",
+        out.to_str().unwrap(),
+        "--seed",
+        "3",
+        "--set",
+        "safety_set=[\"grid.shape=[41,41]\"]",
+        "--set",
+        "run.duration=8.0",
+        "--set",
+        "wind.shift_time=5.0",
+        "--set",
+        "controller.warmup=40",
+        "--set",
+        "learning.refit_every=3.0",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let log = std::fs::read_to_string(out.join("log.csv")).unwrap();
+    assert!(log.starts_with("t,z,vz,ref,u_perf,u,override,value,level,d_meas,d_lo,d_hi,wind"), "{}", &log[..80]);
+    assert_eq!(log.lines().count(), 801, "a header and a row per control step");
+    let updates = std::fs::read_to_string(out.join("updates.csv")).unwrap();
+    assert!(updates.starts_with("t_start,t_end,seconds,method,steps,safe_fraction,trigger"));
+    let summary = json(&out.join("summary.json"));
+    for key in [
+        "violations",
+        "override_fraction_first_tenth",
+        "override_fraction_last_tenth",
+        "rmse_early",
+        "rmse_late",
+        "update_seconds_warm",
+        "update_seconds_cold",
+        "update_latency_median",
+        "contractions",
+        "wall_seconds",
+    ] {
+        assert!(summary[key].is_number(), "summary.json lacks {key}: {summary}");
+    }
+    assert_eq!(summary["violations"], 0);
+    for png in ["training_closeup.png", "training.png", "wind_shift.png"] {
+        let bytes = std::fs::read(out.join(png)).unwrap();
+        assert_eq!(&bytes[1..4], b"PNG", "{png}");
+    }
+    let leftovers: Vec<_> = std::fs::read_dir(&out)
+        .unwrap()
+        .filter_map(|e| e.ok())
+        .filter(|e| e.file_name().to_string_lossy().contains(".tmp"))
+        .collect();
+    assert!(leftovers.is_empty(), "temporary files left: {leftovers:?}");
+}
+
+#[test]
+fn learn_refuses_a_bad_config_naming_the_key() {
+    let root = format!("{}/../..", env!("CARGO_MANIFEST_DIR"));
+    for (set, key) in [
+        ("controller={ kp = 1.0 }", "controller"),
+        ("run.control_period=-0.01", "run.control_period"),
+        ("wind.shift_time=500.0", "wind.shift_time"),
+        ("safety=\"no/such/file.toml\"", "no/such/file.toml"),
+    ] {
+        let out = scratch("learn_bad");
+        let o = Command::new(env!("CARGO_BIN_EXE_hjr"))
+            .current_dir(&root)
+            .args(["learn", "examples/configs/learn_quad2d.toml", "--out", out.to_str().unwrap(), "--set", set])
+            .output()
+            .unwrap();
+        assert_eq!(o.status.code(), Some(2), "{set}: {}", stderr(&o));
+        let message = stderr(&o);
+        assert_eq!(message.trim().lines().count(), 1, "{set}: one line: {message}");
+        assert!(message.contains(key), "{set}: {message}");
+        assert!(!out.exists(), "{set}: nothing written");
+    }
+}

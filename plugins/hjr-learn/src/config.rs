@@ -26,7 +26,49 @@ pub struct LearnConfig {
     pub reference: Reference,
     pub controller: Box<dyn ControllerSpec>,
     #[serde(default)]
+    pub reward: Reward,
+    #[serde(default)]
     pub learning: Learning,
+}
+
+/// What a learning controller is paid each control step:
+/// `−(tracking·(z − ref)² + velocity·(vz − ref')² + intervention·(u − u_perf)² +
+/// override·[the filter overrode])` at the state the step ended in, where `ref'` is the
+/// reference's rate of change, `u` what the filter applied and `u_perf` what the controller
+/// proposed: the last two terms teach it to stay where the filter leaves it alone.
+#[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Reward {
+    #[serde(default = "unit")]
+    pub tracking: f64,
+    #[serde(default = "tenth")]
+    pub velocity: f64,
+    #[serde(default = "unit")]
+    pub intervention: f64,
+    #[serde(default = "three_tenths", rename = "override")]
+    pub overridden: f64,
+}
+
+impl Default for Reward {
+    fn default() -> Self {
+        Reward { tracking: unit(), velocity: tenth(), intervention: unit(), overridden: three_tenths() }
+    }
+}
+
+impl Reward {
+    pub fn of(&self, obs: &crate::controller::Observation, applied: f64, proposed: f64, overridden: bool) -> f64 {
+        -(self.tracking * (obs.z - obs.reference).powi(2)
+            + self.velocity * (obs.vz - obs.reference_rate).powi(2)
+            + self.intervention * (applied - proposed).powi(2)
+            + self.overridden * overridden as u8 as f64)
+    }
+}
+
+fn unit() -> f64 {
+    1.0
+}
+fn three_tenths() -> f64 {
+    0.3
 }
 
 fn default_reference() -> Reference {
@@ -210,7 +252,19 @@ impl LearnConfig {
             return Err(Error::input("run.substeps", "expected at least 1 RK4 step per control period"));
         }
         positive("filter.margin", self.filter.margin)?;
+        for (key, w) in [
+            ("reward.tracking", self.reward.tracking),
+            ("reward.velocity", self.reward.velocity),
+            ("reward.intervention", self.reward.intervention),
+            ("reward.override", self.reward.overridden),
+        ] {
+            if !(w.is_finite() && w >= 0.0) {
+                return Err(Error::input(key, format!("expected a finite weight >= 0, got {w}")));
+            }
+        }
         self.wind.validate(r.duration)?;
+        // A controller's settings are checked by building one (cheap: no training yet).
+        self.controller.build(r.seed)?;
         self.reference.validate()?;
         let l = &self.learning;
         if l.refit_hyper_every == 0 {

@@ -10,14 +10,18 @@ pub struct Observation {
     pub z: f64,
     pub vz: f64,
     pub reference: f64,
+    /// How fast the reference moves (m/s).
+    pub reference_rate: f64,
 }
 
 /// A performance controller of the vertical vehicle: thrust in `[0, 1]`.
 pub trait Controller: Send {
-    fn act(&mut self, obs: &Observation) -> f64;
+    fn act(&mut self, obs: &Observation) -> hjr::Result<f64>;
     /// What followed `act`: the input actually applied (the filter's), the reward and the
     /// next observation. Learning controllers train here; others ignore it.
-    fn learn(&mut self, _obs: &Observation, _applied: f64, _reward: f64, _next: &Observation) {}
+    fn learn(&mut self, _obs: &Observation, _applied: f64, _reward: f64, _next: &Observation) -> hjr::Result<()> {
+        Ok(())
+    }
 }
 
 /// What a config's `[controller]` table deserializes into.
@@ -52,8 +56,8 @@ fn hover() -> f64 {
 }
 
 impl Controller for Pd {
-    fn act(&mut self, obs: &Observation) -> f64 {
-        (self.hover + self.kp * (obs.reference - obs.z) - self.kd * obs.vz).clamp(0.0, 1.0)
+    fn act(&mut self, obs: &Observation) -> hjr::Result<f64> {
+        Ok((self.hover + self.kp * (obs.reference - obs.z) - self.kd * obs.vz).clamp(0.0, 1.0))
     }
 }
 
@@ -81,8 +85,8 @@ pub struct Constant {
 }
 
 impl Controller for Constant {
-    fn act(&mut self, _obs: &Observation) -> f64 {
-        self.thrust
+    fn act(&mut self, _obs: &Observation) -> hjr::Result<f64> {
+        Ok(self.thrust)
     }
 }
 

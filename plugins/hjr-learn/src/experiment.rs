@@ -10,6 +10,7 @@
 
 use crate::config::{Clock, FilterRule, LearnConfig};
 use crate::controller::Observation;
+use crate::rng::Rng;
 use hjr::app::config::Config;
 use hjr::gp::model::{Component, GaussianProcessModel, Prior};
 use hjr::gp::{GaussianProcess, Hyper, Samples, Settings};
@@ -84,6 +85,8 @@ pub struct Summary {
 /// Everything a run produced.
 pub struct Outcome {
     pub steps: Vec<Step>,
+    /// The lowest and highest altitude of the constraint set at rest (for figures).
+    pub constraint_altitudes: (f64, f64),
     pub updates: Vec<UpdateRow>,
     pub summary: Summary,
 }
@@ -95,23 +98,6 @@ fn safe_altitudes(safety: &SafetyController, vz: f64, level: f64) -> (f64, f64) 
     match (inside.first(), inside.last()) {
         (Some(&lo), Some(&hi)) => (lo, hi),
         _ => (f64::NAN, f64::NAN),
-    }
-}
-
-/// A small seeded generator (SplitMix64) with normal draws, for the wind.
-struct Rng(u64);
-
-impl Rng {
-    fn uniform(&mut self) -> f64 {
-        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        ((z ^ (z >> 31)) >> 11) as f64 / (1u64 << 53) as f64
-    }
-    fn normal(&mut self) -> f64 {
-        let (a, b) = (self.uniform().max(f64::MIN_POSITIVE), self.uniform());
-        (-2.0 * a.ln()).sqrt() * (2.0 * std::f64::consts::PI * b).cos()
     }
 }
 
@@ -216,7 +202,7 @@ pub fn run(config: &LearnConfig, progress: &mut dyn FnMut(f64, f64)) -> Result<O
     };
     let (run, learning, wind) = (&config.run, &config.learning, &config.wind);
     let mut controller = config.controller.build(run.seed)?;
-    let mut rng = Rng(run.seed ^ 0x57_1D);
+    let mut rng = Rng::new(run.seed ^ 0x57_1D);
     let mut meter = DisturbanceMeter::new(learning.window)?;
     let mut contraction = Contraction::default();
     let (mut contractions, mut contracted_at) = (0usize, 0usize);
@@ -267,9 +253,9 @@ pub fn run(config: &LearnConfig, progress: &mut dyn FnMut(f64, f64)) -> Result<O
             }
         }
         let reference = config.reference.at(t);
-        let obs = Observation { z: x[0], vz: x[1], reference };
         let safety_now = SafetyController::new(&system, &live.problem, &live.values);
-        let u_perf = controller.act(&obs);
+        let obs = Observation { z: x[0], vz: x[1], reference, reference_rate: config.reference.rate(t) };
+        let u_perf = controller.act(&obs)?;
         let filtered = filter.apply(&safety_now, contraction.level(), &x, &[u_perf])?;
         let (mean, std) = wind.distribution(x[0], t);
         let gust = mean + std * rng.normal();
@@ -288,9 +274,14 @@ pub fn run(config: &LearnConfig, progress: &mut dyn FnMut(f64, f64)) -> Result<O
             hjr::model::sets::SetShape::Box { lo, hi } => (lo[0], hi[0]),
             other => (-other.support_value(&[-1.0]), other.support_value(&[1.0])),
         };
-        let next = Observation { z: x[0], vz: x[1], reference: config.reference.at(t + dt) };
-        let reward = -(x[0] - reference).powi(2) - 0.1 * x[1].powi(2);
-        controller.learn(&obs, filtered.u[0], reward, &next);
+        let next = Observation {
+            z: x[0],
+            vz: x[1],
+            reference: config.reference.at(t + dt),
+            reference_rate: config.reference.rate(t + dt),
+        };
+        let reward = config.reward.of(&next, filtered.u[0], u_perf, filtered.overridden);
+        controller.learn(&obs, filtered.u[0], reward, &next)?;
         let mut trigger = None;
         if k % sample_stride == 0 && k >= learning.window {
             samples.push((mid[0], d_meas));
@@ -394,7 +385,13 @@ pub fn run(config: &LearnConfig, progress: &mut dyn FnMut(f64, f64)) -> Result<O
         contractions,
         wall.elapsed().as_secs_f64(),
     );
-    Ok(Outcome { steps: log, updates, summary })
+    let inside: Vec<f64> = (0..=2000)
+        .map(|i| problem.grid.lo()[0] + (problem.grid.hi()[0] - problem.grid.lo()[0]) * i as f64 / 2000.0)
+        .filter(|&z| shape.value(&[z, 0.0]) <= 0.0)
+        .collect();
+    let constraint_altitudes =
+        (inside.first().copied().unwrap_or(f64::NAN), inside.last().copied().unwrap_or(f64::NAN));
+    Ok(Outcome { steps: log, constraint_altitudes, updates, summary })
 }
 
 #[allow(clippy::too_many_arguments)]

@@ -11,6 +11,8 @@ pub mod config;
 pub mod controller;
 pub mod experiment;
 pub mod reference;
+pub mod rng;
+pub mod sac;
 pub mod wind;
 
 pub use config::LearnConfig;

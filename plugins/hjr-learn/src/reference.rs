@@ -43,6 +43,19 @@ impl Reference {
         from + (to - from) * s
     }
 
+    /// `d/dt` of [`Reference::at`].
+    pub fn rate(&self, t: f64) -> f64 {
+        let half = 0.5 * self.period;
+        let phase = t.rem_euclid(self.period);
+        let (from, to, since) =
+            if phase < half { (self.low, self.high, phase) } else { (self.high, self.low, phase - half) };
+        if since >= self.ramp {
+            return 0.0;
+        }
+        let w = std::f64::consts::PI / self.ramp;
+        0.5 * (to - from) * w * (w * since).sin()
+    }
+
     pub fn validate(&self) -> hjr::Result<()> {
         if !(self.period.is_finite() && self.period > 0.0 && self.ramp >= 0.0 && 2.0 * self.ramp <= self.period) {
             return Err(hjr::Error::input("reference.period", "expected period > 0 and 0 <= ramp <= period / 2"));

@@ -41,7 +41,8 @@ fn an_aggressive_policy_never_leaves_the_constraint_set_under_either_filter() {
 
 #[test]
 fn the_wind_shift_contracts_the_level_and_an_update_releases_it() {
-    let out = run(&config(&[]), &mut |_, _| {}).unwrap();
+    // The PD baseline flies down to the fan's floor right after the shift.
+    let out = run(&config(&[PD]), &mut |_, _| {}).unwrap();
     let after: Vec<_> = out.steps.iter().filter(|s| s.t >= 14.0).collect();
     let first = after.iter().position(|s| s.level < 0.0).expect("a contraction after the shift");
     let released = after[first..].iter().position(|s| s.level == 0.0).expect("released later");
@@ -53,9 +54,13 @@ fn the_wind_shift_contracts_the_level_and_an_update_releases_it() {
     assert!(late.d_hi > 0.3 || out.steps.iter().filter(|s| s.t > 20.0 && s.z < 0.8).all(|s| s.d_hi > 0.3));
 }
 
+/// The PD baseline: its arithmetic is plain f64, so the snapshot holds on any machine.
+/// (SAC's matrix products go through `gemm`, whose kernels differ between CPUs.)
+const PD: &str = "controller={ type = \"PD\", kp = 1.5, kd = 1.0 }";
+
 #[test]
 fn a_seed_fixes_the_run() {
-    let (a, b) = (run(&config(&[]), &mut |_, _| {}).unwrap(), run(&config(&[]), &mut |_, _| {}).unwrap());
+    let (a, b) = (run(&config(&[PD]), &mut |_, _| {}).unwrap(), run(&config(&[PD]), &mut |_, _| {}).unwrap());
     assert_eq!(a.steps, b.steps, "bit-identical logs");
     let s = &a.summary;
     let summary = format!(
@@ -71,8 +76,21 @@ fn a_seed_fixes_the_run() {
         s.steps
     );
     insta::assert_snapshot!(summary);
-    let other = run(&config(&["run.seed=1"]), &mut |_, _| {}).unwrap();
+    let other = run(&config(&[PD, "run.seed=1"]), &mut |_, _| {}).unwrap();
     assert_ne!(a.steps, other.steps);
+}
+
+#[test]
+fn sac_learns_under_the_filter_and_a_seed_fixes_its_run() {
+    // 4 s of random thrust (the warm-up), then 12 s of training.
+    let sac = ["controller={ type = \"SAC\", warmup = 80 }", "run.duration=16.0", "wind.shift_time=12.0"];
+    let (a, b) = (run(&config(&sac), &mut |_, _| {}).unwrap(), run(&config(&sac), &mut |_, _| {}).unwrap());
+    assert_eq!(a.steps, b.steps, "bit-identical logs on one machine");
+    assert_eq!(a.summary.violations, 0, "{:?}", a.summary);
+    let proposals: Vec<f64> = a.steps.iter().filter(|s| s.t > 4.0).map(|s| s.u_perf).collect();
+    let distinct = proposals.windows(2).filter(|w| w[0] != w[1]).count();
+    assert!(distinct > 100, "the policy acts on what it sees ({distinct} changes)");
+    assert!(proposals.iter().all(|u| (0.0..=1.0).contains(u)));
 }
 
 #[test]
@@ -84,6 +102,8 @@ fn bad_configs_name_their_key() {
         ("run.control_period=-0.01", "run.control_period"),
         ("wind.shift_time=500.0", "wind.shift_time"),
         ("learning.window=0", "learning.window"),
+        ("controller={ type = \"SAC\", discount = 1.5 }", "controller.discount"),
+        ("reward.tracking=-1.0", "reward.tracking"),
     ] {
         let e = LearnConfig::from_file(&path, &[set.to_string()]).unwrap_err();
         assert_eq!(e.exit_code(), 2, "{set}");
