@@ -100,7 +100,7 @@ fn default_tolerance() -> f64 {
 /// not TOML is taken as a string, so `--set scheme.spatial=eno2` works unquoted.
 fn parse_override_value(key: &str, text: &str) -> Result<toml::Value> {
     match toml::from_str::<toml::Table>(&format!("v = {text}")) {
-        Ok(mut t) => Ok(t.remove("v").expect("the table has the key it was parsed with")),
+        Ok(mut t) => t.remove("v").ok_or_else(|| Error::input(key, format!("`--set` value `{text}` is empty"))),
         Err(_) if !text.is_empty() && text.chars().all(|c| c.is_alphanumeric() || "_-.".contains(c)) => {
             Ok(toml::Value::String(text.to_string()))
         }

@@ -24,8 +24,7 @@ impl Config {
             ));
         }
         let job = jobs.remove(0);
-        let problem = job.levels.into_iter().last().expect("every job has its fine level");
-        Ok((job.system, problem))
+        Ok((job.system, job.fine))
     }
 
     /// Validates the config and resolves it into its jobs: one per problem, each with the
@@ -163,7 +162,7 @@ impl Config {
                     self.problem_on(&self.name, grid, &**set, set_key, self.disturbance.as_deref(), bounds, &print)
                 })
                 .collect::<Result<Vec<_>>>()?;
-            return Ok(vec![Job { system, subsystem: None, levels }]);
+            return Ok(vec![Job::new(system, None, levels)?]);
         }
         subsystems
             .into_iter()
@@ -190,7 +189,7 @@ impl Config {
                         self.problem_on(&name, grid, &*sub_set, set_key, sub_disturbance.as_deref(), bounds, &print)
                     })
                     .collect::<Result<Vec<_>>>()?;
-                Ok(Job { system: sub_system, subsystem: Some(sub), levels })
+                Job::new(sub_system, Some(sub), levels)
             })
             .collect()
     }
@@ -320,20 +319,38 @@ fn fingerprint(text: &str) -> String {
     format!("{hash:016x}")
 }
 
-/// One problem of a config: its model and its refinement levels, coarsest first; the last
-/// level is on the config's grid.
+/// One problem of a config: its model, its coarser refinement levels and the problem on the
+/// config's grid.
 #[derive(Debug, Clone)]
 pub struct Job {
     pub system: System,
     /// The subsystem this job solves, for decomposed models.
     pub subsystem: Option<crate::model::dynamics::Subsystem>,
-    pub levels: Vec<Problem>,
+    /// Coarser levels, coarsest first (none without `solve.refine`).
+    pub coarse: Vec<Problem>,
+    /// The problem on the config's grid.
+    pub fine: Problem,
 }
 
 impl Job {
+    /// From every level, coarsest first; the last is the config's grid.
+    pub fn new(
+        system: System,
+        subsystem: Option<crate::model::dynamics::Subsystem>,
+        mut levels: Vec<Problem>,
+    ) -> Result<Job> {
+        let fine = levels.pop().ok_or_else(|| Error::input("grid.shape", "expected a grid to solve on"))?;
+        Ok(Job { system, subsystem, coarse: levels, fine })
+    }
+
     /// The problem on the config's grid.
     pub fn fine(&self) -> &Problem {
-        self.levels.last().expect("every job has its fine level")
+        &self.fine
+    }
+
+    /// Every level, coarsest first; the last is [`Job::fine`].
+    pub fn levels(&self) -> impl Iterator<Item = &Problem> {
+        self.coarse.iter().chain(std::iter::once(&self.fine))
     }
 }
 

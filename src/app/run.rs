@@ -44,8 +44,7 @@ pub fn solve_job(
     policy: OnTighter,
     observer: &mut dyn Observer,
 ) -> Result<Solved> {
-    let mut levels = Vec::with_capacity(job.levels.len());
-    let first = job.levels.first().ok_or_else(|| Error::input("levels", "a job needs at least one level"))?;
+    let first = job.coarse.first().unwrap_or(&job.fine);
     let (mut start, warm_report) = match warm {
         Some(w) => {
             let (values, report) = prepare(w, first, policy)?;
@@ -53,20 +52,8 @@ pub fn solve_job(
         }
         None => (None, None),
     };
-    let mut last: Option<(Outcome, &Problem)> = None;
-    for (i, problem) in job.levels.iter().enumerate() {
-        if i > 0 {
-            // A finer level continues a converged coarser one (same problem: its pseudo-time
-            // clock goes on); a level the horizon cut off says nothing about the finer grid's
-            // answer at that horizon, so the next one starts from c.
-            let (prev_outcome, prev_problem) = last.as_ref().expect("levels solve in order");
-            start = if prev_outcome.converged {
-                let v = prev_outcome.values.to_f64();
-                Some((Values::F64(prev_problem.grid.resample(&v, &problem.grid)?), prev_outcome.horizon))
-            } else {
-                None
-            };
-        }
+    let mut levels = Vec::with_capacity(job.coarse.len() + 1);
+    let mut solve_level = |problem: &Problem, start: &Option<(Values, f64)>| -> Result<Outcome> {
         let from = start.as_ref().map(|(values, elapsed)| Start { values, elapsed: *elapsed });
         let outcome = job.system.solve_from(problem, from, observer)?;
         levels.push(LevelReport {
@@ -76,9 +63,22 @@ pub fn solve_job(
             steps: outcome.steps,
             seconds: outcome.seconds,
         });
-        last = Some((outcome, problem));
+        Ok(outcome)
+    };
+    for (i, problem) in job.coarse.iter().enumerate() {
+        let outcome = solve_level(problem, &start)?;
+        // A finer level continues a converged coarser one (same problem: its pseudo-time
+        // clock goes on); a level the horizon cut off says nothing about the finer grid's
+        // answer at that horizon, so the next one starts from c.
+        let next = job.coarse.get(i + 1).unwrap_or(&job.fine);
+        start = if outcome.converged {
+            let v = outcome.values.to_f64();
+            Some((Values::F64(problem.grid.resample(&v, &next.grid)?), outcome.horizon))
+        } else {
+            None
+        };
     }
-    let (outcome, problem) = last.expect("every job has its fine level");
+    let (outcome, problem) = (solve_level(&job.fine, &start)?, &job.fine);
     Ok(Solved {
         system: job.system.clone(),
         problem: problem.clone(),
@@ -147,8 +147,8 @@ fn same_warm_start(a: Option<&WarmStart>, b: Option<&WarmStart>) -> bool {
 /// exactly what the solver reads, so the solutions are identical.
 pub(crate) fn same_job(a: &Job, b: &Job) -> bool {
     use rayon::prelude::*;
-    let same_levels = a.levels.len() == b.levels.len()
-        && a.levels.iter().zip(&b.levels).all(|(p, q)| {
+    let same_levels = a.coarse.len() == b.coarse.len()
+        && a.levels().zip(b.levels()).all(|(p, q)| {
             p.grid == q.grid
                 && p.mode == q.mode
                 && p.scheme == q.scheme
@@ -162,7 +162,7 @@ pub(crate) fn same_job(a: &Job, b: &Job) -> bool {
         return false;
     }
     let dims = a.system.dims();
-    a.levels.iter().all(|level| {
+    a.levels().all(|level| {
         let grid = &level.grid;
         (0..grid.len()).into_par_iter().all(|n| {
             let mut x = vec![0.0; grid.ndim()];

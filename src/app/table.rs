@@ -112,18 +112,17 @@ pub fn computation_table_with(
         Config::from_toml(text, &set)?.jobs()
     };
     // Refinement is a property of the `new` method only.
-    let fine = |c: &Config, key: &str| -> Result<Vec<crate::app::resolve::Job>> {
+    let fine = |c: &Config| -> Result<Vec<crate::app::resolve::Job>> {
         let mut jobs = c.jobs()?;
         for j in &mut jobs {
-            let last = j.levels.pop().ok_or_else(|| Error::input(key, "no levels"))?;
-            j.levels = vec![last];
+            j.coarse.clear();
         }
         Ok(jobs)
     };
     let policy = OnTighter::Keep;
     let mut rows: Vec<Row> = Vec::new();
-    let (prior_jobs, new_jobs) = (fine(&initial, "initial")?, staged(overrides)?);
-    let (prior_up_jobs, new_up_jobs) = (fine(&updated, "update")?, staged(&with_update)?);
+    let (prior_jobs, new_jobs) = (fine(&initial)?, staged(overrides)?);
+    let (prior_up_jobs, new_up_jobs) = (fine(&updated)?, staged(&with_update)?);
     let mut names: Vec<String> = Vec::new();
     for (i, job) in prior_jobs.iter().enumerate() {
         let name = job.subsystem.as_ref().map_or_else(|| job.fine().name.clone(), |s| s.name.clone());

@@ -135,6 +135,12 @@ fn fits() -> &'static FitCache {
     CACHE.get_or_init(Default::default)
 }
 
+/// A cache's lock. Its entries are whole `Arc`s inserted in one call, so a panic elsewhere
+/// while it was held cannot have left one half-written: a poisoned lock is still good.
+fn lock<T>(cache: &Mutex<T>) -> std::sync::MutexGuard<'_, T> {
+    cache.lock().unwrap_or_else(std::sync::PoisonError::into_inner)
+}
+
 fn evaluations() -> &'static GridCache {
     static CACHE: OnceLock<GridCache> = OnceLock::new();
     CACHE.get_or_init(Default::default)
@@ -197,13 +203,13 @@ impl GaussianProcessModel {
         }
         let text = std::fs::read_to_string(&c.data).map_err(|e| Error::io(&c.data, e))?;
         let id = format!("{:?}|{:?}|{}", self.settings, c.inputs, text);
-        if let Some(gp) = fits().lock().expect("no panics while holding the cache").get(&id) {
+        if let Some(gp) = lock(fits()).get(&id) {
             return Ok(gp.clone());
         }
         let table = Table::parse(&text, &c.data.display().to_string())?;
         let samples = table.samples(&c.inputs, &format!("{key}.inputs"))?;
         let gp = Arc::new(GaussianProcess::fit(&samples, self.settings.clone())?);
-        fits().lock().expect("no panics while holding the cache").insert(id, gp.clone());
+        lock(fits()).insert(id, gp.clone());
         Ok(gp)
     }
 
@@ -309,7 +315,7 @@ impl GaussianProcessModel {
             .collect();
         let product = |c: &[usize]| c.iter().fold(1usize, |p, &n| p.saturating_mul(n));
         while product(&counts) > budget {
-            let widest = (0..m).max_by_key(|&k| counts[k]).expect("at least one missing coordinate");
+            let Some(widest) = (0..m).max_by_key(|&k| counts[k]) else { break };
             counts[widest] = 2.max(counts[widest] * 3 / 4);
         }
         let lattice: Vec<Vec<f64>> = counts
@@ -337,21 +343,21 @@ impl GaussianProcessModel {
         present
             .par_iter()
             .map(|tuple| {
+                // Present coordinates from the tuple, missing ones from the corner, in slot order.
                 let point = |corner: &[f64]| -> Vec<f64> {
-                    let (mut p, mut q) = (tuple.iter(), corner.iter());
+                    let (mut p, mut q) = (0, 0);
                     slots
                         .iter()
-                        .map(|s| *if s.is_some() { p.next() } else { q.next() }.expect("one value per slot"))
+                        .map(|s| {
+                            let (from, at) = if s.is_some() { (tuple.as_slice(), &mut p) } else { (corner, &mut q) };
+                            *at += 1;
+                            from[*at - 1]
+                        })
                         .collect()
                 };
                 // A present coordinate outside the support: the prior, whatever is missing.
-                let (mut p, mut present_inside) = (tuple.iter(), true);
-                for (slot, s) in slots.iter().enumerate() {
-                    if s.is_some() {
-                        present_inside &= inside(slot, *p.next().expect("one value per present slot"));
-                    }
-                }
-                if !present_inside {
+                let present_slots = slots.iter().enumerate().filter(|(_, s)| s.is_some()).map(|(k, _)| k);
+                if !present_slots.zip(tuple.iter()).all(|(slot, &v)| inside(slot, v)) {
                     return prior;
                 }
                 let values: Vec<(f64, f64)> = corners
@@ -448,11 +454,7 @@ impl DisturbanceModel for GaussianProcessModel {
             );
             // In-memory fits are not cached: their address may be reused once dropped.
             let cacheable = c.fitted.is_none();
-            let cached = if cacheable {
-                evaluations().lock().expect("no panics while holding the cache").get(&id).cloned()
-            } else {
-                None
-            };
+            let cached = if cacheable { lock(evaluations()).get(&id).cloned() } else { None };
             let table = match cached {
                 Some(t) => t,
                 None => {
@@ -462,7 +464,7 @@ impl DisturbanceModel for GaussianProcessModel {
                         self.projected_table(*j, &gp, &slots, &axes, &c.missing)
                     });
                     if cacheable {
-                        evaluations().lock().expect("no panics while holding the cache").insert(id, t.clone());
+                        lock(evaluations()).insert(id, t.clone());
                     }
                     t
                 }

@@ -96,9 +96,8 @@ fn input_term_row(
             }
         }};
     }
-    match set {
-        SetShape::Box { .. } if boxes.is_some() => {
-            let (boxes, start) = boxes.expect("checked by the guard");
+    match (set, boxes) {
+        (SetShape::Box { .. }, Some((boxes, start))) => {
             for j in 0..cols {
                 column!(j, &mut scratch.c);
                 let (l, h) = boxes.rows(j, start, len);
@@ -108,7 +107,7 @@ fn input_term_row(
                 }
             }
         }
-        SetShape::Box { lo, hi } => {
+        (SetShape::Box { lo, hi }, None) => {
             for j in 0..cols {
                 column!(j, &mut scratch.c);
                 let (l, h) = (lo[j], hi[j]);
@@ -283,6 +282,21 @@ mod tests {
         add_input_terms_row(rows, sparsity, p, inputs, scratch, out);
     }
 
+    /// Node `i`'s terms into the row arrays, recorded in the sparsity.
+    fn put(rows: &mut RowTerms, sparsity: &mut Sparsity, i: usize, t: &AffineTerms) {
+        let dims = rows.dims;
+        sparsity.record(t);
+        for k in 0..dims.state {
+            rows.f0_mut(k)[i] = t.f0[k];
+            for j in 0..dims.control {
+                rows.g_mut(k, j)[i] = t.g[k][j];
+            }
+            for j in 0..dims.disturbance {
+                rows.h_mut(k, j)[i] = t.h[k][j];
+            }
+        }
+    }
+
     #[test]
     fn row_hamiltonian_equals_the_pointwise_one() {
         // A model with state-dependent G and H and every set kind.
@@ -301,15 +315,7 @@ mod tests {
             t
         };
         for i in 0..len {
-            let t = terms_at(i);
-            sparsity.record(&t);
-            for k in 0..3 {
-                rows.f0_mut(k)[i] = t.f0[k];
-                for j in 0..2 {
-                    rows.g_mut(k, j)[i] = t.g[k][j];
-                    rows.h_mut(k, j)[i] = t.h[k][j];
-                }
-            }
+            put(&mut rows, &mut sparsity, i, &terms_at(i));
         }
         let p: Vec<f64> = (0..3 * len).map(|v| ((v * 37 % 11) as f64 - 5.0) * 0.2).collect();
         let sets = [
@@ -350,14 +356,7 @@ mod tests {
             t.g[0][1] = x * x - 1.0;
             t.g[1][0] = 2.0;
             t.h[1][0] = x;
-            sparsity.record(&t);
-            for k in 0..2 {
-                rows.f0_mut(k)[i] = t.f0[k];
-                for j in 0..2 {
-                    rows.g_mut(k, j)[i] = t.g[k][j];
-                }
-                rows.h_mut(k, 0)[i] = t.h[k][0];
-            }
+            put(&mut rows, &mut sparsity, i, &t);
         }
         let w: Vec<f64> = (0..2 * len).map(|v| 0.1 * v as f64 - 0.3).collect();
         let u = SetShape::Box { lo: vec![-1.0, 0.5], hi: vec![2.0, 1.5] };

@@ -100,15 +100,16 @@ fn spans(steps: &[&Step], pred: impl Fn(&Step) -> bool) -> Vec<(f64, f64)> {
 
 /// A curve split where it is NaN (no safe altitude at that speed).
 fn pieces(steps: &[&Step], f: impl Fn(&Step) -> f64) -> Vec<Vec<(f64, f64)>> {
-    let mut out = vec![Vec::new()];
+    let (mut out, mut piece) = (Vec::new(), Vec::new());
     for s in steps {
         let v = f(s);
         if v.is_finite() {
-            out.last_mut().expect("never empty").push((s.t, v));
-        } else if !out.last().expect("never empty").is_empty() {
-            out.push(Vec::new());
+            piece.push((s.t, v));
+        } else if !piece.is_empty() {
+            out.push(std::mem::take(&mut piece));
         }
     }
+    out.push(piece);
     out.retain(|p| p.len() > 1);
     out
 }

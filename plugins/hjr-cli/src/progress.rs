@@ -21,7 +21,7 @@ impl Bar {
         let bar = ProgressBar::with_draw_target(Some(TICKS as u64), ProgressDrawTarget::stderr());
         bar.set_style(
             ProgressStyle::with_template("{spinner} {msg} [{bar:20}] eta {eta}")
-                .expect("the template is valid")
+                .unwrap_or_else(|_| ProgressStyle::default_bar())
                 .progress_chars("=> "),
         );
         Bar { bar: Some(bar), log }
