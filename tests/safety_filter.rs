@@ -149,20 +149,72 @@ fn rk4(system: &System, x: &mut [f64], u: &[f64], d: &[f64], h: f64) {
 }
 
 #[test]
+fn the_value_rate_bound_is_the_largest_change_over_every_input_pair() {
+    // Oracle: |∇V·f(x, u, d)| from the model's own rate, over a dense sample of the control
+    // interval [0, 1] and the bound [-0.3, 0.3] (the maximum of a linear function sits at a
+    // vertex, so the sample's endpoints reach it).
+    let (system, problem, values) = quad2d();
+    let safety = SafetyController::new(&system, &problem, &values);
+    for x in states(&safety, -0.5, 0.0, 60, 5) {
+        let (_, p) = safety.terms(&x).unwrap();
+        let mut most: f64 = 0.0;
+        for i in 0..=10 {
+            for j in 0..=10 {
+                let (u, d) = (i as f64 / 10.0, -0.3 + 0.06 * j as f64);
+                let mut f = vec![0.0; 2];
+                system.rate(&x, &[u], &[d], &mut f);
+                most = most.max((p[0] * f[0] + p[1] * f[1]).abs());
+            }
+        }
+        let bound = safety.value_rate_bound(&x).unwrap();
+        assert!((bound - most).abs() <= 1e-9 * most.max(1.0), "at {x:?}: {bound} vs {most}");
+    }
+}
+
+#[test]
+fn an_update_releases_the_level_by_its_rule() {
+    use hjr::safety::contraction::{Landing, Release};
+    let bound = SetShape::Box { lo: vec![-0.3], hi: vec![0.3] };
+    let widened_near = |x: &[f64], d: &[f64]| d[0].abs() <= if x[0] < 1.0 { 1.5 } else { 0.3 };
+    let widened_both = |_: &[f64], d: &[f64]| d[0].abs() <= 1.5;
+    let contracted = || {
+        let mut c = Contraction::default();
+        assert_eq!(c.land(Release::Covered, 0, |_, _| true), Landing::default(), "nothing to release");
+        c.observe(-0.1, &[0.0], &[0.1], &bound, 1e-9); // inside: index 0
+        c.observe(-0.4, &[0.5], &[1.2], &bound, 1e-9); // outside: index 1
+        c.observe(-0.2, &[2.0], &[-0.5], &bound, 1e-9); // outside: index 2
+        assert_eq!(c.observed(), 3);
+        c
+    };
+    // Covered: only a bound that holds both outside measurements, where they were taken.
+    let mut c = contracted();
+    assert_eq!(c.land(Release::Covered, 3, widened_near), Landing { released: false, uncovered: 0 });
+    assert_eq!((c.level(), c.contracted()), (-0.4, true));
+    assert_eq!(c.land(Release::Covered, 3, widened_both), Landing { released: true, uncovered: 0 });
+    assert_eq!((c.level(), c.contracted()), (0.0, false));
+    // Learned: an update that had not seen the last measurement keeps the level; one that
+    // had releases it and says how many its bound still leaves outside.
+    let mut c = contracted();
+    assert!(!c.land(Release::Learned, 2, widened_both).released);
+    assert_eq!(c.land(Release::Learned, 3, widened_near), Landing { released: true, uncovered: 1 });
+    assert_eq!((c.level(), c.contracted(), c.observed()), (0.0, false, 3));
+}
+
+#[test]
 fn a_measurement_outside_the_bound_contracts_the_level_until_released() {
     let bound = SetShape::Box { lo: vec![-0.3], hi: vec![0.3] };
     let mut c = Contraction::default();
-    assert!(!c.observe(-0.4, &[0.25], &bound, 1e-9));
+    assert!(!c.observe(-0.4, &[0.0], &[0.25], &bound, 1e-9));
     assert_eq!((c.level(), c.contracted()), (0.0, false));
-    assert!(c.observe(-0.4, &[1.2], &bound, 1e-9));
+    assert!(c.observe(-0.4, &[0.0], &[1.2], &bound, 1e-9));
     assert_eq!((c.level(), c.contracted()), (-0.4, true));
     // Later, deeper or shallower: the level only goes down.
-    assert!(c.observe(-0.1, &[-0.9], &bound, 1e-9));
-    assert!(c.observe(-0.6, &[-0.9], &bound, 1e-9));
+    assert!(c.observe(-0.1, &[0.0], &[-0.9], &bound, 1e-9));
+    assert!(c.observe(-0.6, &[0.0], &[-0.9], &bound, 1e-9));
     assert_eq!(c.level(), -0.6);
     // Outside the set already (V > 0): the level stays at most 0.
     let mut outside = Contraction::default();
-    outside.observe(0.2, &[1.0], &bound, 1e-9);
+    outside.observe(0.2, &[0.0], &[1.0], &bound, 1e-9);
     assert_eq!(outside.level(), 0.0);
     c.release();
     assert_eq!((c.level(), c.contracted()), (0.0, false));

@@ -135,18 +135,6 @@ pub(crate) fn default_start(lo: &[f64], hi: &[f64], dim: usize, mean: PriorMean)
     p
 }
 
-/// splitmix64: a tiny seeded generator for restart points (results must be reproducible).
-pub(crate) struct SplitMix(pub u64);
-impl SplitMix {
-    pub fn uniform(&mut self) -> f64 {
-        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        ((z ^ (z >> 31)) >> 11) as f64 / (1u64 << 53) as f64
-    }
-}
-
 /// A function to maximize: its value and gradient at a point.
 pub(crate) type Objective<'a> = dyn FnMut(&[f64]) -> Result<(f64, Vec<f64>)> + 'a;
 

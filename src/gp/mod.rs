@@ -330,7 +330,7 @@ fn fit_hyper(samples: &Samples, settings: &Settings) -> Result<(Hyper, f64)> {
     let (cov, mean, dim) = (settings.covariance, settings.mean, samples.dim);
     let (lo, hi) = fit::bounds(samples, mean);
     let mut objective = |p: &[f64]| log_marginal_and_gradient(samples, cov, mean, &fit::from_vector(p, dim, mean));
-    let mut rng = fit::SplitMix(settings.seed ^ 0x5EED);
+    let mut rng = crate::numerics::rng::SplitMix(settings.seed ^ 0x5EED);
     let mut best: Option<(Vec<f64>, f64)> = None;
     for r in 0..=settings.restarts {
         let start = if r == 0 {

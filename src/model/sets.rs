@@ -153,17 +153,7 @@ fn in_hull(dim: usize, vertices: &[f64], p: &[f64], tol: f64) -> bool {
         rows.push((0..k).map(|c| if c == i { -1.0 } else { 0.0 }).collect());
         b.push(0.0);
     }
-    let (mut colptr, mut rowval, mut nzval) = (vec![0usize], Vec::new(), Vec::new());
-    for col in 0..k {
-        for (r, row) in rows.iter().enumerate() {
-            if row[col] != 0.0 {
-                rowval.push(r);
-                nzval.push(row[col]);
-            }
-        }
-        colptr.push(rowval.len());
-    }
-    let a = CscMatrix::new(rows.len(), k, colptr, rowval, nzval);
+    let a = csc_from_rows(&rows, k);
     let cones = [SupportedConeT::ZeroConeT(1), SupportedConeT::NonnegativeConeT(2 * dim + k)];
     let Ok(settings) = DefaultSettingsBuilder::default().verbose(false).build() else { return false };
     let Ok(mut solver) = DefaultSolver::new(&CscMatrix::zeros((k, k)), &vec![0.0; k], &a, &b, &cones, settings) else {
@@ -352,7 +342,7 @@ pub fn support_by_conic_program(set: &dyn InputSet, c: &[f64]) -> Result<(f64, V
 /// Support function of a conic form by Clarabel (see [`support_by_conic_program`]).
 pub fn conic_support(form: &ConicForm, c: &[f64]) -> Result<(f64, Vec<f64>)> {
     use clarabel::algebra::CscMatrix;
-    use clarabel::solver::{DefaultSettingsBuilder, DefaultSolver, IPSolver, SolverStatus, SupportedConeT};
+    use clarabel::solver::{DefaultSettingsBuilder, DefaultSolver, IPSolver, SolverStatus};
     if c.len() != form.dim {
         return Err(Error::input("direction", format!("expected {} components, got {}", form.dim, c.len())));
     }
@@ -360,26 +350,8 @@ pub fn conic_support(form: &ConicForm, c: &[f64]) -> Result<(f64, Vec<f64>)> {
     let p = CscMatrix::<f64>::zeros((n, n));
     let mut q = vec![0.0; n];
     q[..form.dim].iter_mut().zip(c).for_each(|(q, c)| *q = -c);
-    let (mut colptr, mut rowval, mut nzval) = (vec![0usize], Vec::new(), Vec::new());
-    for col in 0..n {
-        for (r, row) in form.a.iter().enumerate() {
-            if row[col] != 0.0 {
-                rowval.push(r);
-                nzval.push(row[col]);
-            }
-        }
-        colptr.push(rowval.len());
-    }
-    let a = CscMatrix::new(form.a.len(), n, colptr, rowval, nzval);
-    let cones: Vec<SupportedConeT<f64>> = form
-        .cones
-        .iter()
-        .map(|c| match *c {
-            Cone::Zero(k) => SupportedConeT::ZeroConeT(k),
-            Cone::Nonnegative(k) => SupportedConeT::NonnegativeConeT(k),
-            Cone::SecondOrder(k) => SupportedConeT::SecondOrderConeT(k),
-        })
-        .collect();
+    let a = csc_from_rows(&form.a, n);
+    let cones = clarabel_cones(&form.cones);
     let settings = DefaultSettingsBuilder::default()
         .verbose(false)
         .tol_gap_abs(1e-10)
@@ -397,6 +369,35 @@ pub fn conic_support(form: &ConicForm, c: &[f64]) -> Result<(f64, Vec<f64>)> {
         }
         status => Err(Error::numerical(format!("support function LP/SOCP did not solve: {status:?}"))),
     }
+}
+
+/// The cones in Clarabel's terms.
+pub(crate) fn clarabel_cones(cones: &[Cone]) -> Vec<clarabel::solver::SupportedConeT<f64>> {
+    use clarabel::solver::SupportedConeT;
+    cones
+        .iter()
+        .map(|c| match *c {
+            Cone::Zero(k) => SupportedConeT::ZeroConeT(k),
+            Cone::Nonnegative(k) => SupportedConeT::NonnegativeConeT(k),
+            Cone::SecondOrder(k) => SupportedConeT::SecondOrderConeT(k),
+        })
+        .collect()
+}
+
+/// A dense row-major matrix (`rows`, each `cols` long) in Clarabel's compressed-column form,
+/// zeros dropped.
+pub(crate) fn csc_from_rows(rows: &[Vec<f64>], cols: usize) -> clarabel::algebra::CscMatrix<f64> {
+    let (mut colptr, mut rowval, mut nzval) = (vec![0usize], Vec::new(), Vec::new());
+    for col in 0..cols {
+        for (r, row) in rows.iter().enumerate() {
+            if row[col] != 0.0 {
+                rowval.push(r);
+                nzval.push(row[col]);
+            }
+        }
+        colptr.push(rowval.len());
+    }
+    clarabel::algebra::CscMatrix::new(rows.len(), cols, colptr, rowval, nzval)
 }
 
 #[cfg(test)]

@@ -1,6 +1,6 @@
 //! The numerical machinery: scalars and value storage, grids, ghost values at the faces,
 //! upwind stencils, schemes and time integration, Hamiltonians (pointwise and per row), the
-//! fused Runge–Kutta stage kernel, and per-node fields over a grid.
+//! fused Runge–Kutta stage kernel, per-node fields over a grid, and a seeded generator.
 
 pub mod boundary;
 pub mod field;
@@ -8,6 +8,7 @@ pub mod grid;
 pub mod hamiltonian;
 pub mod hamiltonian_row;
 pub(crate) mod kernel;
+pub mod rng;
 pub mod scalar;
 pub mod scheme;
 pub mod stencil;

@@ -9,18 +9,46 @@
 //! update solved for a bound that covers the new data lands and `L` returns to 0.
 
 use crate::model::sets::SetShape;
+use serde::{Deserialize, Serialize};
 
-/// The level the safety filter holds the state to.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Contraction {
-    level: f64,
-    contracted: bool,
+/// When an update that landed gives the level back.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Release {
+    /// When the update learned from every measurement that left the bound (its data
+    /// included them), even if its bound, a confidence interval, still leaves some outside
+    /// as noise: [`Landing::uncovered`] counts those, for the report.
+    #[default]
+    Learned,
+    /// Only when the update's bound holds every one of them at the state it was measured.
+    Covered,
 }
 
-impl Default for Contraction {
-    fn default() -> Self {
-        Contraction { level: 0.0, contracted: false }
-    }
+/// What an update's landing did to the level.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct Landing {
+    pub released: bool,
+    /// On a release: the measurements that had left the old bound and that the new bound
+    /// does not hold either.
+    pub uncovered: usize,
+}
+
+/// A measurement that left the bound: its index among all observed, state and value.
+#[derive(Debug, Clone, PartialEq)]
+struct Outside {
+    index: usize,
+    x: Vec<f64>,
+    d: Vec<f64>,
+}
+
+/// The level the safety filter holds the state to.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct Contraction {
+    level: f64,
+    /// The measurements that left the bound since the last release.
+    outside: Vec<Outside>,
+    /// Measurements observed so far.
+    observed: usize,
 }
 
 impl Contraction {
@@ -31,23 +59,49 @@ impl Contraction {
 
     /// Whether a measurement has left the bound since the last release.
     pub fn contracted(&self) -> bool {
-        self.contracted
+        !self.outside.is_empty()
     }
 
-    /// A disturbance `d` measured at a state where `V = value` and the solved bound is
-    /// `bound`: outside it (beyond `tol`), `L ← min(L, value)` (never above 0). Returns
-    /// whether this measurement contracted the level.
-    pub fn observe(&mut self, value: f64, d: &[f64], bound: &SetShape, tol: f64) -> bool {
+    /// How many measurements [`Contraction::observe`] has seen: an update whose data are
+    /// the first `n` of them has learned from those with an index below `n`.
+    pub fn observed(&self) -> usize {
+        self.observed
+    }
+
+    /// A disturbance `d` measured at state `x`, where `V = value` and the solved bound is
+    /// `bound`: outside it (beyond `tol`), `L ← min(L, value)` (never above 0) and the
+    /// measurement is kept for [`Contraction::land`]. Returns whether it contracted the level.
+    pub fn observe(&mut self, value: f64, x: &[f64], d: &[f64], bound: &SetShape, tol: f64) -> bool {
+        let index = self.observed;
+        self.observed += 1;
         if bound.contains(d, tol) {
             return false;
         }
-        self.contracted = true;
+        self.outside.push(Outside { index, x: x.to_vec(), d: d.to_vec() });
         self.level = self.level.min(value.min(0.0));
         true
     }
 
-    /// An update whose bound covers the data landed: back to `L = 0`.
+    /// An update landed that learned from the first `learned_from` measurements, solved for
+    /// a bound that `covers(x, d)` tells about: back to `L = 0` by `rule`.
+    pub fn land(&mut self, rule: Release, learned_from: usize, covers: impl Fn(&[f64], &[f64]) -> bool) -> Landing {
+        if !self.contracted() {
+            return Landing::default();
+        }
+        let uncovered = self.outside.iter().filter(|o| !covers(&o.x, &o.d)).count();
+        let released = match rule {
+            Release::Learned => self.outside.iter().all(|o| o.index < learned_from),
+            Release::Covered => uncovered == 0,
+        };
+        if released {
+            self.release();
+        }
+        Landing { released, uncovered: if released { uncovered } else { 0 } }
+    }
+
+    /// Back to `L = 0` whatever was measured.
     pub fn release(&mut self) {
-        *self = Contraction::default();
+        self.level = 0.0;
+        self.outside.clear();
     }
 }

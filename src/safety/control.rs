@@ -6,6 +6,7 @@ use crate::model::dynamics::AffineTerms;
 use crate::model::sets::{conic_support, SetShape};
 use crate::numerics::grid::Grid;
 use crate::numerics::hamiltonian::{optimal_inputs, Goal, Players};
+use crate::numerics::rng::SplitMix;
 use crate::solve::system::System;
 
 /// How the disturbance behaves in a rollout.
@@ -90,6 +91,23 @@ impl<'a> SafetyController<'a> {
         let mut p = vec![0.0; dims.state];
         self.grid.gradient_at(self.values, x, &mut p);
         Ok((t, p))
+    }
+
+    /// How fast `V` can change at `x` along any input pair: `max |∇V(x)·f(x, u, d)|` over the
+    /// control set and the bound at `x` (support functions of `Gᵀ∇V` and `Hᵀ∇V`). Times a
+    /// control period, it is how far one held step can move `V`: a switch margin below it
+    /// can let the state cross the level between two checks.
+    pub fn value_rate_bound(&self, x: &[f64]) -> Result<f64> {
+        let (t, p) = self.terms(x)?;
+        let dims = t.dims;
+        let drift: f64 = (0..dims.state).map(|i| t.f0[i] * p[i]).sum();
+        let gp: Vec<f64> = (0..dims.control).map(|j| (0..dims.state).map(|i| t.g[i][j] * p[i]).sum()).collect();
+        let hp: Vec<f64> = (0..dims.disturbance).map(|j| (0..dims.state).map(|i| t.h[i][j] * p[i]).sum()).collect();
+        let neg = |v: &[f64]| v.iter().map(|c| -c).collect::<Vec<f64>>();
+        let (control, bound) = (self.system.control(), self.disturbance.at_point(self.grid, x));
+        let up = drift + control.support_value(&gp) + bound.support_value(&hp);
+        let down = -drift + control.support_value(&neg(&gp)) + bound.support_value(&neg(&hp));
+        Ok(up.max(down).max(0.0))
     }
 
     /// `V(x)` by multilinear interpolation.
@@ -178,23 +196,7 @@ impl Rk4 {
     }
 }
 
-/// A small, seeded, reproducible generator (SplitMix64).
-pub(crate) struct SplitMix(pub(crate) u64);
-
 impl SplitMix {
-    pub(crate) fn next_f64(&mut self) -> f64 {
-        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        ((z ^ (z >> 31)) >> 11) as f64 / (1u64 << 53) as f64
-    }
-
-    fn normal(&mut self) -> f64 {
-        let (a, b) = (self.next_f64().max(f64::MIN_POSITIVE), self.next_f64());
-        (-2.0 * a.ln()).sqrt() * (2.0 * std::f64::consts::PI * b).cos()
-    }
-
     /// A centred Gaussian draw with std a third of the half-widths, truncated to `set`.
     pub(crate) fn gaussian(&mut self, set: &SetShape) -> Vec<f64> {
         match set {
@@ -220,15 +222,15 @@ impl SplitMix {
 
     pub(crate) fn sample(&mut self, set: &SetShape) -> Vec<f64> {
         match set {
-            SetShape::Box { lo, hi } => lo.iter().zip(hi).map(|(l, h)| l + (h - l) * self.next_f64()).collect(),
+            SetShape::Box { lo, hi } => lo.iter().zip(hi).map(|(l, h)| l + (h - l) * self.uniform()).collect(),
             SetShape::Ball { center, radius } => loop {
-                let v: Vec<f64> = center.iter().map(|_| 2.0 * self.next_f64() - 1.0).collect();
+                let v: Vec<f64> = center.iter().map(|_| 2.0 * self.uniform() - 1.0).collect();
                 if v.iter().map(|a| a * a).sum::<f64>() <= 1.0 {
                     break center.iter().zip(&v).map(|(c, a)| c + radius * a).collect();
                 }
             },
             SetShape::Polytope { dim, vertices } => {
-                let w: Vec<f64> = (0..vertices.len() / dim).map(|_| -self.next_f64().max(1e-300).ln()).collect();
+                let w: Vec<f64> = (0..vertices.len() / dim).map(|_| -self.uniform().max(1e-300).ln()).collect();
                 let total: f64 = w.iter().sum();
                 (0..*dim)
                     .map(|j| w.iter().enumerate().map(|(i, wi)| wi / total * vertices[i * dim + j]).sum())

@@ -12,7 +12,7 @@
 //!   hair out of reach at a corner of the grid), `u*` — the best there is.
 
 use crate::error::{Error, Result};
-use crate::model::sets::{Cone, ConicForm};
+use crate::model::sets::ConicForm;
 use crate::numerics::hamiltonian::Goal;
 use crate::safety::control::SafetyController;
 
@@ -105,26 +105,8 @@ fn nearest_with(form: &ConicForm, target: &[f64], a: &[f64], b: f64) -> Result<O
     rows.push((0..n).map(|j| if j < m { a[j] } else { 0.0 }).collect());
     let mut rhs = form.b.clone();
     rhs.push(b);
-    let (mut colptr, mut rowval, mut nzval) = (vec![0usize], Vec::new(), Vec::new());
-    for col in 0..n {
-        for (r, row) in rows.iter().enumerate() {
-            if row[col] != 0.0 {
-                rowval.push(r);
-                nzval.push(row[col]);
-            }
-        }
-        colptr.push(rowval.len());
-    }
-    let matrix = CscMatrix::new(rows.len(), n, colptr, rowval, nzval);
-    let mut cones: Vec<SupportedConeT<f64>> = form
-        .cones
-        .iter()
-        .map(|c| match *c {
-            Cone::Zero(k) => SupportedConeT::ZeroConeT(k),
-            Cone::Nonnegative(k) => SupportedConeT::NonnegativeConeT(k),
-            Cone::SecondOrder(k) => SupportedConeT::SecondOrderConeT(k),
-        })
-        .collect();
+    let matrix = crate::model::sets::csc_from_rows(&rows, n);
+    let mut cones = crate::model::sets::clarabel_cones(&form.cones);
     cones.push(SupportedConeT::NonnegativeConeT(1));
     let settings = DefaultSettingsBuilder::default()
         .verbose(false)

@@ -85,7 +85,7 @@ fn draw(
     let d = grid.ndim();
     // Enough tries for sets down to 0.1 % of the box.
     let tries = 1000 * n.max(1);
-    let mut rng = crate::safety::control::SplitMix(seed);
+    let mut rng = crate::numerics::rng::SplitMix(seed);
     let mut out = Vec::with_capacity(n);
     let mut x = vec![0.0; d];
     for _ in 0..tries {
@@ -93,7 +93,7 @@ fn draw(
             break;
         }
         for k in 0..d {
-            x[k] = grid.lo()[k] + (grid.hi()[k] - grid.lo()[k]) * rng.next_f64();
+            x[k] = grid.lo()[k] + (grid.hi()[k] - grid.lo()[k]) * rng.uniform();
         }
         if keep(&x) {
             out.push(x.clone());
@@ -289,7 +289,7 @@ pub fn verify_joint(
         .par_iter()
         .enumerate()
         .map(|(j, x0)| -> Result<Outcome> {
-            let mut rng = crate::safety::control::SplitMix(settings.seed.wrapping_add(j as u64));
+            let mut rng = crate::numerics::rng::SplitMix(settings.seed.wrapping_add(j as u64));
             let mut x = x0.clone();
             let (mut u, mut d) = (vec![0.0; dims.control], vec![0.0; dims.disturbance]);
             let mut rk4 = crate::safety::control::Rk4::new(dims.state);

@@ -20,7 +20,7 @@ pub fn run(config: &Path, out: &Path, seed: Option<u64>, set: &[String], quiet: 
         let bar = ProgressBar::with_draw_target(Some(1000), ProgressDrawTarget::stderr());
         bar.set_style(
             ProgressStyle::with_template("{spinner} {msg} [{bar:30}] eta {eta}")
-                .expect("the template is valid")
+                .unwrap_or_else(|_| ProgressStyle::default_bar())
                 .progress_chars("=> "),
         );
         bar
@@ -62,6 +62,21 @@ pub fn run(config: &Path, out: &Path, seed: Option<u64>, set: &[String], quiet: 
         s.wall_seconds,
         out.display()
     );
+    if config.filter.margin < s.margin_needed {
+        eprintln!(
+            "note: filter.margin = {} is below {:.3}, the most one control period can move V near the set's edge: \
+             the state may cross the level between two checks (violations counted: {}); raise filter.margin or \
+             shorten run.control_period",
+            config.filter.margin, s.margin_needed, s.violations
+        );
+    }
+    if s.released_uncovered > 0 {
+        eprintln!(
+            "note: {} measurements that left the bound were still outside the learned bound that released the level \
+             (the GP took them for noise); `--set learning.release=\"covered\"` releases only when a bound holds them all",
+            s.released_uncovered
+        );
+    }
     Ok(())
 }
 

@@ -4,6 +4,7 @@
 use crate::controller::ControllerSpec;
 use crate::reference::Reference;
 use crate::wind::Wind;
+use hjr::safety::contraction::Release;
 use hjr::solve::warm_start::OnTighter;
 use hjr::{Error, Result};
 use serde::Deserialize;
@@ -22,7 +23,7 @@ pub struct LearnConfig {
     #[serde(default)]
     pub filter: Filter,
     pub wind: Wind,
-    #[serde(default = "default_reference")]
+    #[serde(default)]
     pub reference: Reference,
     pub controller: Box<dyn ControllerSpec>,
     #[serde(default)]
@@ -69,10 +70,6 @@ fn unit() -> f64 {
 }
 fn three_tenths() -> f64 {
     0.3
-}
-
-fn default_reference() -> Reference {
-    toml::from_str("").expect("every reference key has a default")
 }
 
 #[derive(Debug, Clone, Deserialize)]
@@ -146,7 +143,7 @@ fn tenth() -> f64 {
     0.1
 }
 
-#[derive(Debug, Clone, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Learning {
     /// Measurements averaged per GP sample (a moving average over control periods).
@@ -177,6 +174,11 @@ pub struct Learning {
     /// Warm starts after a tighter bound.
     #[serde(default = "relax")]
     pub on_tighter: OnTighter,
+    /// When a landed update gives a contracted level back: `"learned"` (its data held every
+    /// measurement that left the bound; the summary counts those its bound still leaves
+    /// outside) or `"covered"` (its bound holds them all).
+    #[serde(default)]
+    pub release: Release,
     /// Deterministic clock: simulated seconds an update's solve takes per time step.
     #[serde(default = "per_step")]
     pub seconds_per_step: f64,
@@ -184,7 +186,19 @@ pub struct Learning {
 
 impl Default for Learning {
     fn default() -> Self {
-        toml::from_str("").expect("every learning key has a default")
+        Learning {
+            window: five(),
+            sample_every: twentieth(),
+            refit_every: ten(),
+            max_samples: three_hundred(),
+            confidence: three(),
+            min_width: tenth(),
+            prior: prior(),
+            refit_hyper_every: ten_updates(),
+            on_tighter: relax(),
+            release: Release::default(),
+            seconds_per_step: per_step(),
+        }
     }
 }
 

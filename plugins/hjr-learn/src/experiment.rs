@@ -10,12 +10,12 @@
 
 use crate::config::{Clock, FilterRule, LearnConfig};
 use crate::controller::Observation;
-use crate::rng::Rng;
 use hjr::app::config::Config;
 use hjr::gp::model::{Component, GaussianProcessModel, Prior};
 use hjr::gp::{GaussianProcess, Hyper, Samples, Settings};
 use hjr::model::shape::Shape;
 use hjr::numerics::field::DisturbanceBounds;
+use hjr::numerics::rng::SplitMix as Rng;
 use hjr::safety::contraction::Contraction;
 use hjr::safety::control::SafetyController;
 use hjr::safety::filter::SafetyFilter;
@@ -78,6 +78,13 @@ pub struct Summary {
     pub updates: usize,
     pub failed_updates: usize,
     pub contractions: usize,
+    /// Releases of the level (`learning.release = "learned"`) whose new bound still left
+    /// measurements outside, summed over those measurements: the learned bound treats them
+    /// as noise. 0 under `"covered"`.
+    pub released_uncovered: usize,
+    /// The most one control period can move `V` near the switch's edge, over every value
+    /// function the run flew on: `filter.margin` below it is flagged.
+    pub margin_needed: f64,
     pub steps: usize,
     pub wall_seconds: f64,
 }
@@ -138,18 +145,21 @@ fn learned_bound(
     }
     let settings =
         Settings { confidence: learning.confidence, max_samples: learning.max_samples, seed, ..Settings::default() };
-    let last = hyper.lock().expect("no panics while holding the store").clone();
-    let gp = match last {
+    // One update runs at a time, so holding the store through the fit blocks no one; a fit
+    // that panicked left the store as it was, so a poisoned lock is still good.
+    let mut store = hyper.lock().unwrap_or_else(std::sync::PoisonError::into_inner);
+    let gp = match store.clone() {
         Some((h, used)) if used < learning.refit_hyper_every => {
-            *hyper.lock().expect("no panics while holding the store") = Some((h.clone(), used + 1));
+            *store = Some((h.clone(), used + 1));
             GaussianProcess::with_hyper(&s, settings.clone(), h)?
         }
         _ => {
             let gp = GaussianProcess::fit(&s, settings.clone())?;
-            *hyper.lock().expect("no panics while holding the store") = Some((gp.hyper.clone(), 1));
+            *store = Some((gp.hyper.clone(), 1));
             gp
         }
     };
+    drop(store);
     let model = GaussianProcessModel {
         prior: Prior { lo: vec![-learning.prior], hi: vec![learning.prior] },
         data: None,
@@ -167,7 +177,30 @@ fn learned_bound(
 struct Pending {
     lands_at: f64,
     live: Arc<Live>,
-    samples_used: usize,
+    /// The update's GP data were the first this many measurements.
+    learned_from: usize,
+}
+
+/// How far one control period can move `V` where the switch is about to engage (grid nodes
+/// with `−2·margin ≤ V ≤ 0`): a margin below it can let the state cross the level between
+/// two checks.
+fn margin_needed(system: &System, live: &Live, margin: f64, dt: f64) -> Result<f64> {
+    let safety = SafetyController::new(system, &live.problem, &live.values);
+    let grid = &live.problem.grid;
+    let mut x = vec![0.0; grid.ndim()];
+    let mut most: f64 = 0.0;
+    for (n, &v) in live.values.iter().enumerate() {
+        if (-2.0 * margin..=0.0).contains(&v) {
+            grid.node(n, &mut x);
+            most = most.max(safety.value_rate_bound(&x)? * dt);
+        }
+    }
+    Ok(most)
+}
+
+/// Whether `live`'s bound holds the disturbance `d` measured at `x`.
+fn covers(live: &Live, x: &[f64], d: &[f64]) -> bool {
+    live.problem.disturbance.at_point(&live.problem.grid, x).contains(d, 1e-9)
 }
 
 /// Runs the loop. `progress` is told the simulated time now and then.
@@ -196,6 +229,7 @@ pub fn run(config: &LearnConfig, progress: &mut dyn FnMut(f64, f64)) -> Result<O
     let values = system.solve(&problem, None, &mut Silent)?.values.to_f64();
     let mut online = OnlineSafety::new(system.clone(), problem.clone(), values, config.learning.on_tighter)?;
     let mut live = online.live();
+    let mut needed = margin_needed(&system, &live, config.filter.margin, config.run.control_period)?;
     let filter = match config.filter.rule {
         FilterRule::Switch => SafetyFilter::switch(config.filter.margin),
         FilterRule::Qp => SafetyFilter::minimally_invasive(config.filter.margin),
@@ -205,50 +239,42 @@ pub fn run(config: &LearnConfig, progress: &mut dyn FnMut(f64, f64)) -> Result<O
     let mut rng = Rng::new(run.seed ^ 0x57_1D);
     let mut meter = DisturbanceMeter::new(learning.window)?;
     let mut contraction = Contraction::default();
-    let (mut contractions, mut contracted_at) = (0usize, 0usize);
+    let mut contractions = 0usize;
     let mut samples: Vec<(f64, f64)> = Vec::new();
-    let mut total_samples = 0usize;
     let mut pending: Option<Pending> = None;
-    let mut in_flight: Option<(f64, usize)> = None; // (request time, samples used), realtime
-    let (mut log, mut updates) = (Vec::new(), Vec::new());
-    let (mut latencies, mut warm_seconds, mut cold_seconds, mut failed) = (Vec::new(), Vec::new(), Vec::new(), 0);
+    let mut in_flight: Option<usize> = None; // realtime: solving, with data up to this measurement
+    let mut log = Vec::new();
+    let mut ledger = Ledger::default();
     let dt = run.control_period;
     let periods = (run.duration / dt).round() as usize;
     let sample_stride = ((learning.sample_every / dt).round() as usize).max(1);
     let refit_stride = ((learning.refit_every / dt).round() as usize).max(1);
     let mut x = run.start.to_vec();
     let mut violations = 0;
-    let mut requested_at: Vec<(String, f64)> = Vec::new();
     let hyper: HyperStore = Arc::new(Mutex::new(None));
     for k in 0..periods {
         let t = k as f64 * dt;
         // Updates land: modelled time (deterministic) or whenever they finish (realtime).
         if let Some(p) = pending.as_ref().filter(|p| t >= p.lands_at) {
             live = p.live.clone();
-            if contraction.contracted() && p.samples_used >= contracted_at {
-                contraction.release();
-            }
+            needed = needed.max(margin_needed(&system, &live, config.filter.margin, dt)?);
+            ledger.released_uncovered +=
+                contraction.land(learning.release, p.learned_from, |x, d| covers(&live, x, d)).uncovered;
             pending = None;
         }
         if run.clock == Clock::Realtime {
             for event in online.poll() {
-                record(
-                    event,
-                    t,
-                    &requested_at,
-                    &mut updates,
-                    &mut latencies,
-                    &mut warm_seconds,
-                    &mut cold_seconds,
-                    &mut failed,
-                );
+                // A failed update ends too: the loop may request the next one.
+                let learned_from = in_flight.unwrap_or(0);
+                if matches!(event, Event::Swapped(_) | Event::Failed { .. }) {
+                    in_flight = None;
+                }
+                ledger.record(event, t);
                 if online.live().version != live.version {
                     live = online.live();
-                    if let Some((_, used)) = in_flight.take() {
-                        if contraction.contracted() && used >= contracted_at {
-                            contraction.release();
-                        }
-                    }
+                    needed = needed.max(margin_needed(&system, &live, config.filter.margin, dt)?);
+                    ledger.released_uncovered +=
+                        contraction.land(learning.release, learned_from, |x, d| covers(&live, x, d)).uncovered;
                 }
             }
         }
@@ -285,13 +311,11 @@ pub fn run(config: &LearnConfig, progress: &mut dyn FnMut(f64, f64)) -> Result<O
         let mut trigger = None;
         if k % sample_stride == 0 && k >= learning.window {
             samples.push((mid[0], d_meas));
-            total_samples += 1;
             if samples.len() > learning.max_samples {
                 samples.remove(0);
             }
-            if contraction.observe(filtered.value, &[d_meas], &bound, 1e-9) {
+            if contraction.observe(filtered.value, &mid, &[d_meas], &bound, 1e-9) {
                 contractions += 1;
-                contracted_at = total_samples;
                 trigger = Some("contraction");
             }
         }
@@ -301,10 +325,10 @@ pub fn run(config: &LearnConfig, progress: &mut dyn FnMut(f64, f64)) -> Result<O
         let idle = pending.is_none() && in_flight.is_none() && !online.busy();
         if let (Some(trigger), true, true) = (trigger, idle, samples.len() >= 2) {
             let (snapshot, settings, seed, store) = (samples.clone(), learning.clone(), run.seed, hyper.clone());
-            let used = total_samples;
+            let learned_from = contraction.observed();
             online.compare_cold = true;
             if online.request(trigger, move |p: &Problem| learned_bound(&snapshot, &settings, seed, &store, p)) {
-                requested_at.push((trigger.to_string(), t));
+                ledger.requested.push((trigger.to_string(), t));
                 match run.clock {
                     Clock::Deterministic => {
                         let mut lands_at = None;
@@ -312,25 +336,16 @@ pub fn run(config: &LearnConfig, progress: &mut dyn FnMut(f64, f64)) -> Result<O
                             if let Event::Swapped(r) = &event {
                                 lands_at = Some(t + r.steps as f64 * learning.seconds_per_step);
                             }
-                            record(
-                                event,
-                                t,
-                                &requested_at,
-                                &mut updates,
-                                &mut latencies,
-                                &mut warm_seconds,
-                                &mut cold_seconds,
-                                &mut failed,
-                            );
+                            ledger.record(event, t);
                         }
                         if let Some(lands_at) = lands_at {
-                            if let Some(row) = updates.iter_mut().rev().find(|r| r.method == "warm") {
+                            if let Some(row) = ledger.rows.iter_mut().rev().find(|r| r.method == "warm") {
                                 row.t_end = lands_at;
                             }
-                            pending = Some(Pending { lands_at, live: online.live(), samples_used: used });
+                            pending = Some(Pending { lands_at, live: online.live(), learned_from });
                         }
                     }
-                    Clock::Realtime => in_flight = Some((t, used)),
+                    Clock::Realtime => in_flight = Some(learned_from),
                 }
             }
         }
@@ -363,105 +378,63 @@ pub fn run(config: &LearnConfig, progress: &mut dyn FnMut(f64, f64)) -> Result<O
         }
     }
     for event in online.wait() {
-        record(
-            event,
-            run.duration,
-            &requested_at,
-            &mut updates,
-            &mut latencies,
-            &mut warm_seconds,
-            &mut cold_seconds,
-            &mut failed,
-        );
+        ledger.record(event, run.duration);
     }
-    let summary = summarize(
-        &log,
-        wind.shift_time,
-        violations,
-        &latencies,
-        &warm_seconds,
-        &cold_seconds,
-        failed,
-        contractions,
-        wall.elapsed().as_secs_f64(),
-    );
+    let summary =
+        summarize(&log, wind.shift_time, violations, &ledger, contractions, needed, wall.elapsed().as_secs_f64());
     let inside: Vec<f64> = (0..=2000)
         .map(|i| problem.grid.lo()[0] + (problem.grid.hi()[0] - problem.grid.lo()[0]) * i as f64 / 2000.0)
         .filter(|&z| shape.value(&[z, 0.0]) <= 0.0)
         .collect();
     let constraint_altitudes =
         (inside.first().copied().unwrap_or(f64::NAN), inside.last().copied().unwrap_or(f64::NAN));
-    Ok(Outcome { steps: log, constraint_altitudes, updates, summary })
+    Ok(Outcome { steps: log, constraint_altitudes, updates: ledger.rows, summary })
 }
 
-#[allow(clippy::too_many_arguments)]
-fn record(
-    event: Event,
-    t: f64,
-    requested: &[(String, f64)],
-    updates: &mut Vec<UpdateRow>,
-    latencies: &mut Vec<f64>,
-    warm: &mut Vec<f64>,
-    cold: &mut Vec<f64>,
-    failed: &mut usize,
-) {
-    let start = |trigger: &str, requested: &[(String, f64)]| {
-        requested.iter().rev().find(|(name, _)| name == trigger).map_or(t, |(_, at)| *at)
-    };
-    match event {
-        Event::Swapped(r) => {
-            latencies.push(r.latency_seconds);
-            warm.push(r.solve_seconds);
-            let t_start = start(&r.trigger, requested);
-            updates.push(UpdateRow {
-                t_start,
-                t_end: t,
-                seconds: r.latency_seconds,
-                method: "warm",
-                steps: r.steps,
-                safe_fraction: r.safe_fraction,
-                trigger: r.trigger,
-            });
-        }
-        Event::Cold(c) => {
-            cold.push(c.seconds);
-            let t_start = start(&c.trigger, requested);
-            updates.push(UpdateRow {
-                t_start,
-                t_end: t,
-                seconds: c.seconds,
-                method: "cold",
-                steps: c.steps,
-                safe_fraction: c.safe_fraction,
-                trigger: c.trigger,
-            });
-        }
-        Event::Failed { trigger, .. } => {
-            *failed += 1;
-            let t_start = start(&trigger, requested);
-            updates.push(UpdateRow {
-                t_start,
-                t_end: t,
-                seconds: 0.0,
-                method: "failed",
-                steps: 0,
-                safe_fraction: f64::NAN,
-                trigger,
-            });
-        }
+/// The updates of a run: when each was requested, its rows, and the figures the summary
+/// averages.
+#[derive(Default)]
+struct Ledger {
+    requested: Vec<(String, f64)>,
+    rows: Vec<UpdateRow>,
+    latencies: Vec<f64>,
+    warm: Vec<f64>,
+    cold: Vec<f64>,
+    failed: usize,
+    /// Measurements outside the old bound that a landing's release left outside the new one.
+    released_uncovered: usize,
+}
+
+impl Ledger {
+    /// Logs what `event` reports, as of simulated time `t`.
+    fn record(&mut self, event: Event, t: f64) {
+        let (trigger, seconds, method, steps, safe_fraction) = match event {
+            Event::Swapped(r) => {
+                self.latencies.push(r.latency_seconds);
+                self.warm.push(r.solve_seconds);
+                (r.trigger, r.latency_seconds, "warm", r.steps, r.safe_fraction)
+            }
+            Event::Cold(c) => {
+                self.cold.push(c.seconds);
+                (c.trigger, c.seconds, "cold", c.steps, c.safe_fraction)
+            }
+            Event::Failed { trigger, .. } => {
+                self.failed += 1;
+                (trigger, 0.0, "failed", 0, f64::NAN)
+            }
+        };
+        let t_start = self.requested.iter().rev().find(|(name, _)| *name == trigger).map_or(t, |(_, at)| *at);
+        self.rows.push(UpdateRow { t_start, t_end: t, seconds, method, steps, safe_fraction, trigger });
     }
 }
 
-#[allow(clippy::too_many_arguments)]
 fn summarize(
     log: &[Step],
     shift_time: f64,
     violations: usize,
-    latencies: &[f64],
-    warm: &[f64],
-    cold: &[f64],
-    failed: usize,
+    ledger: &Ledger,
     contractions: usize,
+    needed: f64,
     wall_seconds: f64,
 ) -> Summary {
     let training: Vec<&Step> = log.iter().filter(|s| s.t < shift_time).collect();
@@ -471,21 +444,24 @@ fn summarize(
     let rmse =
         |s: &[&Step]| (s.iter().map(|s| (s.z - s.reference).powi(2)).sum::<f64>() / s.len().max(1) as f64).sqrt();
     let mean = |v: &[f64]| if v.is_empty() { f64::NAN } else { v.iter().sum::<f64>() / v.len() as f64 };
-    let mut sorted = latencies.to_vec();
+    let mut sorted = ledger.latencies.clone();
     sorted.sort_by(f64::total_cmp);
-    let median = if sorted.is_empty() { f64::NAN } else { sorted[sorted.len() / 2] };
+    let n = sorted.len();
+    let median = if n == 0 { f64::NAN } else { 0.5 * (sorted[(n - 1) / 2] + sorted[n / 2]) };
     Summary {
         violations,
         override_fraction_first_tenth: share(first),
         override_fraction_last_tenth: share(last),
         rmse_early: rmse(first),
         rmse_late: rmse(last),
-        update_seconds_warm: mean(warm),
-        update_seconds_cold: mean(cold),
+        update_seconds_warm: mean(&ledger.warm),
+        update_seconds_cold: mean(&ledger.cold),
         update_latency_median: median,
-        updates: warm.len(),
-        failed_updates: failed,
+        updates: ledger.warm.len(),
+        failed_updates: ledger.failed,
         contractions,
+        released_uncovered: ledger.released_uncovered,
+        margin_needed: needed,
         steps: log.len(),
         wall_seconds,
     }

@@ -11,7 +11,6 @@ pub mod config;
 pub mod controller;
 pub mod experiment;
 pub mod reference;
-pub mod rng;
 pub mod sac;
 pub mod wind;
 

@@ -29,13 +29,28 @@ fn ramp() -> f64 {
     1.0
 }
 
+impl Default for Reference {
+    fn default() -> Self {
+        Reference { low: low(), high: high(), period: period(), ramp: ramp() }
+    }
+}
+
 impl Reference {
-    /// The reference altitude at time `t` (it starts at `high`).
-    pub fn at(&self, t: f64) -> f64 {
+    /// Where `t` falls: the level the ramp leaves, the one it goes to, and the time since it
+    /// began.
+    fn segment(&self, t: f64) -> (f64, f64, f64) {
         let half = 0.5 * self.period;
         let phase = t.rem_euclid(self.period);
-        let (from, to, since) =
-            if phase < half { (self.low, self.high, phase) } else { (self.high, self.low, phase - half) };
+        if phase < half {
+            (self.low, self.high, phase)
+        } else {
+            (self.high, self.low, phase - half)
+        }
+    }
+
+    /// The reference altitude at time `t` (it starts at `high`).
+    pub fn at(&self, t: f64) -> f64 {
+        let (from, to, since) = self.segment(t);
         if since >= self.ramp {
             return to;
         }
@@ -45,10 +60,7 @@ impl Reference {
 
     /// `d/dt` of [`Reference::at`].
     pub fn rate(&self, t: f64) -> f64 {
-        let half = 0.5 * self.period;
-        let phase = t.rem_euclid(self.period);
-        let (from, to, since) =
-            if phase < half { (self.low, self.high, phase) } else { (self.high, self.low, phase - half) };
+        let (from, to, since) = self.segment(t);
         if since >= self.ramp {
             return 0.0;
         }

@@ -21,9 +21,9 @@
 //! generator, so a run is a function of its seed.
 
 use crate::controller::{Controller, ControllerSpec, Observation};
-use crate::rng::Rng;
 use candle_core::{Device, Tensor, Var};
 use candle_nn::{AdamW, Optimizer, ParamsAdamW};
+use hjr::numerics::rng::SplitMix as Rng;
 use serde::{Deserialize, Serialize};
 
 type CResult<T> = candle_core::Result<T>;
@@ -216,7 +216,20 @@ fn target_entropy() -> f64 {
 
 impl Default for SacSpec {
     fn default() -> Self {
-        toml::from_str("").expect("every SAC key has a default")
+        SacSpec {
+            layers: three(),
+            hidden: thirty_two(),
+            learning_rate: learning_rate(),
+            discount: discount(),
+            tau: tau(),
+            batch: batch(),
+            buffer: buffer(),
+            warmup: warmup(),
+            hold: hold(),
+            updates_per_decision: two(),
+            initial_temperature: temperature(),
+            target_entropy: target_entropy(),
+        }
     }
 }
 
@@ -466,14 +479,14 @@ impl Controller for Sac {
     }
 
     fn learn(&mut self, _obs: &Observation, applied: f64, reward: f64, next: &Observation) -> hjr::Result<()> {
-        let Some(held) = self.held.as_mut() else { return Ok(()) };
+        let Some(mut held) = self.held.take() else { return Ok(()) };
         held.steps += 1;
         held.applied += applied;
         held.reward += reward;
         if held.steps < self.spec.hold {
+            self.held = Some(held);
             return Ok(());
         }
-        let held = self.held.take().expect("checked above");
         let n = held.steps as f64;
         let action = (2.0 * held.applied / n - 1.0).clamp(-1.0, 1.0);
         self.remember(Transition { obs: held.obs, action, reward: held.reward / n, next: features(next) });

@@ -290,3 +290,13 @@ fn a_bad_setting_names_its_key() {
         assert_eq!(err.key, key, "{toml}");
     }
 }
+
+#[test]
+fn defaults_in_code_equal_the_configs_defaults() {
+    use hjr_learn::config::{Learning, Reward};
+    use hjr_learn::reference::Reference;
+    assert_eq!(toml::from_str::<SacSpec>("").unwrap(), SacSpec::default());
+    assert_eq!(toml::from_str::<Learning>("").unwrap(), Learning::default());
+    assert_eq!(toml::from_str::<Reward>("").unwrap(), Reward::default());
+    assert_eq!(toml::from_str::<Reference>("").unwrap(), Reference::default());
+}
