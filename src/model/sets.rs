@@ -342,7 +342,7 @@ pub fn support_by_conic_program(set: &dyn InputSet, c: &[f64]) -> Result<(f64, V
 /// Support function of a conic form by Clarabel (see [`support_by_conic_program`]).
 pub fn conic_support(form: &ConicForm, c: &[f64]) -> Result<(f64, Vec<f64>)> {
     use clarabel::algebra::CscMatrix;
-    use clarabel::solver::{DefaultSettingsBuilder, DefaultSolver, IPSolver, SolverStatus};
+    use clarabel::solver::{DefaultSolver, IPSolver, SolverStatus};
     if c.len() != form.dim {
         return Err(Error::input("direction", format!("expected {} components, got {}", form.dim, c.len())));
     }
@@ -352,13 +352,7 @@ pub fn conic_support(form: &ConicForm, c: &[f64]) -> Result<(f64, Vec<f64>)> {
     q[..form.dim].iter_mut().zip(c).for_each(|(q, c)| *q = -c);
     let a = csc_from_rows(&form.a, n);
     let cones = clarabel_cones(&form.cones);
-    let settings = DefaultSettingsBuilder::default()
-        .verbose(false)
-        .tol_gap_abs(1e-10)
-        .tol_gap_rel(1e-10)
-        .tol_feas(1e-10)
-        .build()
-        .map_err(|e| Error::numerical(format!("clarabel settings: {e:?}")))?;
+    let settings = clarabel_settings()?;
     let mut solver = DefaultSolver::new(&p, &q, &a, &form.b, &cones, settings)
         .map_err(|e| Error::numerical(format!("clarabel setup: {e:?}")))?;
     solver.solve();
@@ -369,6 +363,18 @@ pub fn conic_support(form: &ConicForm, c: &[f64]) -> Result<(f64, Vec<f64>)> {
         }
         status => Err(Error::numerical(format!("support function LP/SOCP did not solve: {status:?}"))),
     }
+}
+
+/// Quiet settings with tight (1e-10) gap and feasibility tolerances: support values and
+/// filter inputs are compared with closed forms to ~1e-8.
+pub(crate) fn clarabel_settings() -> Result<clarabel::solver::DefaultSettings<f64>> {
+    clarabel::solver::DefaultSettingsBuilder::default()
+        .verbose(false)
+        .tol_gap_abs(1e-10)
+        .tol_gap_rel(1e-10)
+        .tol_feas(1e-10)
+        .build()
+        .map_err(|e| Error::numerical(format!("clarabel settings: {e:?}")))
 }
 
 /// The cones in Clarabel's terms.

@@ -95,7 +95,7 @@ impl SafetyFilter {
 /// is empty.
 fn nearest_with(form: &ConicForm, target: &[f64], a: &[f64], b: f64) -> Result<Option<Vec<f64>>> {
     use clarabel::algebra::CscMatrix;
-    use clarabel::solver::{DefaultSettingsBuilder, DefaultSolver, IPSolver, SolverStatus, SupportedConeT};
+    use clarabel::solver::{DefaultSolver, IPSolver, SolverStatus, SupportedConeT};
     let (n, m) = (form.vars, form.dim);
     // ½‖u‖² − target·u: P = I on the u block.
     let p = CscMatrix::new(n, n, (0..=n).map(|c| c.min(m)).collect(), (0..m).collect(), vec![1.0; m]);
@@ -108,13 +108,7 @@ fn nearest_with(form: &ConicForm, target: &[f64], a: &[f64], b: f64) -> Result<O
     let matrix = crate::model::sets::csc_from_rows(&rows, n);
     let mut cones = crate::model::sets::clarabel_cones(&form.cones);
     cones.push(SupportedConeT::NonnegativeConeT(1));
-    let settings = DefaultSettingsBuilder::default()
-        .verbose(false)
-        .tol_gap_abs(1e-10)
-        .tol_gap_rel(1e-10)
-        .tol_feas(1e-10)
-        .build()
-        .map_err(|e| Error::numerical(format!("clarabel settings: {e:?}")))?;
+    let settings = crate::model::sets::clarabel_settings()?;
     let mut solver = DefaultSolver::new(&p, &q, &matrix, &rhs, &cones, settings)
         .map_err(|e| Error::numerical(format!("clarabel setup: {e:?}")))?;
     solver.solve();
