@@ -213,7 +213,7 @@ fn relax_resets_only_where_the_bound_tightened_and_stays_conservative() {
     let (start, report) = prepare(&warm, problem, OnTighter::Relax).unwrap();
     assert_eq!(report.bound_change, BoundChange::Tighter);
     assert!(report.used && report.conservative, "{report:?}");
-    let (start, old_v) = (start.unwrap().0.to_f64(), old.outcome.values.to_f64());
+    let (start, old_v) = (start.unwrap().values.to_f64(), old.outcome.values.to_f64());
     let grid = &problem.grid;
     let mut x = [0.0; 2];
     let (mut reset, mut kept) = (0, 0);

@@ -8,7 +8,7 @@ use hjr::model::sets::SetShape;
 use hjr::numerics::field::DisturbanceBounds;
 use hjr::safety::online::{Event, OnlineSafety};
 use hjr::solve::warm_start::{prepare, OnTighter, WarmStart};
-use hjr::{Error, Silent, Start};
+use hjr::{Error, Silent};
 
 fn widened(_: &hjr::Problem) -> hjr::Result<DisturbanceBounds> {
     Ok(DisturbanceBounds::Uniform(SetShape::Box { lo: vec![-0.5], hi: vec![0.5] }))
@@ -42,7 +42,7 @@ fn an_update_lands_in_the_background_and_equals_the_warm_solve() {
     wider.disturbance = widened(&problem).unwrap();
     let (start, _) = prepare(&WarmStart::of(&problem, &initial, "here"), &wider, OnTighter::Cold).unwrap();
     let start = start.unwrap();
-    let direct = system.solve_from(&wider, Some(Start { values: &start.0, elapsed: start.1 }), &mut Silent).unwrap();
+    let direct = system.solve_from(&wider, Some(start.start()), &mut Silent).unwrap();
     assert_eq!(online.live().values, direct.values.to_f64());
     // Then the cold recompute of the same bound, for the comparison.
     let cold = online.wait().into_iter().find_map(|e| match e {

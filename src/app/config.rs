@@ -69,6 +69,20 @@ pub struct SolveConfig {
     /// and 387 (0.005) unsafe nodes safe, while max c and every larger cap labelled none.
     #[serde(default)]
     pub value_cap: Option<f64>,
+    /// Viability values are clipped from below at `−value_floor` (off by default). Like the
+    /// cap, in the continuum the clip leaves every level set `{V ≤ −γ}`, `0 ≤ γ < β`, alone,
+    /// and it flattens the deep interior, which active sets then freeze. Discretely a floor
+    /// too close to zero moves the front: it must lie at least `FLOOR_CELLS` (16) one-cell
+    /// steps of `c` below zero (see `resolve.rs`). The safe-learning loop refuses a floor.
+    #[serde(default)]
+    pub value_floor: Option<f64>,
+    /// Converging solves compute only the tiles where the value still moves (default true).
+    #[serde(default = "yes")]
+    pub active_set: bool,
+    /// How far a node must move in one step to keep its tile active (value units); default:
+    /// a tenth of `tolerance` spread over the steps between two checks.
+    #[serde(default)]
+    pub active_threshold: Option<f64>,
     /// Coarser grid shapes to converge on first, coarsest first (coarse-to-fine).
     #[serde(default)]
     pub refine: Vec<Vec<usize>>,
@@ -87,6 +101,10 @@ pub struct SolveConfig {
 
 fn two() -> usize {
     2
+}
+
+fn yes() -> bool {
+    true
 }
 
 fn default_check_every() -> f64 {

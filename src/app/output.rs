@@ -101,6 +101,10 @@ pub struct ProblemReport {
     pub horizon: f64,
     pub steps: usize,
     pub stages_per_step: usize,
+    /// Nodes × stages computed, all levels together (a full march: steps × stages × nodes;
+    /// active sets compute less).
+    #[serde(default)]
+    pub node_updates: u64,
     pub seconds: f64,
     pub safe_fraction: f64,
     /// `null` when no convergence check ran.
@@ -135,6 +139,10 @@ pub struct ProblemReport {
     /// The level viability values were clipped at (`solve.value_cap`).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub value_cap: Option<f64>,
+    /// The depth viability values were clipped at from below (`solve.value_floor`): levels
+    /// below `−value_floor` are flat, and `∇V` there is zero.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub value_floor: Option<f64>,
     /// [`Problem::fingerprint`]: equal for problems that differ only in grid, bound and
     /// stop rule (warm starts use it to tell a continuation from another problem).
     #[serde(default)]
@@ -173,6 +181,8 @@ pub struct LevelReport {
     pub converged: bool,
     pub horizon: f64,
     pub steps: usize,
+    #[serde(default)]
+    pub node_updates: u64,
     pub seconds: f64,
 }
 
@@ -189,6 +199,7 @@ impl ProblemReport {
             horizon: outcome.horizon,
             steps: outcome.steps,
             stages_per_step: outcome.stages_per_step,
+            node_updates: outcome.node_updates,
             seconds: outcome.seconds,
             safe_fraction: outcome.safe_fraction,
             max_delta_band: outcome.max_delta_band.is_finite().then_some(outcome.max_delta_band),
@@ -208,6 +219,7 @@ impl ProblemReport {
             bounds_file: None,
             touches_boundary,
             value_cap: problem.value_cap,
+            value_floor: problem.value_floor,
             fingerprint: Some(problem.fingerprint.clone()),
         }
     }

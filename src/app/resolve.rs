@@ -9,7 +9,7 @@ use crate::model::shape::Shape;
 use crate::numerics::field::DisturbanceBounds;
 use crate::numerics::grid::Grid;
 use crate::numerics::scalar::Precision;
-use crate::solve::problem::{Mode, Problem, StopRule, TimeSteps};
+use crate::solve::problem::{ActiveSet, Mode, Problem, StopRule, TimeSteps};
 use crate::solve::system::System;
 
 impl Config {
@@ -142,13 +142,15 @@ impl Config {
         let subsystems = if decompose { system.subsystems().map_err(|e| e.under("dynamics"))? } else { vec![] };
         let fingerprint = |states: &[usize]| {
             fingerprint(&format!(
-                "{:?}|{states:?}|{:?}|{:?}|{:?}|{}|{:?}",
+                "{:?}|{states:?}|{:?}|{:?}|{:?}|{}|{:?}{}",
                 self.dynamics,
                 set,
                 self.scheme,
                 self.precision,
                 mode.name(),
-                self.solve.value_cap
+                self.solve.value_cap,
+                // Only a floor changes the march's fixed point (older fingerprints stay valid).
+                self.solve.value_floor.map_or(String::new(), |b| format!("|floor {b:?}"))
             ))
         };
         if subsystems.is_empty() {
@@ -291,6 +293,32 @@ impl Config {
             (_, Some(_)) => return Err(Error::input("solve.value_cap", "only viability mode clips values")),
             (_, None) => None,
         };
+        let value_floor = match (mode, s.value_floor) {
+            (Mode::Viability, Some(beta)) => {
+                let step = largest_cell_step(&grid, &set_values);
+                let least = FLOOR_CELLS * step;
+                if !(beta.is_finite() && beta >= least && beta > 0.0) {
+                    return Err(Error::input(
+                        "solve.value_floor",
+                        format!(
+                            "expected a floor depth of at least {least:.4} ({FLOOR_CELLS} cells of c's steepest \
+                             one-cell step, {step:.4}): a floor nearer zero moves the computed set's boundary; got {beta}"
+                        ),
+                    ));
+                }
+                Some(beta)
+            }
+            (_, Some(_)) => return Err(Error::input("solve.value_floor", "only viability mode clips values")),
+            (_, None) => None,
+        };
+        let active_set = match (s.active_set, s.active_threshold) {
+            (false, _) => ActiveSet::Off,
+            (true, None) => ActiveSet::Auto,
+            (true, Some(t)) if t.is_finite() && t >= 0.0 => ActiveSet::Threshold(t),
+            (true, Some(t)) => {
+                return Err(Error::input("solve.active_threshold", format!("expected a finite number >= 0, got {t}")))
+            }
+        };
         Ok(Problem {
             name: name.to_string(),
             grid,
@@ -303,14 +331,40 @@ impl Config {
                 flip_share: s.flip_share,
                 band,
                 time_steps: s.time_steps,
+                active_set,
             },
             precision,
             disturbance,
             set_values,
             value_cap,
+            value_floor,
             fingerprint: fingerprint.to_string(),
         })
     }
+}
+
+/// How many of `c`'s one-cell steps a value floor must lie below zero. Measured on the double
+/// integrator (201², WENO5/RK3, c one cell step 0.015): floors 1, 2, 4 and 8 cells deep
+/// changed 212, 102, 32 and 4 of the 40,401 labels (all safe → unsafe there), 16 cells none;
+/// on the quadrotor's lateral subsystem (33⁴) floors of 0.1 and 0.2 (under one cell of `vx`)
+/// changed 0.8 % and 0.1 %, some of them unsafe → safe. So: 16 cells of the steepest axis.
+pub const FLOOR_CELLS: f64 = 16.0;
+
+/// The largest change of `c` between neighbouring nodes along any axis: one cell's worth of
+/// value where `c` is steepest.
+fn largest_cell_step(grid: &Grid, c: &[f64]) -> f64 {
+    use rayon::prelude::*;
+    (0..grid.ndim())
+        .map(|k| {
+            let (len, stride) = (grid.shape()[k], grid.strides()[k]);
+            (0..c.len())
+                .into_par_iter()
+                .filter(|n| (n / stride) % len + 1 < len)
+                .map(|n| (c[n + stride] - c[n]).abs())
+                .filter(|d| d.is_finite())
+                .reduce(|| 0.0, f64::max)
+        })
+        .fold(0.0, f64::max)
 }
 
 /// A short, stable name for `text` (64-bit FNV-1a in hex): the same on every machine and run.

@@ -7,9 +7,9 @@ use crate::app::resolve::Job;
 use crate::error::{Error, Result};
 use crate::numerics::field::DisturbanceBounds;
 use crate::numerics::scalar::Values;
-use crate::solve::problem::{Observer, Outcome, Problem, Start};
+use crate::solve::problem::{Observer, Outcome, Problem};
 use crate::solve::system::System;
-use crate::solve::warm_start::{prepare, OnTighter, WarmReport, WarmStart};
+use crate::solve::warm_start::{prepare, OnTighter, Prepared, WarmReport, WarmStart};
 use std::path::Path;
 use std::time::Instant;
 
@@ -29,6 +29,7 @@ impl Solved {
     pub fn report(&self) -> ProblemReport {
         let mut r = ProblemReport::new(&self.problem, self.system.state_names(), &self.outcome);
         r.seconds = self.levels.iter().map(|l| l.seconds).sum();
+        r.node_updates = self.levels.iter().map(|l| l.node_updates).sum();
         r.levels = self.levels.clone();
         r.warm_start = self.warm_start.clone();
         r.same_as = self.same_as.clone();
@@ -53,14 +54,15 @@ pub fn solve_job(
         None => (None, None),
     };
     let mut levels = Vec::with_capacity(job.coarse.len() + 1);
-    let mut solve_level = |problem: &Problem, start: &Option<(Values, f64)>| -> Result<Outcome> {
-        let from = start.as_ref().map(|(values, elapsed)| Start { values, elapsed: *elapsed });
+    let mut solve_level = |problem: &Problem, start: &Option<Prepared>| -> Result<Outcome> {
+        let from = start.as_ref().map(Prepared::start);
         let outcome = job.system.solve_from(problem, from, observer)?;
         levels.push(LevelReport {
             shape: problem.grid.shape().to_vec(),
             converged: outcome.converged,
             horizon: outcome.horizon,
             steps: outcome.steps,
+            node_updates: outcome.node_updates,
             seconds: outcome.seconds,
         });
         Ok(outcome)
@@ -73,7 +75,7 @@ pub fn solve_job(
         let next = job.coarse.get(i + 1).unwrap_or(&job.fine);
         start = if outcome.converged {
             let v = outcome.values.to_f64();
-            Some((Values::F64(problem.grid.resample(&v, &next.grid)?), outcome.horizon))
+            Some(Prepared::new(Values::F64(problem.grid.resample(&v, &next.grid)?), outcome.horizon))
         } else {
             None
         };
@@ -116,7 +118,11 @@ pub fn solve_config_from(config: &Config, previous: Option<&Path>, observer: &mu
                     system: job.system.clone(),
                     problem,
                     outcome: source.outcome.clone(),
-                    levels: source.levels.iter().map(|l| LevelReport { seconds: 0.0, ..l.clone() }).collect(),
+                    levels: source
+                        .levels
+                        .iter()
+                        .map(|l| LevelReport { seconds: 0.0, node_updates: 0, ..l.clone() })
+                        .collect(),
                     warm_start: source.warm_start.clone(),
                     same_as: Some(source.problem.name.clone()),
                 }

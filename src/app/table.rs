@@ -17,6 +17,9 @@ pub struct Row {
     pub method: String,
     pub seconds: f64,
     pub steps: usize,
+    /// Nodes × stages computed (what a full march computes: steps × stages × nodes).
+    #[serde(default)]
+    pub node_updates: u64,
     pub converged: bool,
     pub safe_fraction: f64,
     /// Share of nodes whose safe/unsafe label differs from the `prior` result of the same
@@ -132,7 +135,14 @@ pub fn computation_table_with(
         if let Some(j) = (0..i).find(|&j| all.iter().all(|jobs| same_job(&jobs[i], &jobs[j]))) {
             let twin: Vec<Row> = rows.iter().filter(|r| r.subsystem == names[j]).cloned().collect();
             for r in twin {
-                let row = Row { subsystem: name.clone(), seconds: 0.0, steps: 0, same_as: Some(names[j].clone()), ..r };
+                let row = Row {
+                    subsystem: name.clone(),
+                    seconds: 0.0,
+                    steps: 0,
+                    node_updates: 0,
+                    same_as: Some(names[j].clone()),
+                    ..r
+                };
                 done(&row);
                 rows.push(row);
             }
@@ -145,6 +155,7 @@ pub fn computation_table_with(
                 method: method.into(),
                 seconds: s.levels.iter().map(|l| l.seconds).sum(),
                 steps: s.levels.iter().map(|l| l.steps).sum(),
+                node_updates: s.levels.iter().map(|l| l.node_updates).sum(),
                 converged: s.outcome.converged,
                 safe_fraction: s.outcome.safe_fraction,
                 label_difference: label_difference(s, reference),

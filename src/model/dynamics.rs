@@ -76,10 +76,13 @@ impl RowTerms {
             h: vec![0.0; dims.state * dims.disturbance * len],
         }
     }
+    /// Zeroes the terms of the current `len` (which may be shorter than the row the buffers
+    /// were made for: the kernel computes ranges of a row).
     pub fn clear(&mut self) {
-        self.f0.fill(0.0);
-        self.g.fill(0.0);
-        self.h.fill(0.0);
+        let Dims { state, control, disturbance } = self.dims;
+        self.f0[..state * self.len].fill(0.0);
+        self.g[..state * control * self.len].fill(0.0);
+        self.h[..state * disturbance * self.len].fill(0.0);
     }
     /// `f0_k` along the row.
     #[inline(always)]

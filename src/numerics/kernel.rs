@@ -14,6 +14,7 @@ use crate::numerics::hamiltonian::Players;
 use crate::numerics::hamiltonian_row::{add_input_terms_row, local_dissipation_row, Inputs, RowScratch, Sparsity};
 use crate::numerics::scalar::Real;
 use crate::numerics::stencil::{Spatial, Window, GHOST};
+use crate::numerics::tiles::Tiles;
 use rayon::prelude::*;
 
 /// Lax–Friedrichs dissipation coefficients.
@@ -119,61 +120,145 @@ struct Scratch<T> {
     x: Vec<f64>,
 }
 
+/// Which tiles a stage computes, and where it reports how far each one moved.
+pub(crate) struct Active<'b> {
+    pub tiles: &'b Tiles,
+    /// Per tile: compute it (`None`: every tile).
+    pub on: Option<&'b [bool]>,
+    /// Per tile: `max |out − base|` over its nodes (0 for tiles not computed), when asked.
+    pub change: Option<&'b mut [f64]>,
+}
+
 impl<D: Dynamics> Operator<'_, D> {
-    /// Runs one stage over the whole grid (parallel over blocks of rows).
-    pub fn stage<T: Real>(&self, stage: &Stage<T>, out: &mut [T], pool: &ScratchPool<T>) {
-        let d = self.grid.ndim();
-        let row_len = self.grid.shape()[d - 1];
-        let rows = self.grid.len() / row_len;
+    /// Runs one stage over the active tiles (parallel over blocks of rows). Tiles left out
+    /// are not written: the caller keeps them equal to the stage's result.
+    pub fn stage<T: Real>(&self, stage: &Stage<T>, out: &mut [T], pool: &ScratchPool<T>, active: Active) {
+        let Active { tiles, on, change } = active;
+        let row_len = tiles.row_len;
+        let per_row = tiles.per_row;
         let blocks = rayon::current_num_threads() * 16;
-        let rows_per_block = rows.div_ceil(blocks).max(1);
+        let rows_per_block = tiles.rows.div_ceil(blocks).max(1);
         let wide = wide_vectors_available();
         let widest = widest_vectors_available();
-        out.par_chunks_mut(rows_per_block * row_len).enumerate().for_each(|(b, block)| {
-            // One scratch per worker thread, reused across blocks and stages. `try_lock`: a
-            // model that itself uses rayon can make this thread steal another block while it
-            // holds its slot; that block then works on a scratch of its own.
-            let slot = rayon::current_thread_index().unwrap_or(0) % pool.slots.len();
-            let mut own = None;
-            let mut guard = pool.slots[slot].try_lock().ok();
-            let scratch = match guard.as_mut() {
-                Some(g) => g.get_or_insert_with(|| self.scratch(row_len)),
-                None => own.insert(self.scratch(row_len)),
-            };
-            {
+        let mut no_change: Vec<f64> = Vec::new();
+        let track = change.is_some();
+        let change = match change {
+            Some(c) => c,
+            None => {
+                // A placeholder the chunks below can split (one entry per block).
+                no_change.resize(tiles.rows.div_ceil(rows_per_block), 0.0);
+                &mut no_change[..]
+            }
+        };
+        let change_chunk = if track { rows_per_block * per_row } else { 1 };
+        out.par_chunks_mut(rows_per_block * row_len).zip(change.par_chunks_mut(change_chunk)).enumerate().for_each(
+            |(b, (block, change))| {
+                // One scratch per worker thread, reused across blocks and stages. `try_lock`: a
+                // model that itself uses rayon can make this thread steal another block while it
+                // holds its slot; that block then works on a scratch of its own.
+                let slot = rayon::current_thread_index().unwrap_or(0) % pool.slots.len();
+                let mut own = None;
+                let mut guard = pool.slots[slot].try_lock().ok();
+                let scratch = match guard.as_mut() {
+                    Some(g) => g.get_or_insert_with(|| self.scratch(row_len)),
+                    None => own.insert(self.scratch(row_len)),
+                };
                 for (j, out_row) in block.chunks_exact_mut(row_len).enumerate() {
                     let r = b * rows_per_block + j;
-                    #[cfg(target_arch = "x86_64")]
-                    if widest {
-                        // SAFETY: the CPU supports AVX-512F/VL, AVX2 and FMA (checked at run time).
-                        unsafe { self.row_avx512(r, stage, scratch, out_row) };
-                        continue;
+                    let flags = on.map(|on| &on[r * per_row..(r + 1) * per_row]);
+                    // Maximal runs of active segments, each computed as one range of nodes.
+                    let mut s = 0;
+                    while s < per_row {
+                        if flags.is_some_and(|f| !f[s]) {
+                            if track {
+                                change[j * per_row + s] = 0.0;
+                            }
+                            s += 1;
+                            continue;
+                        }
+                        let first = s;
+                        while s < per_row && flags.map_or(true, |f| f[s]) {
+                            s += 1;
+                        }
+                        let (a, b) = (tiles.segment(first).0, tiles.segment(s - 1).1);
+                        self.range(r, a, b, stage, scratch, out_row, wide, widest);
+                        if track {
+                            let base = &stage.base[r * row_len..][..row_len];
+                            for t in first..s {
+                                let (a, b) = tiles.segment(t);
+                                let moved = out_row[a..b]
+                                    .iter()
+                                    .zip(&base[a..b])
+                                    .map(|(o, v)| (*o - *v).abs().to_f64_lossy())
+                                    // NaN moves: `max` would drop it, so it counts as infinite.
+                                    .fold(0.0f64, |m, x| if x.is_nan() { f64::INFINITY } else { m.max(x) });
+                                change[j * per_row + t] = moved;
+                            }
+                        }
                     }
-                    #[cfg(target_arch = "x86_64")]
-                    if wide {
-                        // SAFETY: the CPU supports AVX2 and FMA (checked at run time above).
-                        unsafe { self.row_avx2(r, stage, scratch, out_row) };
-                        continue;
-                    }
-                    let _ = (wide, widest);
-                    self.row(r, stage, scratch, out_row);
                 }
-            }
-        });
+            },
+        );
+    }
+
+    /// Nodes `[a, b)` of row `r`, through the widest vector build the CPU runs.
+    #[inline(always)]
+    #[allow(clippy::too_many_arguments)]
+    fn range<T: Real>(
+        &self,
+        r: usize,
+        a: usize,
+        b: usize,
+        stage: &Stage<T>,
+        scratch: &mut Scratch<T>,
+        out_row: &mut [T],
+        wide: bool,
+        widest: bool,
+    ) {
+        #[cfg(target_arch = "x86_64")]
+        if widest {
+            // SAFETY: the CPU supports AVX-512F/VL, AVX2 and FMA (checked at run time).
+            unsafe { self.row_avx512(r, a, b, stage, scratch, out_row) };
+            return;
+        }
+        #[cfg(target_arch = "x86_64")]
+        if wide {
+            // SAFETY: the CPU supports AVX2 and FMA (checked at run time above).
+            unsafe { self.row_avx2(r, a, b, stage, scratch, out_row) };
+            return;
+        }
+        let _ = (wide, widest);
+        self.row(r, a, b, stage, scratch, out_row);
     }
 
     /// The same row code compiled for AVX-512: eight f64 lanes and 32 vector registers.
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx512f,avx512vl,avx2,fma")]
-    unsafe fn row_avx512<T: Real>(&self, r: usize, stage: &Stage<T>, s: &mut Scratch<T>, out: &mut [T]) {
-        self.row(r, stage, s, out)
+    unsafe fn row_avx512<T: Real>(
+        &self,
+        r: usize,
+        a: usize,
+        b: usize,
+        stage: &Stage<T>,
+        s: &mut Scratch<T>,
+        out: &mut [T],
+    ) {
+        self.row(r, a, b, stage, s, out)
     }
 
     /// The same row code compiled for AVX2 + FMA: the stencils vectorize four f64 wide.
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2,fma")]
-    unsafe fn row_avx2<T: Real>(&self, r: usize, stage: &Stage<T>, s: &mut Scratch<T>, out: &mut [T]) {
-        self.row(r, stage, s, out)
+    unsafe fn row_avx2<T: Real>(
+        &self,
+        r: usize,
+        a: usize,
+        b: usize,
+        stage: &Stage<T>,
+        s: &mut Scratch<T>,
+        out: &mut [T],
+    ) {
+        self.row(r, a, b, stage, s, out)
     }
 
     fn scratch<T: Real>(&self, row_len: usize) -> Scratch<T> {
@@ -194,13 +279,17 @@ impl<D: Dynamics> Operator<'_, D> {
         }
     }
 
+    /// Nodes `[a, b)` of row `r`: the upwind derivatives along every axis, then [`combine`].
+    ///
+    /// [`combine`]: Self::combine
     #[inline(always)]
-    fn row<T: Real>(&self, r: usize, stage: &Stage<T>, s: &mut Scratch<T>, out: &mut [T]) {
+    fn row<T: Real>(&self, r: usize, a: usize, b: usize, stage: &Stage<T>, s: &mut Scratch<T>, out: &mut [T]) {
         let g = self.grid;
         let d = g.ndim();
         let shape = g.shape();
         let strides = g.strides();
         let n = shape[d - 1];
+        let m = b - a;
         let start = r * n;
         // Multi-index of the row over the leading axes, and their coordinates.
         let mut index = [0usize; MAX_DIM];
@@ -213,16 +302,16 @@ impl<D: Dynamics> Operator<'_, D> {
         let src = stage.src;
         for k in 0..d - 1 {
             let (i, len, stride) = (index[k], shape[k], strides[k]);
-            let row_at = |j: usize| &src[start - i * stride + j * stride..][..n];
+            let row_at = |j: usize| &src[start + a - i * stride + j * stride..][..m];
             // Ghost rows for offsets that fall off a non-periodic face.
             if !g.is_periodic(k) {
                 for (slot, o) in (-(GHOST as isize)..=GHOST as isize).filter(|o| *o != 0).enumerate() {
                     let j = i as isize + o;
                     if j < 0 {
-                        self.boundary.ghost_row(row_at(0), row_at(1), (-j) as usize, &mut s.ghosts[slot]);
+                        self.boundary.ghost_row(row_at(0), row_at(1), (-j) as usize, &mut s.ghosts[slot][..m]);
                     } else if j >= len as isize {
-                        let m = j as usize - (len - 1);
-                        self.boundary.ghost_row(row_at(len - 1), row_at(len - 2), m, &mut s.ghosts[slot]);
+                        let off = j as usize - (len - 1);
+                        self.boundary.ghost_row(row_at(len - 1), row_at(len - 2), off, &mut s.ghosts[slot][..m]);
                     }
                 }
             }
@@ -234,12 +323,12 @@ impl<D: Dynamics> Operator<'_, D> {
                     row_at(j.rem_euclid(len as isize) as usize)
                 } else {
                     let slot = if o < 0 { (o + GHOST as isize) as usize } else { (o + GHOST as isize - 1) as usize };
-                    &s.ghosts[slot][..n]
+                    &s.ghosts[slot][..m]
                 }
             };
             let w: Window<T> = [pick(-3), pick(-2), pick(-1), pick(0), pick(1), pick(2), pick(3)];
             let inv_dx = T::from_f64(1.0 / g.spacing()[k]);
-            self.spatial.apply(&w, inv_dx, &mut s.left[k], &mut s.right[k]);
+            self.spatial.apply(&w, inv_dx, &mut s.left[k][..m], &mut s.right[k][..m]);
         }
         // The contiguous axis: pad the row itself.
         {
@@ -247,32 +336,35 @@ impl<D: Dynamics> Operator<'_, D> {
             let row = &src[start..start + n];
             let p = &mut s.padded;
             p[GHOST..GHOST + n].copy_from_slice(row);
-            for m in 1..=GHOST {
+            for o in 1..=GHOST {
                 if g.is_periodic(k) {
-                    p[GHOST - m] = row[(n - m % n) % n];
-                    p[GHOST + n - 1 + m] = row[(m - 1) % n];
+                    p[GHOST - o] = row[(n - o % n) % n];
+                    p[GHOST + n - 1 + o] = row[(o - 1) % n];
                 } else {
-                    let mm = T::from_f64(m as f64);
-                    p[GHOST - m] = self.boundary.ghost(row[0], row[1], mm);
-                    p[GHOST + n - 1 + m] = self.boundary.ghost(row[n - 1], row[n - 2], mm);
+                    let oo = T::from_f64(o as f64);
+                    p[GHOST - o] = self.boundary.ghost(row[0], row[1], oo);
+                    p[GHOST + n - 1 + o] = self.boundary.ghost(row[n - 1], row[n - 2], oo);
                 }
             }
-            let p = &s.padded;
+            let p = &s.padded[a..];
             let w: Window<T> = [&p[0..], &p[1..], &p[2..], &p[3..], &p[4..], &p[5..], &p[6..]];
             let inv_dx = T::from_f64(1.0 / g.spacing()[k]);
-            self.spatial.apply(&w, inv_dx, &mut s.left[k], &mut s.right[k]);
+            self.spatial.apply(&w, inv_dx, &mut s.left[k][..m], &mut s.right[k][..m]);
         }
-        self.combine(start, stage, s, out);
+        self.combine(start, a, stage, s, &mut out[a..b]);
     }
 
     /// Hamiltonian, dissipation and the stage update for every node of a row, as
     /// elementwise loops over structure-of-arrays row buffers.
     #[inline(always)]
-    fn combine<T: Real>(&self, start: usize, stage: &Stage<T>, s: &mut Scratch<T>, out: &mut [T]) {
+    fn combine<T: Real>(&self, row_start: usize, a: usize, stage: &Stage<T>, s: &mut Scratch<T>, out: &mut [T]) {
         let d = self.grid.ndim();
         let n = out.len();
+        let start = row_start + a;
+        // The row terms of this range only: `len` sets their stride.
+        s.rows.len = n;
         s.rows.clear();
-        self.model.affine_row(&mut s.x, &self.last_axis, &mut s.rows);
+        self.model.affine_row(&mut s.x, &self.last_axis[a..a + n], &mut s.rows);
         // One pass per axis: p̄_k, the half jump, the drift term p̄_k·f0_k and (global LF) the
         // dissipation α_k·(p⁺_k − p⁻_k)/2, accumulated straight into the rate.
         let rate = &mut s.rate[..n];
@@ -300,9 +392,10 @@ impl<D: Dynamics> Operator<'_, D> {
             players: self.players,
             node_boxes: self.node_boxes.map(|b| (b, start)),
         };
-        add_input_terms_row(&s.rows, &self.sparsity, &s.p, inputs, &mut s.hamiltonian, rate);
+        add_input_terms_row(&s.rows, &self.sparsity, &s.p[..d * n], inputs, &mut s.hamiltonian, rate);
         if global.is_none() {
-            local_dissipation_row(&s.rows, &self.sparsity, inputs, &s.jump, &mut s.hamiltonian, &mut s.dissipation);
+            let (jump, dissipation) = (&s.jump[..d * n], &mut s.dissipation[..n]);
+            local_dissipation_row(&s.rows, &self.sparsity, inputs, jump, &mut s.hamiltonian, dissipation);
             for i in 0..n {
                 rate[i] += s.dissipation[i];
             }

@@ -12,4 +12,5 @@ pub mod rng;
 pub mod scalar;
 pub mod scheme;
 pub mod stencil;
+pub mod tiles;
 pub mod time_integration;

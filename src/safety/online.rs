@@ -11,9 +11,9 @@
 
 use crate::error::{Error, Result};
 use crate::numerics::field::DisturbanceBounds;
-use crate::solve::problem::{Problem, Silent, Start};
+use crate::solve::problem::{Problem, Silent};
 use crate::solve::system::System;
-use crate::solve::warm_start::{prepare, OnTighter, WarmReport, WarmStart};
+use crate::solve::warm_start::{prepare, OnTighter, Prepared, WarmReport, WarmStart};
 use std::sync::mpsc::{channel, Receiver};
 use std::sync::Arc;
 use std::thread::JoinHandle;
@@ -89,6 +89,18 @@ impl OnlineSafety {
             return Err(Error::input(
                 "values",
                 format!("expected {} values, got {}", problem.grid.len(), values.len()),
+            ));
+        }
+        // Contraction holds the state to `{V ≤ V(x)}` at whatever level the state is at, and
+        // the filter steers by `∇V` there; a floor makes every level below `−β` one flat set
+        // with `∇V = 0`. The loop's solves run without one.
+        if let Some(beta) = problem.value_floor {
+            return Err(Error::input(
+                "solve.value_floor",
+                format!(
+                    "the safe-learning loop contracts to sub-level sets at any depth and steers by the value's \
+                     gradient there, which a floor at -{beta} flattens; remove solve.value_floor"
+                ),
             ));
         }
         Ok(OnlineSafety {
@@ -230,7 +242,7 @@ where
     };
     let (start, warm_start) = prepare(&warm, &problem, policy)?;
     let solve_clock = Instant::now();
-    let from = start.as_ref().map(|(values, elapsed)| Start { values, elapsed: *elapsed });
+    let from = start.as_ref().map(Prepared::start);
     let outcome = system.solve_from(&problem, from, &mut Silent)?;
     let solve_seconds = solve_clock.elapsed().as_secs_f64();
     let report = UpdateReport {

@@ -9,6 +9,7 @@
 use crate::error::{Error, Result};
 use crate::numerics::grid::{Grid, MAX_DIM};
 use crate::numerics::scalar::Real;
+use crate::numerics::tiles::Tiles;
 use rayon::prelude::*;
 
 /// Which nodes count as "near the zero level set".
@@ -60,7 +61,16 @@ fn near_sign_change<T: Real>(grid: &Grid, v: &[T], n: usize, index: &[usize], ce
 }
 
 /// Compares two successive value functions; NaN anywhere is a numerical error.
-pub fn compare<T: Real>(grid: &Grid, old: &[T], new: &[T], band: Band) -> Result<Comparison> {
+///
+/// `frozen` (active-set marches): per tile, the motion a tile that was not computed would
+/// have shown over the interval; a band node there counts with it instead of its zero change.
+pub fn compare<T: Real>(
+    grid: &Grid,
+    old: &[T],
+    new: &[T],
+    band: Band,
+    frozen: Option<(&Tiles, &[f64])>,
+) -> Result<Comparison> {
     #[derive(Clone, Copy)]
     struct Acc {
         delta: f64,
@@ -88,7 +98,8 @@ pub fn compare<T: Real>(grid: &Grid, old: &[T], new: &[T], band: Band) -> Result
                     Band::Cells(c) => flipped || near_sign_change(grid, new, n, &index[..d], c),
                 };
                 if in_band {
-                    acc.delta = acc.delta.max((b - a).abs().to_f64_lossy());
+                    let unseen = frozen.map_or(0.0, |(tiles, motion)| motion[tiles.of_node(n)]);
+                    acc.delta = acc.delta.max((b - a).abs().to_f64_lossy()).max(unseen);
                     acc.band += 1;
                 }
                 acc.changes += flipped as usize;

@@ -8,12 +8,14 @@ use crate::numerics::field::{DisturbanceBounds, NodeBoxes};
 use crate::numerics::grid::{Grid, MAX_DIM};
 use crate::numerics::hamiltonian::partial_bounds;
 use crate::numerics::hamiltonian_row::Sparsity;
-use crate::numerics::kernel::{Dissipation, Operator, ScratchPool, Stage};
+use crate::numerics::kernel::{Active, Dissipation, Operator, ScratchPool, Stage};
 use crate::numerics::scalar::Real;
 use crate::numerics::scalar::Values;
 use crate::numerics::scheme::DissipationKind;
+use crate::numerics::stencil::GHOST;
+use crate::numerics::tiles::Tiles;
 use crate::solve::convergence::{compare, Comparison};
-use crate::solve::problem::{Mode, Observer, Outcome, Problem, Progress, Start, TimeSteps};
+use crate::solve::problem::{ActiveSet, Mode, Observer, Outcome, Problem, Progress, Start, TimeSteps};
 use rayon::prelude::*;
 use std::time::Instant;
 
@@ -168,7 +170,13 @@ pub(crate) fn solve<D: Dynamics, T: Real>(
         sparsity,
         last_axis: grid.axis_coordinates(grid.ndim() - 1),
     };
-    let floor: Vec<T> = problem.set_values.iter().map(|&c| T::from_f64(c)).collect();
+    // The viability floor `max(c, −β)`: clipping at −β after the max with c is the same as
+    // flooring at the larger of the two (see `Problem::value_floor`).
+    let beta = match problem.mode {
+        Mode::Viability => problem.value_floor.map_or(f64::NEG_INFINITY, |b| -b),
+        _ => f64::NEG_INFINITY,
+    };
+    let floor: Vec<T> = problem.set_values.iter().map(|&c| T::from_f64(c.max(beta))).collect();
     let elapsed = start.map_or(0.0, |s| s.elapsed);
     if !(elapsed.is_finite() && elapsed >= 0.0) {
         return Err(Error::input("warm_start", format!("expected an elapsed horizon >= 0, got {elapsed}")));
@@ -193,6 +201,27 @@ pub(crate) fn solve<D: Dynamics, T: Real>(
         })
     };
     let mut v = initial()?;
+    let tiles = Tiles::new(grid);
+    let threshold = match problem.stop.active_set {
+        _ if !(problem.mode.converges() && problem.stop.tolerance > 0.0) => None,
+        ActiveSet::Off => None,
+        ActiveSet::Threshold(t) => Some(t),
+        ActiveSet::Auto => Some(0.1 * problem.stop.tolerance * time_step / problem.stop.check_every),
+    };
+    // Where the start differs from a fixed point. A global dissipation coefficient moves with
+    // any bound, so a local change seeds only with local dissipation.
+    let seed = match (start.and_then(|s| s.changed), &op.dissipation) {
+        (Some(changed), Dissipation::Local) if changed.len() == grid.len() => {
+            let mut tiles_changed = vec![false; tiles.len()];
+            for (n, _) in changed.iter().enumerate().filter(|(_, c)| **c) {
+                tiles_changed[tiles.of_node(n)] = true;
+            }
+            let mut seeded = vec![false; tiles.len()];
+            tiles.dilate(&tiles_changed, GHOST, &mut seeded);
+            Some(seeded)
+        }
+        _ => None,
+    };
     let mut march = March {
         op: &op,
         problem,
@@ -203,6 +232,16 @@ pub(crate) fn solve<D: Dynamics, T: Real>(
         s1: vec![T::zero(); v.len()],
         s2: vec![T::zero(); v.len()],
         snapshot: v.clone(),
+        active: threshold.map(|threshold| ActiveTiles {
+            threshold,
+            on: seed.unwrap_or_else(|| vec![true; tiles.len()]),
+            // Nothing is known to be in sync yet: the first step's frozen tiles are copied.
+            was_on: vec![true; tiles.len()],
+            change: vec![0.0; tiles.len()],
+            moved: vec![false; tiles.len()],
+            projected: vec![0.0; tiles.len()],
+        }),
+        tiles,
     };
     // min(M, ·) commutes with the max/inf/sup of the dynamic programming principle, so in the
     // continuum capping V at any M > 0 leaves {V ≤ 0} (and every {V ≤ −γ}) unchanged — and
@@ -238,6 +277,7 @@ pub(crate) fn solve<D: Dynamics, T: Real>(
         band_nodes: end.last.band_nodes,
         membership_changes: end.last.membership_changes,
         time_step,
+        node_updates: end.node_updates,
         touches_boundary,
     })
 }
@@ -253,6 +293,22 @@ struct March<'a, D: Dynamics, T: Real> {
     s1: Vec<T>,
     s2: Vec<T>,
     snapshot: Vec<T>,
+    tiles: Tiles,
+    active: Option<ActiveTiles>,
+}
+
+/// The active set of a converging march.
+struct ActiveTiles {
+    threshold: f64,
+    /// Tiles the next step computes.
+    on: Vec<bool>,
+    /// Tiles the last step computed: the others hold the same values in all three buffers.
+    was_on: Vec<bool>,
+    /// Per tile, how far the last step moved it.
+    change: Vec<f64>,
+    moved: Vec<bool>,
+    /// Per tile frozen before the sweep: its sweep motion times the steps of a check.
+    projected: Vec<f64>,
 }
 
 /// How a march ended.
@@ -262,6 +318,23 @@ struct End {
     converged: bool,
     last: Comparison,
     stage_seconds: f64,
+    node_updates: u64,
+}
+
+/// Copies the tiles that froze this step (on last step, off now) from `v` into the stage
+/// buffers, so that every frozen tile reads the same in all three.
+fn sync_frozen<T: Real>(tiles: &Tiles, on: &[bool], was_on: &[bool], v: &[T], s1: &mut [T], s2: &mut [T]) {
+    let (n, per_row) = (tiles.row_len, tiles.per_row);
+    s1.par_chunks_mut(n).zip(s2.par_chunks_mut(n)).enumerate().for_each(|(r, (a, b))| {
+        for t in 0..per_row {
+            let i = r * per_row + t;
+            if was_on[i] && !on[i] {
+                let (lo, hi) = tiles.segment(t);
+                a[lo..hi].copy_from_slice(&v[r * n + lo..r * n + hi]);
+                b[lo..hi].copy_from_slice(&v[r * n + lo..r * n + hi]);
+            }
+        }
+    });
 }
 
 impl<D: Dynamics, T: Real> March<'_, D, T> {
@@ -278,20 +351,43 @@ impl<D: Dynamics, T: Real> March<'_, D, T> {
         let (mut tau, mut steps, mut checks) = (elapsed, 0usize, 1usize);
         let mut last = Comparison { max_delta_band: f64::NAN, band_nodes: 0, membership_changes: 0, entered: 0 };
         let mut stage_seconds = 0.0;
+        let mut node_updates = 0u64;
+        let tiles = &self.tiles;
         while tau < stop.horizon * (1.0 - 1e-12) {
             let next_check = (elapsed + checks as f64 * stop.check_every).min(stop.horizon);
             let dt = self.time_step.min(next_check - tau);
             let dt_t = T::from_f64(dt);
+            // The step that reaches a check computes every node: it wakes the frozen nodes that
+            // still move, and certifies the others before convergence is declared.
+            let sweep = dt == next_check - tau;
             let stage_clock = Instant::now();
+            let mut change = self.active.as_mut().map(|a| std::mem::take(&mut a.change));
             let (s1, s2, pool) = (&mut self.s1, &mut self.s2, &self.pool);
+            let on: Option<&[bool]> = match &self.active {
+                Some(a) if !sweep => {
+                    sync_frozen(tiles, &a.on, &a.was_on, v, s1, s2);
+                    Some(&a.on)
+                }
+                _ => None,
+            };
+            let computed = on.map_or(grid.len(), |on| tiles.nodes_in(on));
+            node_updates += (computed * keeps.len()) as u64;
             for (s, &keep) in keeps.iter().enumerate() {
-                let floor = if s + 1 == keeps.len() { floor_last } else { None };
+                let last_stage = s + 1 == keeps.len();
+                let floor = if last_stage { floor_last } else { None };
                 let keep = T::from_f64(keep);
+                let active = Active { tiles, on, change: if last_stage { change.as_deref_mut() } else { None } };
                 // Stage sources and targets alternate between the two scratch buffers.
                 match s {
-                    0 => self.op.stage(&Stage { src: v, base: v, keep, dt: dt_t, ratios, floor, cap }, s1, pool),
-                    1 => self.op.stage(&Stage { src: s1, base: v, keep, dt: dt_t, ratios, floor, cap }, s2, pool),
-                    _ => self.op.stage(&Stage { src: s2, base: v, keep, dt: dt_t, ratios, floor, cap }, s1, pool),
+                    0 => {
+                        self.op.stage(&Stage { src: v, base: v, keep, dt: dt_t, ratios, floor, cap }, s1, pool, active)
+                    }
+                    1 => {
+                        self.op.stage(&Stage { src: s1, base: v, keep, dt: dt_t, ratios, floor, cap }, s2, pool, active)
+                    }
+                    _ => {
+                        self.op.stage(&Stage { src: s2, base: v, keep, dt: dt_t, ratios, floor, cap }, s1, pool, active)
+                    }
                 }
             }
             stage_seconds += stage_clock.elapsed().as_secs_f64();
@@ -300,11 +396,35 @@ impl<D: Dynamics, T: Real> March<'_, D, T> {
             } else {
                 std::mem::swap(v, s1);
             }
+            let mut projected = false;
+            if let (Some(a), Some(change)) = (self.active.as_mut(), change) {
+                let threshold = a.threshold;
+                a.moved.par_iter_mut().zip(&change).for_each(|(m, c)| *m = *c > threshold);
+                if sweep {
+                    // A tile frozen before the sweep shows no motion in the check's comparison:
+                    // it enters the band test with what it would have moved over the check at
+                    // the sweep's rate, so the test holds it to the full march's standard.
+                    let steps_per_check = stop.check_every / self.time_step;
+                    a.projected.par_iter_mut().zip(&change).zip(&a.on).for_each(|((p, c), on)| {
+                        *p = if *on { 0.0 } else { c * steps_per_check };
+                    });
+                    projected = true;
+                    a.was_on.fill(true);
+                } else {
+                    a.was_on.copy_from_slice(&a.on);
+                }
+                tiles.dilate(&a.moved, GHOST, &mut a.on);
+                a.change = change;
+            }
             steps += 1;
             tau = if dt == next_check - tau { next_check } else { tau + dt };
             if tau >= next_check {
                 checks += 1;
-                last = compare(grid, &self.snapshot, v, stop.band)?;
+                let frozen = match &self.active {
+                    Some(a) if projected => Some((tiles, a.projected.as_slice())),
+                    _ => None,
+                };
+                last = compare(grid, &self.snapshot, v, stop.band, frozen)?;
                 self.snapshot.copy_from_slice(v);
                 observer.progress(&Progress {
                     horizon_reached: tau,
@@ -321,11 +441,11 @@ impl<D: Dynamics, T: Real> March<'_, D, T> {
                     && last.max_delta_band < stop.tolerance
                     && last.membership_changes <= allowed_flips
                 {
-                    return Ok(End { tau, steps, converged: true, last, stage_seconds });
+                    return Ok(End { tau, steps, converged: true, last, stage_seconds, node_updates });
                 }
             }
         }
-        Ok(End { tau, steps, converged: false, last, stage_seconds })
+        Ok(End { tau, steps, converged: false, last, stage_seconds, node_updates })
     }
 }
 

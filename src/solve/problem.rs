@@ -86,6 +86,8 @@ pub struct StopRule {
     pub band: crate::solve::convergence::Band,
     /// Uniform or per-node steps; the horizon and the checks count the uniform (smallest) step.
     pub time_steps: TimeSteps,
+    /// Active-set marching (converging modes only).
+    pub active_set: ActiveSet,
 }
 
 /// Where a march starts: a value function on the problem's grid and the backward time it
@@ -94,6 +96,23 @@ pub struct StopRule {
 pub struct Start<'a> {
     pub values: &'a Values,
     pub elapsed: f64,
+    /// The nodes where the problem differs from the one `values` solved (a disturbance bound
+    /// that moved there); elsewhere `values` is taken to be at its fixed point, so an
+    /// active-set march starts from these nodes grown by the stencil reach. `None`: anywhere.
+    pub changed: Option<&'a [bool]>,
+}
+
+/// Whether a converging march computes only where the value still moves.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum ActiveSet {
+    /// Every node, every step.
+    Off,
+    /// Tiles with a node that moved by more than this in the last step (value units per
+    /// step), grown by the stencil reach; every node at the step before each convergence check.
+    Threshold(f64),
+    /// A threshold of a tenth of `solve.tolerance` spread over the steps between two checks:
+    /// a node moving that slowly would take ten checks to move by what a converged band may.
+    Auto,
 }
 
 /// Everything a solve needs, resolved and validated.
@@ -111,6 +130,9 @@ pub struct Problem {
     /// Viability values are clipped at this level, never below the largest `c` on the grid
     /// (see `solve.value_cap`); `None` leaves them unbounded.
     pub value_cap: Option<f64>,
+    /// Viability values are clipped from below at `−value_floor` (see `solve.value_floor`):
+    /// a flat interior stops moving, so active sets freeze it. `None`: no floor.
+    pub value_floor: Option<f64>,
     /// Names everything the march reads besides the grid, the disturbance bound and the stop
     /// rule (dynamics, subsystem, `c`'s shape, scheme, precision, mode, cap): two problems
     /// with equal fingerprints and bounds are one march, so a start from one continues the
@@ -140,6 +162,8 @@ pub struct Outcome {
     pub membership_changes: usize,
     /// The CFL time step used.
     pub time_step: f64,
+    /// Nodes × stages the march actually computed (the full march: steps × stages × nodes).
+    pub node_updates: u64,
     /// Non-periodic axes on whose faces the computed set `{V ≤ 0}` has nodes: there the
     /// answer depends on the ghost extrapolation beyond the grid, not on the dynamics.
     pub touches_boundary: Vec<usize>,

@@ -106,7 +106,7 @@ impl System {
     /// Solves a problem with this model (monomorphic inside), from `start` or from `c`. A
     /// start here is a fresh march: its clock starts at 0 (see [`System::solve_from`]).
     pub fn solve(&self, problem: &Problem, start: Option<&Values>, observer: &mut dyn Observer) -> Result<Outcome> {
-        let start = start.map(|values| Start { values, elapsed: 0.0 });
+        let start = start.map(|values| Start { values, elapsed: 0.0, changed: None });
         self.inner.solve(problem, start, observer)
     }
     /// Solves from a start that has already covered `start.elapsed` of the horizon.

@@ -270,6 +270,25 @@ fn node_changes(warm: &WarmStart, grid: &Grid, new: &DisturbanceBounds) -> Optio
     both.map(|b| b.into_iter().unzip())
 }
 
+/// A start a warm start hands the march: values on the problem's grid, the backward time
+/// they already cover, and where the problem changed since they were solved.
+#[derive(Debug, Clone)]
+pub struct Prepared {
+    pub values: Values,
+    pub elapsed: f64,
+    /// Nodes whose disturbance bound moved (or whose value was reset); `None`: anywhere.
+    pub changed: Option<Vec<bool>>,
+}
+
+impl Prepared {
+    pub fn new(values: Values, elapsed: f64) -> Self {
+        Prepared { values, elapsed, changed: None }
+    }
+    pub fn start(&self) -> crate::solve::problem::Start<'_> {
+        crate::solve::problem::Start { values: &self.values, elapsed: self.elapsed, changed: self.changed.as_deref() }
+    }
+}
+
 /// What the report says about a warm start.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct WarmReport {
@@ -309,7 +328,7 @@ pub struct WarmReport {
 ///   fixed-horizon set means the horizon elapsed since `c`. Only a start from the same
 ///   problem, bound and grid is used, continuing its march from its horizon; any other is
 ///   dropped (`on_tighter = cold`) or refused (`keep`, `relax` cannot be made sound).
-pub fn prepare(warm: &WarmStart, problem: &Problem, policy: OnTighter) -> Result<(Option<(Values, f64)>, WarmReport)> {
+pub fn prepare(warm: &WarmStart, problem: &Problem, policy: OnTighter) -> Result<(Option<Prepared>, WarmReport)> {
     let grid = &problem.grid;
     let new_bounds = &problem.disturbance;
     if warm.grid.ndim() != grid.ndim() {
@@ -364,7 +383,7 @@ pub fn prepare(warm: &WarmStart, problem: &Problem, policy: OnTighter) -> Result
     if problem.mode != Mode::Viability {
         if continuation && !resampled {
             let values = Values::F64(on_grid()?);
-            return Ok((Some((values, warm.horizon)), report(true, false, Some(warm.horizon), None)));
+            return Ok((Some(Prepared::new(values, warm.horizon)), report(true, false, Some(warm.horizon), None)));
         }
         let why = if !same_problem {
             "it was solved for another problem (dynamics, target, scheme or precision differ, or unknown)".to_string()
@@ -395,7 +414,13 @@ pub fn prepare(warm: &WarmStart, problem: &Problem, policy: OnTighter) -> Result
         let elapsed = if continuation { warm.horizon } else { 0.0 };
         let note = resampled.then(|| "resampled from another grid: conservative, not exact".to_string());
         let continued = continuation.then_some(elapsed);
-        return Ok((Some((Values::F64(on_grid()?), elapsed)), report(true, resampled, continued, note)));
+        // On the same grid the start is the old fixed point wherever the bound did not move.
+        let changed = match (&masks, resampled) {
+            (Some((tighter, looser)), false) => Some(tighter.iter().zip(looser).map(|(t, l)| *t || *l).collect()),
+            _ => None,
+        };
+        let start = Prepared { values: Values::F64(on_grid()?), elapsed, changed };
+        return Ok((Some(start), report(true, resampled, continued, note)));
     }
     let why = if same_problem {
         "the bound is tighter somewhere".to_string()
@@ -406,13 +431,19 @@ pub fn prepare(warm: &WarmStart, problem: &Problem, policy: OnTighter) -> Result
         OnTighter::Cold => Ok((None, report(false, false, None, Some(format!("dropped: {why}"))))),
         OnTighter::Keep => {
             let note = format!("kept although {why}: conservative");
-            Ok((Some((Values::F64(on_grid()?), 0.0)), report(true, true, None, Some(note))))
+            let changed = match (&masks, same_problem && !resampled) {
+                (Some((tighter, looser)), true) => Some(tighter.iter().zip(looser).map(|(t, l)| *t || *l).collect()),
+                _ => None,
+            };
+            let start = Prepared { values: Values::F64(on_grid()?), elapsed: 0.0, changed };
+            Ok((Some(start), report(true, true, None, Some(note))))
         }
         OnTighter::Relax => match (&masks, same_problem) {
             // Reset to c where the bound tightened, grown by the stencil reach; keep the rest.
             // Starting from any w ≥ c stays conservative; c ≤ V*_new where reset.
-            (Some((tighter, _)), true) => {
+            (Some((tighter, looser)), true) => {
                 let reset = grid.dilate(tighter, crate::numerics::stencil::GHOST);
+                let changed = (!resampled).then(|| reset.iter().zip(looser).map(|(r, l)| *r || *l).collect());
                 let everywhere = !reset.contains(&false);
                 let mut v = on_grid()?;
                 v.iter_mut()
@@ -422,12 +453,13 @@ pub fn prepare(warm: &WarmStart, problem: &Problem, policy: OnTighter) -> Result
                     .for_each(|((v, _), c)| *v = *c);
                 let note = (!everywhere)
                     .then(|| "reset to c where the bound tightened, kept elsewhere: conservative".to_string());
-                Ok((Some((Values::F64(v), 0.0)), report(true, !everywhere || resampled, None, note)))
+                let start = Prepared { values: Values::F64(v), elapsed: 0.0, changed };
+                Ok((Some(start), report(true, !everywhere || resampled, None, note)))
             }
             // A uniform bound is tighter at every node, and another problem differs
             // everywhere: the reset region is the whole grid.
             _ => Ok((
-                Some((Values::F64(problem.set_values.clone()), 0.0)),
+                Some(Prepared::new(Values::F64(problem.set_values.clone()), 0.0)),
                 report(true, false, None, Some(format!("reset to c everywhere: {why}"))),
             )),
         },

@@ -1,0 +1,135 @@
+//! Active-set marching computes only the tiles where the value still moves; it must label
+//! the same nodes as the full march, compute less, and make a local bound change cost in
+//! proportion to the region it affects. The value floor that flattens the deep interior is
+//! refused where it would move the front.
+
+use hjr::app::config::Config;
+use hjr::numerics::field::{DisturbanceBounds, NodeBoxes};
+use hjr::solve::problem::{Outcome, Problem};
+use hjr::solve::warm_start::{prepare, OnTighter, Prepared, WarmStart};
+use hjr::{Grid, Silent, System};
+use hjr_plugins as _;
+
+fn example(name: &str) -> String {
+    std::fs::read_to_string(format!("{}/examples/configs/{name}.toml", env!("CARGO_MANIFEST_DIR"))).unwrap()
+}
+
+fn solve(text: &str, set: &[&str]) -> (System, Problem, Outcome) {
+    let set: Vec<String> = set.iter().map(|s| s.to_string()).collect();
+    let (system, problem) = Config::from_toml(text, &set).unwrap().resolve().unwrap();
+    let outcome = system.solve(&problem, None, &mut Silent).unwrap();
+    (system, problem, outcome)
+}
+
+fn full_march(o: &Outcome, grid: &Grid) -> u64 {
+    (o.steps * o.stages_per_step * grid.len()) as u64
+}
+
+/// Nodes labelled safe by `a` and not by `b`, and whether each lies within one cell (along
+/// some axis) of a node `b` labels safe: "at most one cell optimistic".
+fn optimistic(grid: &Grid, a: &[f64], b: &[f64]) -> (usize, bool) {
+    let safe_b = b.iter().map(|v| *v <= 0.0).collect::<Vec<_>>();
+    let near = grid.dilate(&safe_b, 1);
+    let bad: Vec<usize> = (0..a.len()).filter(|&n| a[n] <= 0.0 && b[n] > 0.0).collect();
+    (bad.len(), bad.iter().all(|&n| near[n]))
+}
+
+fn label_share(a: &[f64], b: &[f64]) -> f64 {
+    a.iter().zip(b).filter(|(x, y)| (**x <= 0.0) != (**y <= 0.0)).count() as f64 / a.len() as f64
+}
+
+#[test]
+fn active_sets_label_the_nodes_the_full_march_labels_and_compute_less() {
+    for name in ["double_integrator", "quad2d"] {
+        let text = example(name);
+        let (_, problem, active) = solve(&text, &[]);
+        let (_, _, full) = solve(&text, &["solve.active_set=false"]);
+        assert!(active.converged && full.converged, "{name}");
+        let (a, f) = (active.values.to_f64(), full.values.to_f64());
+        let share = label_share(&a, &f);
+        let (bad, within_a_cell) = optimistic(&problem.grid, &a, &f);
+        assert!(share <= 1e-4, "{name}: {:.4} % of the labels differ", 100.0 * share);
+        assert!(within_a_cell, "{name}: {bad} optimistic nodes, some more than a cell out");
+        assert_eq!(full.node_updates, full_march(&full, &problem.grid), "{name}: the full march computes every node");
+        let saved = active.node_updates as f64 / full.node_updates as f64;
+        assert!(saved < 0.9, "{name}: active sets computed {:.0} % of the full march", 100.0 * saved);
+    }
+}
+
+/// The quad2d model with a per-node disturbance box (±0.3 everywhere, then wider in an
+/// altitude band): a warm start after the local change re-solves near the band only.
+#[test]
+fn a_local_bound_change_costs_in_proportion_to_its_region() {
+    let text = example("quad2d");
+    // Local dissipation: a global coefficient would move with the bound everywhere.
+    let (system, mut old, _) = solve(&text, &["scheme.dissipation=local"]);
+    let nodes = old.grid.len();
+    let field = |wide: &dyn Fn(f64) -> bool| {
+        let (mut lo, mut hi) = (vec![0.0; nodes], vec![0.0; nodes]);
+        let mut x = vec![0.0; 2];
+        for n in 0..nodes {
+            old.grid.node(n, &mut x);
+            let w = if wide(x[0]) { 0.6 } else { 0.3 };
+            (lo[n], hi[n]) = (-w, w);
+        }
+        DisturbanceBounds::PerNode(NodeBoxes { dim: 1, nodes, lo, hi })
+    };
+    old.disturbance = field(&|_| false);
+    let before = system.solve(&old, None, &mut Silent).unwrap();
+    let solve_new = |wide: &dyn Fn(f64) -> bool| {
+        let mut new = old.clone();
+        new.disturbance = field(wide);
+        let warm = WarmStart::of(&old, &before, "the ±0.3 solve");
+        let (start, report) = prepare(&warm, &new, OnTighter::Cold).unwrap();
+        assert!(report.used && !report.conservative, "a wider bound warm-starts exactly");
+        let warm = system.solve_from(&new, start.as_ref().map(Prepared::start), &mut Silent).unwrap();
+        let cold = system.solve(&new, None, &mut Silent).unwrap();
+        (new, warm, cold)
+    };
+    // Wider only in 2.0 ≤ z ≤ 2.3 (a tenth of the altitudes), then everywhere.
+    let (new, local, local_cold) = solve_new(&|z| (2.0..=2.3).contains(&z));
+    let (_, global, _) = solve_new(&|_| true);
+    assert!(local.converged && global.converged);
+    let (a, c) = (local.values.to_f64(), local_cold.values.to_f64());
+    assert!(label_share(&a, &c) <= 1e-4, "the warm local update labels as the cold solve does");
+    let (bad, within) = optimistic(&new.grid, &a, &c);
+    assert!(within, "{bad} optimistic nodes");
+    // Per step the local update computes only what the change reaches; the global one all.
+    let per_step = |o: &Outcome| o.node_updates as f64 / (o.steps * o.stages_per_step) as f64;
+    let (l, g) = (per_step(&local), per_step(&global));
+    eprintln!(
+        "local: {} steps, {} node updates ({l:.0} per stage); global: {} steps, {} ({g:.0}); full march {} per stage",
+        local.steps,
+        local.node_updates,
+        global.steps,
+        global.node_updates,
+        new.grid.len()
+    );
+    // Measured: 3,953 of the 10,201 nodes per stage against 5,617. The zero level's tiles stay
+    // on (WENO noise there moves values by ~1e-6 per step, above the threshold), so the cost
+    // is the band's plus the change's, not the change's alone.
+    assert!(l < 0.8 * g, "local update: {l:.0} nodes per stage against {g:.0} for the global one");
+    assert!(
+        local.node_updates * 2 < global.node_updates,
+        "local {} vs global {} node updates",
+        local.node_updates,
+        global.node_updates
+    );
+}
+
+#[test]
+fn a_value_floor_near_the_zero_level_is_refused_and_a_deep_one_changes_no_label() {
+    let text = example("double_integrator");
+    // c = |x| − 1 steps by 0.015 per cell: 16 cells is 0.24 (0.25 clears it).
+    let err = Config::from_toml(&text, &["solve.value_floor=0.1".to_string()]).unwrap().resolve().unwrap_err();
+    let msg = err.to_string();
+    assert!(msg.contains("solve.value_floor") && msg.contains("0.2400"), "{msg}");
+    let (_, _, floored) = solve(&text, &["solve.value_floor=0.25"]);
+    let (_, problem, plain) = solve(&text, &[]);
+    let (a, b) = (floored.values.to_f64(), plain.values.to_f64());
+    assert_eq!(label_share(&a, &b), 0.0);
+    assert!(a.iter().all(|v| *v >= -0.25 - 1e-12), "the floor holds");
+    assert!(a.iter().zip(&problem.set_values).any(|(v, c)| *v == -0.25 && *c < -0.25), "and binds");
+    let bad = Config::from_toml(&example("quad2d"), &["solve.value_floor=-1".to_string()]).unwrap().resolve();
+    assert!(bad.unwrap_err().to_string().contains("solve.value_floor"));
+}
