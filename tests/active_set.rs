@@ -133,3 +133,27 @@ fn a_value_floor_near_the_zero_level_is_refused_and_a_deep_one_changes_no_label(
     let bad = Config::from_toml(&example("quad2d"), &["solve.value_floor=-1".to_string()]).unwrap().resolve();
     assert!(bad.unwrap_err().to_string().contains("solve.value_floor"));
 }
+
+/// A frozen node misses motion below the threshold: short of convergence that may leave
+/// viability values low (a set too large) and a tube too small, with nothing to check it.
+/// So tubes always take the full march, and an unconverged viability march says it used
+/// active sets (the CLI warns).
+#[test]
+fn only_viability_marches_freeze_and_an_unconverged_one_says_so() {
+    let text = example("double_integrator");
+    let (_, problem, short) = solve(&text, &["solve.horizon=0.3"]);
+    assert!(!short.converged && short.active_threshold.is_some());
+    assert!(short.node_updates < full_march(&short, &problem.grid));
+    let (_, _, off) = solve(&text, &["solve.horizon=0.3", "solve.active_set=false"]);
+    assert_eq!(off.active_threshold, None);
+    // The double integrator's avoid tube of a box around the origin, converging.
+    let avoid = text
+        .replace("[constraint]", "[target]")
+        .replace("lo = [-1.0, -inf]", "lo = [-0.2, -0.2]")
+        .replace("hi = [1.0, inf]", "hi = [0.2, 0.2]");
+    let set = ["solve.mode=\"avoid\"".to_string(), "solve.horizon=1.0".to_string()];
+    let (system, problem) = Config::from_toml(&avoid, &set).unwrap().resolve().unwrap();
+    let tube = system.solve(&problem, None, &mut Silent).unwrap();
+    assert_eq!(tube.active_threshold, None);
+    assert_eq!(tube.node_updates, full_march(&tube, &problem.grid));
+}

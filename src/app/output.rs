@@ -105,6 +105,9 @@ pub struct ProblemReport {
     /// active sets compute less).
     #[serde(default)]
     pub node_updates: u64,
+    /// The active-set threshold, when the march used one (see `solve.active_threshold`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub active_threshold: Option<f64>,
     pub seconds: f64,
     pub safe_fraction: f64,
     /// `null` when no convergence check ran.
@@ -200,6 +203,7 @@ impl ProblemReport {
             steps: outcome.steps,
             stages_per_step: outcome.stages_per_step,
             node_updates: outcome.node_updates,
+            active_threshold: outcome.active_threshold,
             seconds: outcome.seconds,
             safe_fraction: outcome.safe_fraction,
             max_delta_band: outcome.max_delta_band.is_finite().then_some(outcome.max_delta_band),

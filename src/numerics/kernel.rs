@@ -61,35 +61,53 @@ pub(crate) struct Stage<'b, T> {
     pub cap: T,
 }
 
-/// Whether the AVX2 + FMA build of the row kernel can run on this CPU.
-fn wide_vectors_available() -> bool {
-    #[cfg(target_arch = "x86_64")]
-    {
-        std::is_x86_feature_detected!("avx2") && std::is_x86_feature_detected!("fma")
-    }
-    #[cfg(not(target_arch = "x86_64"))]
-    {
-        false
+/// The widest build of the row kernel this CPU runs.
+#[derive(Clone, Copy)]
+enum Vectors {
+    /// AVX-512F/VL with AVX2 and FMA: eight f64 lanes and 32 vector registers.
+    Widest,
+    /// AVX2 + FMA: four f64 lanes.
+    Wide,
+    Plain,
+}
+
+impl Vectors {
+    /// Decided once per process; `HJR_NO_AVX512` set forces the AVX2 build, for comparisons.
+    fn available() -> Vectors {
+        #[cfg(target_arch = "x86_64")]
+        {
+            static FOUND: std::sync::OnceLock<u8> = std::sync::OnceLock::new();
+            let found = *FOUND.get_or_init(|| {
+                let wide = std::is_x86_feature_detected!("avx2") && std::is_x86_feature_detected!("fma");
+                let widest = wide
+                    && std::env::var_os("HJR_NO_AVX512").is_none()
+                    && std::is_x86_feature_detected!("avx512f")
+                    && std::is_x86_feature_detected!("avx512vl");
+                if widest {
+                    2
+                } else {
+                    u8::from(wide)
+                }
+            });
+            match found {
+                2 => Vectors::Widest,
+                1 => Vectors::Wide,
+                _ => Vectors::Plain,
+            }
+        }
+        #[cfg(not(target_arch = "x86_64"))]
+        {
+            Vectors::Plain
+        }
     }
 }
 
-/// Whether the AVX-512 build of the row kernel can run on this CPU (`HJR_NO_AVX512` set
-/// forces the AVX2 build, for comparisons). Decided once per process.
-fn widest_vectors_available() -> bool {
-    #[cfg(target_arch = "x86_64")]
-    {
-        static WIDEST: std::sync::OnceLock<bool> = std::sync::OnceLock::new();
-        *WIDEST.get_or_init(|| {
-            std::env::var_os("HJR_NO_AVX512").is_none()
-                && std::is_x86_feature_detected!("avx512f")
-                && std::is_x86_feature_detected!("avx512vl")
-                && wide_vectors_available()
-        })
-    }
-    #[cfg(not(target_arch = "x86_64"))]
-    {
-        false
-    }
+/// Nodes `[a, b)` of row `row`: what one call of the row kernel computes.
+#[derive(Clone, Copy)]
+struct Span {
+    row: usize,
+    a: usize,
+    b: usize,
 }
 
 /// Per-thread row scratch that lives for a whole solve.
@@ -134,131 +152,92 @@ impl<D: Dynamics> Operator<'_, D> {
     /// are not written: the caller keeps them equal to the stage's result.
     pub fn stage<T: Real>(&self, stage: &Stage<T>, out: &mut [T], pool: &ScratchPool<T>, active: Active) {
         let Active { tiles, on, change } = active;
-        let row_len = tiles.row_len;
-        let per_row = tiles.per_row;
+        let (row_len, per_row) = (tiles.row_len, tiles.per_row);
         let blocks = rayon::current_num_threads() * 16;
         let rows_per_block = tiles.rows.div_ceil(blocks).max(1);
-        let wide = wide_vectors_available();
-        let widest = widest_vectors_available();
-        let mut no_change: Vec<f64> = Vec::new();
-        let track = change.is_some();
-        let change = match change {
-            Some(c) => c,
-            None => {
-                // A placeholder the chunks below can split (one entry per block).
-                no_change.resize(tiles.rows.div_ceil(rows_per_block), 0.0);
-                &mut no_change[..]
-            }
-        };
-        let change_chunk = if track { rows_per_block * per_row } else { 1 };
-        out.par_chunks_mut(rows_per_block * row_len).zip(change.par_chunks_mut(change_chunk)).enumerate().for_each(
-            |(b, (block, change))| {
-                // One scratch per worker thread, reused across blocks and stages. `try_lock`: a
-                // model that itself uses rayon can make this thread steal another block while it
-                // holds its slot; that block then works on a scratch of its own.
-                let slot = rayon::current_thread_index().unwrap_or(0) % pool.slots.len();
-                let mut own = None;
-                let mut guard = pool.slots[slot].try_lock().ok();
-                let scratch = match guard.as_mut() {
-                    Some(g) => g.get_or_insert_with(|| self.scratch(row_len)),
-                    None => own.insert(self.scratch(row_len)),
-                };
-                for (j, out_row) in block.chunks_exact_mut(row_len).enumerate() {
-                    let r = b * rows_per_block + j;
-                    let flags = on.map(|on| &on[r * per_row..(r + 1) * per_row]);
-                    // Maximal runs of active segments, each computed as one range of nodes.
-                    let mut s = 0;
-                    while s < per_row {
-                        if flags.is_some_and(|f| !f[s]) {
-                            if track {
-                                change[j * per_row + s] = 0.0;
-                            }
-                            s += 1;
-                            continue;
+        let vectors = Vectors::available();
+        let block = |b: usize, block: &mut [T], mut change: Option<&mut [f64]>| {
+            // One scratch per worker thread, reused across blocks and stages. `try_lock`: a
+            // model that itself uses rayon can make this thread steal another block while it
+            // holds its slot; that block then works on a scratch of its own.
+            let slot = rayon::current_thread_index().unwrap_or(0) % pool.slots.len();
+            let mut own = None;
+            let mut guard = pool.slots[slot].try_lock().ok();
+            let scratch = match guard.as_mut() {
+                Some(g) => g.get_or_insert_with(|| self.scratch(row_len)),
+                None => own.insert(self.scratch(row_len)),
+            };
+            for (j, out_row) in block.chunks_exact_mut(row_len).enumerate() {
+                let row = b * rows_per_block + j;
+                let is_on = |s: usize| on.map_or(true, |on| on[row * per_row + s]);
+                let mut moved = change.as_deref_mut().map(|c| &mut c[j * per_row..(j + 1) * per_row]);
+                // Maximal runs of active segments, each computed as one range of nodes.
+                let mut s = 0;
+                while s < per_row {
+                    if !is_on(s) {
+                        if let Some(m) = moved.as_deref_mut() {
+                            m[s] = 0.0;
                         }
-                        let first = s;
-                        while s < per_row && flags.map_or(true, |f| f[s]) {
-                            s += 1;
-                        }
-                        let (a, b) = (tiles.segment(first).0, tiles.segment(s - 1).1);
-                        self.range(r, a, b, stage, scratch, out_row, wide, widest);
-                        if track {
-                            let base = &stage.base[r * row_len..][..row_len];
-                            for t in first..s {
-                                let (a, b) = tiles.segment(t);
-                                let moved = out_row[a..b]
-                                    .iter()
-                                    .zip(&base[a..b])
-                                    .map(|(o, v)| (*o - *v).abs().to_f64_lossy())
-                                    // NaN moves: `max` would drop it, so it counts as infinite.
-                                    .fold(0.0f64, |m, x| if x.is_nan() { f64::INFINITY } else { m.max(x) });
-                                change[j * per_row + t] = moved;
-                            }
+                        s += 1;
+                        continue;
+                    }
+                    let first = s;
+                    while s < per_row && is_on(s) {
+                        s += 1;
+                    }
+                    let span = Span { row, a: tiles.segment(first).0, b: tiles.segment(s - 1).1 };
+                    self.span(span, stage, scratch, out_row, vectors);
+                    if let Some(m) = moved.as_deref_mut() {
+                        let base = &stage.base[row * row_len..][..row_len];
+                        for t in first..s {
+                            let (a, b) = tiles.segment(t);
+                            // A NaN drops out of `max`; the next convergence check reports it.
+                            m[t] = out_row[a..b]
+                                .iter()
+                                .zip(&base[a..b])
+                                .fold(0.0, |m: f64, (o, v)| m.max((*o - *v).abs().to_f64_lossy()));
                         }
                     }
                 }
-            },
-        );
+            }
+        };
+        let chunk = rows_per_block * row_len;
+        match change {
+            Some(change) => out
+                .par_chunks_mut(chunk)
+                .zip(change.par_chunks_mut(rows_per_block * per_row))
+                .enumerate()
+                .for_each(|(b, (out, change))| block(b, out, Some(change))),
+            None => out.par_chunks_mut(chunk).enumerate().for_each(|(b, out)| block(b, out, None)),
+        }
     }
 
-    /// Nodes `[a, b)` of row `r`, through the widest vector build the CPU runs.
+    /// One span through the widest vector build the CPU runs.
     #[inline(always)]
-    #[allow(clippy::too_many_arguments)]
-    fn range<T: Real>(
-        &self,
-        r: usize,
-        a: usize,
-        b: usize,
-        stage: &Stage<T>,
-        scratch: &mut Scratch<T>,
-        out_row: &mut [T],
-        wide: bool,
-        widest: bool,
-    ) {
-        #[cfg(target_arch = "x86_64")]
-        if widest {
+    fn span<T: Real>(&self, span: Span, stage: &Stage<T>, s: &mut Scratch<T>, out: &mut [T], vectors: Vectors) {
+        match vectors {
             // SAFETY: the CPU supports AVX-512F/VL, AVX2 and FMA (checked at run time).
-            unsafe { self.row_avx512(r, a, b, stage, scratch, out_row) };
-            return;
+            #[cfg(target_arch = "x86_64")]
+            Vectors::Widest => unsafe { self.row_avx512(span, stage, s, out) },
+            // SAFETY: the CPU supports AVX2 and FMA (checked at run time).
+            #[cfg(target_arch = "x86_64")]
+            Vectors::Wide => unsafe { self.row_avx2(span, stage, s, out) },
+            _ => self.row(span, stage, s, out),
         }
-        #[cfg(target_arch = "x86_64")]
-        if wide {
-            // SAFETY: the CPU supports AVX2 and FMA (checked at run time above).
-            unsafe { self.row_avx2(r, a, b, stage, scratch, out_row) };
-            return;
-        }
-        let _ = (wide, widest);
-        self.row(r, a, b, stage, scratch, out_row);
     }
 
-    /// The same row code compiled for AVX-512: eight f64 lanes and 32 vector registers.
+    /// The row code compiled for AVX-512: eight f64 lanes and 32 vector registers.
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx512f,avx512vl,avx2,fma")]
-    unsafe fn row_avx512<T: Real>(
-        &self,
-        r: usize,
-        a: usize,
-        b: usize,
-        stage: &Stage<T>,
-        s: &mut Scratch<T>,
-        out: &mut [T],
-    ) {
-        self.row(r, a, b, stage, s, out)
+    unsafe fn row_avx512<T: Real>(&self, span: Span, stage: &Stage<T>, s: &mut Scratch<T>, out: &mut [T]) {
+        self.row(span, stage, s, out)
     }
 
-    /// The same row code compiled for AVX2 + FMA: the stencils vectorize four f64 wide.
+    /// The row code compiled for AVX2 + FMA: the stencils vectorize four f64 wide.
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2,fma")]
-    unsafe fn row_avx2<T: Real>(
-        &self,
-        r: usize,
-        a: usize,
-        b: usize,
-        stage: &Stage<T>,
-        s: &mut Scratch<T>,
-        out: &mut [T],
-    ) {
-        self.row(r, a, b, stage, s, out)
+    unsafe fn row_avx2<T: Real>(&self, span: Span, stage: &Stage<T>, s: &mut Scratch<T>, out: &mut [T]) {
+        self.row(span, stage, s, out)
     }
 
     fn scratch<T: Real>(&self, row_len: usize) -> Scratch<T> {
@@ -279,11 +258,12 @@ impl<D: Dynamics> Operator<'_, D> {
         }
     }
 
-    /// Nodes `[a, b)` of row `r`: the upwind derivatives along every axis, then [`combine`].
+    /// A span of a row: the upwind derivatives along every axis, then [`combine`].
     ///
     /// [`combine`]: Self::combine
     #[inline(always)]
-    fn row<T: Real>(&self, r: usize, a: usize, b: usize, stage: &Stage<T>, s: &mut Scratch<T>, out: &mut [T]) {
+    fn row<T: Real>(&self, span: Span, stage: &Stage<T>, s: &mut Scratch<T>, out: &mut [T]) {
+        let Span { row: r, a, b } = span;
         let g = self.grid;
         let d = g.ndim();
         let shape = g.shape();

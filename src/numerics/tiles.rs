@@ -72,11 +72,11 @@ impl Tiles {
     pub fn nodes_in(&self, on: &[bool]) -> usize {
         on.par_chunks(self.per_row)
             .map(|row| {
-                row.iter()
-                    .enumerate()
-                    .filter(|(_, &o)| o)
-                    .map(|(s, _)| self.segment(s).1 - self.segment(s).0)
-                    .sum::<usize>()
+                let width = |s: usize| {
+                    let (a, b) = self.segment(s);
+                    b - a
+                };
+                (0..row.len()).filter(|&s| row[s]).map(width).sum::<usize>()
             })
             .sum()
     }

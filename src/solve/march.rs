@@ -12,10 +12,10 @@ use crate::numerics::kernel::{Active, Dissipation, Operator, ScratchPool, Stage}
 use crate::numerics::scalar::Real;
 use crate::numerics::scalar::Values;
 use crate::numerics::scheme::DissipationKind;
-use crate::numerics::stencil::GHOST;
 use crate::numerics::tiles::Tiles;
+use crate::solve::active::ActiveTiles;
 use crate::solve::convergence::{compare, Comparison};
-use crate::solve::problem::{ActiveSet, Mode, Observer, Outcome, Problem, Progress, Start, TimeSteps};
+use crate::solve::problem::{Mode, Observer, Outcome, Problem, Progress, Start, TimeSteps};
 use rayon::prelude::*;
 use std::time::Instant;
 
@@ -202,25 +202,12 @@ pub(crate) fn solve<D: Dynamics, T: Real>(
     };
     let mut v = initial()?;
     let tiles = Tiles::new(grid);
-    let threshold = match problem.stop.active_set {
-        _ if !(problem.mode.converges() && problem.stop.tolerance > 0.0) => None,
-        ActiveSet::Off => None,
-        ActiveSet::Threshold(t) => Some(t),
-        ActiveSet::Auto => Some(0.1 * problem.stop.tolerance * time_step / problem.stop.check_every),
-    };
-    // Where the start differs from a fixed point. A global dissipation coefficient moves with
-    // any bound, so a local change seeds only with local dissipation.
-    let seed = match (start.and_then(|s| s.changed), &op.dissipation) {
-        (Some(changed), Dissipation::Local) if changed.len() == grid.len() => {
-            let mut tiles_changed = vec![false; tiles.len()];
-            for (n, _) in changed.iter().enumerate().filter(|(_, c)| **c) {
-                tiles_changed[tiles.of_node(n)] = true;
-            }
-            let mut seeded = vec![false; tiles.len()];
-            tiles.dilate(&tiles_changed, GHOST, &mut seeded);
-            Some(seeded)
-        }
-        _ => None,
+    let threshold = crate::solve::active::threshold(problem, time_step);
+    // A global dissipation coefficient moves with any bound: a local change seeds the active
+    // set only with local dissipation.
+    let changed = match op.dissipation {
+        Dissipation::Local => start.and_then(|s| s.changed),
+        Dissipation::Global(_) => None,
     };
     let mut march = March {
         op: &op,
@@ -232,15 +219,7 @@ pub(crate) fn solve<D: Dynamics, T: Real>(
         s1: vec![T::zero(); v.len()],
         s2: vec![T::zero(); v.len()],
         snapshot: v.clone(),
-        active: threshold.map(|threshold| ActiveTiles {
-            threshold,
-            on: seed.unwrap_or_else(|| vec![true; tiles.len()]),
-            // Nothing is known to be in sync yet: the first step's frozen tiles are copied.
-            was_on: vec![true; tiles.len()],
-            change: vec![0.0; tiles.len()],
-            moved: vec![false; tiles.len()],
-            projected: vec![0.0; tiles.len()],
-        }),
+        active: threshold.map(|t| ActiveTiles::new(&tiles, grid, t, changed)),
         tiles,
     };
     // min(M, ·) commutes with the max/inf/sup of the dynamic programming principle, so in the
@@ -278,6 +257,7 @@ pub(crate) fn solve<D: Dynamics, T: Real>(
         membership_changes: end.last.membership_changes,
         time_step,
         node_updates: end.node_updates,
+        active_threshold: threshold,
         touches_boundary,
     })
 }
@@ -297,20 +277,6 @@ struct March<'a, D: Dynamics, T: Real> {
     active: Option<ActiveTiles>,
 }
 
-/// The active set of a converging march.
-struct ActiveTiles {
-    threshold: f64,
-    /// Tiles the next step computes.
-    on: Vec<bool>,
-    /// Tiles the last step computed: the others hold the same values in all three buffers.
-    was_on: Vec<bool>,
-    /// Per tile, how far the last step moved it.
-    change: Vec<f64>,
-    moved: Vec<bool>,
-    /// Per tile frozen before the sweep: its sweep motion times the steps of a check.
-    projected: Vec<f64>,
-}
-
 /// How a march ended.
 struct End {
     tau: f64,
@@ -319,22 +285,6 @@ struct End {
     last: Comparison,
     stage_seconds: f64,
     node_updates: u64,
-}
-
-/// Copies the tiles that froze this step (on last step, off now) from `v` into the stage
-/// buffers, so that every frozen tile reads the same in all three.
-fn sync_frozen<T: Real>(tiles: &Tiles, on: &[bool], was_on: &[bool], v: &[T], s1: &mut [T], s2: &mut [T]) {
-    let (n, per_row) = (tiles.row_len, tiles.per_row);
-    s1.par_chunks_mut(n).zip(s2.par_chunks_mut(n)).enumerate().for_each(|(r, (a, b))| {
-        for t in 0..per_row {
-            let i = r * per_row + t;
-            if was_on[i] && !on[i] {
-                let (lo, hi) = tiles.segment(t);
-                a[lo..hi].copy_from_slice(&v[r * n + lo..r * n + hi]);
-                b[lo..hi].copy_from_slice(&v[r * n + lo..r * n + hi]);
-            }
-        }
-    });
 }
 
 impl<D: Dynamics, T: Real> March<'_, D, T> {
@@ -361,14 +311,13 @@ impl<D: Dynamics, T: Real> March<'_, D, T> {
             // still move, and certifies the others before convergence is declared.
             let sweep = dt == next_check - tau;
             let stage_clock = Instant::now();
-            let mut change = self.active.as_mut().map(|a| std::mem::take(&mut a.change));
             let (s1, s2, pool) = (&mut self.s1, &mut self.s2, &self.pool);
-            let on: Option<&[bool]> = match &self.active {
-                Some(a) if !sweep => {
-                    sync_frozen(tiles, &a.on, &a.was_on, v, s1, s2);
-                    Some(&a.on)
+            let (on, mut change) = match self.active.as_mut() {
+                Some(a) => {
+                    let (on, change) = a.begin(tiles, sweep, v, s1, s2);
+                    (on, Some(change))
                 }
-                _ => None,
+                None => (None, None),
             };
             let computed = on.map_or(grid.len(), |on| tiles.nodes_in(on));
             node_updates += (computed * keeps.len()) as u64;
@@ -396,34 +345,14 @@ impl<D: Dynamics, T: Real> March<'_, D, T> {
             } else {
                 std::mem::swap(v, s1);
             }
-            let mut projected = false;
-            if let (Some(a), Some(change)) = (self.active.as_mut(), change) {
-                let threshold = a.threshold;
-                a.moved.par_iter_mut().zip(&change).for_each(|(m, c)| *m = *c > threshold);
-                if sweep {
-                    // A tile frozen before the sweep shows no motion in the check's comparison:
-                    // it enters the band test with what it would have moved over the check at
-                    // the sweep's rate, so the test holds it to the full march's standard.
-                    let steps_per_check = stop.check_every / self.time_step;
-                    a.projected.par_iter_mut().zip(&change).zip(&a.on).for_each(|((p, c), on)| {
-                        *p = if *on { 0.0 } else { c * steps_per_check };
-                    });
-                    projected = true;
-                    a.was_on.fill(true);
-                } else {
-                    a.was_on.copy_from_slice(&a.on);
-                }
-                tiles.dilate(&a.moved, GHOST, &mut a.on);
-                a.change = change;
+            if let Some(a) = self.active.as_mut() {
+                a.end(tiles, sweep, stop.check_every / self.time_step);
             }
             steps += 1;
             tau = if dt == next_check - tau { next_check } else { tau + dt };
             if tau >= next_check {
                 checks += 1;
-                let frozen = match &self.active {
-                    Some(a) if projected => Some((tiles, a.projected.as_slice())),
-                    _ => None,
-                };
+                let frozen = self.active.as_ref().and_then(ActiveTiles::unseen_motion).map(|m| (tiles, m));
                 last = compare(grid, &self.snapshot, v, stop.band, frozen)?;
                 self.snapshot.copy_from_slice(v);
                 observer.progress(&Progress {

@@ -1,6 +1,7 @@
-//! What drives the numerics: a resolved problem, the type-erased system, the march and
-//! where convergence is decided, warm starts, and decomposition into subsystems.
+//! What drives the numerics: a resolved problem, the type-erased system, the march, the
+//! active set it computes, where convergence is decided, warm starts, and decomposition into subsystems.
 
+pub(crate) mod active;
 pub mod convergence;
 pub mod decomposition;
 pub(crate) mod march;

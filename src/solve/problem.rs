@@ -164,6 +164,10 @@ pub struct Outcome {
     pub time_step: f64,
     /// Nodes × stages the march actually computed (the full march: steps × stages × nodes).
     pub node_updates: u64,
+    /// The per-step threshold of an active-set march (`None`: the full march). Short of
+    /// convergence its values may lie below the full march's by the motion frozen nodes
+    /// missed (at most this per frozen step): a set possibly larger, which the report flags.
+    pub active_threshold: Option<f64>,
     /// Non-periodic axes on whose faces the computed set `{V ≤ 0}` has nodes: there the
     /// answer depends on the ghost extrapolation beyond the grid, not on the dynamics.
     pub touches_boundary: Vec<usize>,

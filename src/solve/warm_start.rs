@@ -289,6 +289,10 @@ impl Prepared {
     }
 }
 
+fn either(a: &[bool], b: &[bool]) -> Vec<bool> {
+    a.iter().zip(b).map(|(x, y)| *x || *y).collect()
+}
+
 /// What the report says about a warm start.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct WarmReport {
@@ -407,6 +411,12 @@ pub fn prepare(warm: &WarmStart, problem: &Problem, policy: OnTighter) -> Result
         let note = format!("dropped: a {mode} start can only continue the same problem's march, and {why}");
         return Ok((None, report(false, false, None, Some(note))));
     }
+    // Where the bound moved: a start from the same problem on this grid is the old fixed
+    // point everywhere else, so the march's active set starts from these nodes.
+    let moved = match (&masks, same_problem && !resampled) {
+        (Some((tighter, looser)), true) => Some(either(tighter, looser)),
+        _ => None,
+    };
     let exact = same_problem && change != BoundChange::Tighter;
     if exact {
         // Not a continuation (a wider bound, or a start the horizon cut off on another grid):
@@ -414,12 +424,7 @@ pub fn prepare(warm: &WarmStart, problem: &Problem, policy: OnTighter) -> Result
         let elapsed = if continuation { warm.horizon } else { 0.0 };
         let note = resampled.then(|| "resampled from another grid: conservative, not exact".to_string());
         let continued = continuation.then_some(elapsed);
-        // On the same grid the start is the old fixed point wherever the bound did not move.
-        let changed = match (&masks, resampled) {
-            (Some((tighter, looser)), false) => Some(tighter.iter().zip(looser).map(|(t, l)| *t || *l).collect()),
-            _ => None,
-        };
-        let start = Prepared { values: Values::F64(on_grid()?), elapsed, changed };
+        let start = Prepared { values: Values::F64(on_grid()?), elapsed, changed: moved };
         return Ok((Some(start), report(true, resampled, continued, note)));
     }
     let why = if same_problem {
@@ -431,11 +436,7 @@ pub fn prepare(warm: &WarmStart, problem: &Problem, policy: OnTighter) -> Result
         OnTighter::Cold => Ok((None, report(false, false, None, Some(format!("dropped: {why}"))))),
         OnTighter::Keep => {
             let note = format!("kept although {why}: conservative");
-            let changed = match (&masks, same_problem && !resampled) {
-                (Some((tighter, looser)), true) => Some(tighter.iter().zip(looser).map(|(t, l)| *t || *l).collect()),
-                _ => None,
-            };
-            let start = Prepared { values: Values::F64(on_grid()?), elapsed: 0.0, changed };
+            let start = Prepared { values: Values::F64(on_grid()?), elapsed: 0.0, changed: moved };
             Ok((Some(start), report(true, true, None, Some(note))))
         }
         OnTighter::Relax => match (&masks, same_problem) {
@@ -443,7 +444,7 @@ pub fn prepare(warm: &WarmStart, problem: &Problem, policy: OnTighter) -> Result
             // Starting from any w ≥ c stays conservative; c ≤ V*_new where reset.
             (Some((tighter, looser)), true) => {
                 let reset = grid.dilate(tighter, crate::numerics::stencil::GHOST);
-                let changed = (!resampled).then(|| reset.iter().zip(looser).map(|(r, l)| *r || *l).collect());
+                let changed = (!resampled).then(|| either(&reset, looser));
                 let everywhere = !reset.contains(&false);
                 let mut v = on_grid()?;
                 v.iter_mut()

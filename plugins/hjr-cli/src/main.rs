@@ -140,6 +140,14 @@ fn run(cli: Cli) -> hjr::Result<()> {
                         p.touches_boundary.join(", ")
                     );
                 }
+                if let (Some(t), false) = (p.active_threshold, p.converged) {
+                    eprintln!(
+                        "warning: {}: not converged, and the march froze nodes moving less than {t:.2e} per step: \
+                         its values may lie below the full march's and the set be larger; for a finite-horizon \
+                         answer set solve.active_set = false",
+                        p.name
+                    );
+                }
             }
             if !quiet {
                 for p in &report.problems {
