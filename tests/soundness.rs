@@ -8,7 +8,7 @@
 mod common;
 use common::{zero_crossings, Lcg};
 use hjr::app::config::Config;
-use hjr::model::dynamics::RowTerms;
+use hjr::model::dynamics::{LastAxisTable, RowTerms};
 use hjr::model::sets::{BoxSet, InputSet};
 use hjr::numerics::field::DisturbanceBounds;
 use hjr::{AffineTerms, Dims, Dynamics, DynamicsSpec, Grid, Result, Silent, System};
@@ -452,6 +452,55 @@ fn a_fast_row_path_that_disagrees_with_the_model_is_an_error() {
     let e = system.solve(&problem, None, &mut Silent).unwrap_err();
     assert_eq!((e.key.as_str(), e.exit_code()), ("dynamics", 2), "{e}");
     assert!(e.message.contains("ForgetfulRows") && e.message.contains("f0[0]"), "{e}");
+}
+
+/// A model whose per-solve table of the last axis is wrong: `x1' = cos x2` pointwise, the
+/// table holds `sin x2`. The rows the kernel reads come through the table, so it is checked.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+struct WrongTable {}
+
+impl Dynamics for WrongTable {
+    fn dims(&self) -> Dims {
+        Dims { state: 2, control: 1, disturbance: 0 }
+    }
+    fn control_set(&self) -> &dyn InputSet {
+        static U: std::sync::OnceLock<BoxSet> = std::sync::OnceLock::new();
+        U.get_or_init(|| BoxSet { lo: vec![-1.0], hi: vec![1.0] })
+    }
+    fn affine(&self, x: &[f64], t: &mut AffineTerms) -> bool {
+        t.f0[0] = x[1].cos();
+        t.set_g(1, 0, 1.0);
+        true
+    }
+    fn last_axis_table(&self, last: &[f64]) -> Vec<Vec<f64>> {
+        vec![last.iter().map(|v| v.sin()).collect()]
+    }
+    fn affine_row_tabled(&self, _x: &mut [f64], _last: &[f64], table: LastAxisTable, rows: &mut RowTerms) -> bool {
+        rows.f0_mut(0).copy_from_slice(table.column(0));
+        rows.g_mut(1, 0).fill(1.0);
+        true
+    }
+}
+
+#[typetag::serde]
+impl DynamicsSpec for WrongTable {
+    fn build(&self) -> Result<System> {
+        System::new(self.clone())
+    }
+}
+
+#[test]
+fn a_last_axis_table_that_disagrees_with_the_model_is_an_error() {
+    let text = common::example("double_integrator.toml")
+        .replace(
+            "type = \"DoubleIntegrator\"\ncontrol = { type = \"Box\", lo = [-1.0], hi = [1.0] }",
+            "type = \"WrongTable\"",
+        )
+        .replace("[disturbance]\ntype = \"Box\"\nlo = [-0.2]\nhi = [0.2]", "");
+    let (system, problem) = Config::from_toml(&text, &["grid.shape=[21,21]".into()]).unwrap().resolve().unwrap();
+    let e = system.solve(&problem, None, &mut Silent).unwrap_err();
+    assert_eq!((e.key.as_str(), e.exit_code()), ("dynamics", 2), "{e}");
+    assert!(e.message.contains("WrongTable") && e.message.contains("f0[0]"), "{e}");
 }
 
 #[test]

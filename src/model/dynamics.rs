@@ -117,6 +117,27 @@ impl RowTerms {
     }
 }
 
+/// Values that depend on the last coordinate alone, computed once per solve along the grid's
+/// last axis ([`Dynamics::last_axis_table`]), at the nodes of one row range.
+#[derive(Debug, Clone, Copy)]
+pub struct LastAxisTable<'a> {
+    columns: &'a [Vec<f64>],
+    start: usize,
+    len: usize,
+}
+
+impl<'a> LastAxisTable<'a> {
+    /// `columns` along the whole axis; this view covers nodes `start..start + len`.
+    pub fn new(columns: &'a [Vec<f64>], start: usize, len: usize) -> Self {
+        LastAxisTable { columns, start, len }
+    }
+    /// Column `j` at this range's nodes.
+    #[inline(always)]
+    pub fn column(&self, j: usize) -> &'a [f64] {
+        &self.columns[j][self.start..self.start + self.len]
+    }
+}
+
 /// A continuous-time model `x' = f(x, u, d)`.
 ///
 /// The grid solver uses the control-affine view ([`Dynamics::affine`]): implement it for
@@ -154,6 +175,17 @@ pub trait Dynamics: Send + Sync + 'static {
             }
         }
         true
+    }
+    /// Values that depend on the last coordinate alone (an angle's sine and cosine, say), one
+    /// column per quantity along `last` (the grid's whole last axis). The solver computes them
+    /// once per solve and hands them to [`Dynamics::affine_row_tabled`]. Default: none.
+    fn last_axis_table(&self, _last: &[f64]) -> Vec<Vec<f64>> {
+        Vec::new()
+    }
+    /// [`Dynamics::affine_row`] with the row's part of [`Dynamics::last_axis_table`]: what
+    /// the grid solver calls. The default ignores the table.
+    fn affine_row_tabled(&self, x: &mut [f64], last: &[f64], _table: LastAxisTable, rows: &mut RowTerms) -> bool {
+        self.affine_row(x, last, rows)
     }
     /// Self-contained subsystems this model splits into (decomposition): each one's rates
     /// depend only on its own states, controls and disturbances. Empty: not decomposable.

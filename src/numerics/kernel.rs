@@ -6,7 +6,7 @@
 //! along any axis are again contiguous rows, so every stencil is elementwise code over
 //! slices. Ghost rows are materialised only at non-periodic faces.
 
-use crate::model::dynamics::{Dynamics, RowTerms};
+use crate::model::dynamics::{Dynamics, LastAxisTable, RowTerms};
 use crate::model::sets::SetShape;
 use crate::numerics::boundary::Boundary;
 use crate::numerics::grid::{Grid, MAX_DIM};
@@ -45,6 +45,8 @@ pub(crate) struct Operator<'a, D: Dynamics> {
     pub sparsity: Sparsity,
     /// Coordinates along the last (row) axis.
     pub last_axis: Vec<f64>,
+    /// The model's [`Dynamics::last_axis_table`] along it.
+    pub last_table: Vec<Vec<f64>>,
 }
 
 /// One Runge–Kutta stage in Shu–Osher form:
@@ -344,7 +346,8 @@ impl<D: Dynamics> Operator<'_, D> {
         // The row terms of this range only: `len` sets their stride.
         s.rows.len = n;
         s.rows.clear();
-        self.model.affine_row(&mut s.x, &self.last_axis[a..a + n], &mut s.rows);
+        let table = LastAxisTable::new(&self.last_table, a, n);
+        self.model.affine_row_tabled(&mut s.x, &self.last_axis[a..a + n], table, &mut s.rows);
         // One pass per axis: p̄_k, the half jump, the drift term p̄_k·f0_k and (global LF) the
         // dissipation α_k·(p⁺_k − p⁻_k)/2, accumulated straight into the rate.
         let rate = &mut s.rate[..n];

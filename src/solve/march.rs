@@ -2,7 +2,7 @@
 //! the convergence test every `check_every` seconds of horizon.
 
 use crate::error::{Error, Result};
-use crate::model::dynamics::{AffineTerms, Dynamics, RowTerms};
+use crate::model::dynamics::{AffineTerms, Dynamics, LastAxisTable, RowTerms};
 use crate::model::sets::SetShape;
 use crate::numerics::field::{DisturbanceBounds, NodeBoxes};
 use crate::numerics::grid::{Grid, MAX_DIM};
@@ -169,6 +169,7 @@ pub(crate) fn solve<D: Dynamics, T: Real>(
         clip_nonpositive: problem.mode.clips(),
         sparsity,
         last_axis: grid.axis_coordinates(grid.ndim() - 1),
+        last_table: model.last_axis_table(&grid.axis_coordinates(grid.ndim() - 1)),
     };
     // The viability floor `max(c, −β)`: clipping at −β after the max with c is the same as
     // flooring at the larger of the two (see `Problem::value_floor`).
@@ -378,7 +379,7 @@ impl<D: Dynamics, T: Real> March<'_, D, T> {
     }
 }
 
-/// The model's row terms (`affine_row`, what the kernel reads) must equal its pointwise
+/// The model's row terms (`affine_row_tabled`, what the kernel reads) must equal its pointwise
 /// terms (`affine`, what the CFL bound, the sparsity and the controller read) at every
 /// node: a fast path with a bug would otherwise solve another problem, silently.
 fn check_rows<D: Dynamics>(grid: &Grid, model: &D) -> Result<()> {
@@ -386,6 +387,7 @@ fn check_rows<D: Dynamics>(grid: &Grid, model: &D) -> Result<()> {
     let dims = model.dims();
     let n = grid.shape()[d - 1];
     let last = grid.axis_coordinates(d - 1);
+    let table = model.last_axis_table(&last);
     let name = std::any::type_name::<D>();
     let close = |a: f64, b: f64| (a - b).abs() <= 1e-9 * (1.0 + a.abs().max(b.abs())) || (a.is_nan() && b.is_nan());
     let first_bad = (0..grid.len() / n).into_par_iter().find_map_first(|r| {
@@ -394,7 +396,7 @@ fn check_rows<D: Dynamics>(grid: &Grid, model: &D) -> Result<()> {
         let mut row = RowTerms::new(dims, n);
         let mut point = AffineTerms::new(dims);
         let mut xr = x.clone();
-        let row_ok = model.affine_row(&mut xr, &last, &mut row);
+        let row_ok = model.affine_row_tabled(&mut xr, &last, LastAxisTable::new(&table, 0, n), &mut row);
         for i in 0..n {
             x[d - 1] = last[i];
             point.clear();
@@ -404,7 +406,7 @@ fn check_rows<D: Dynamics>(grid: &Grid, model: &D) -> Result<()> {
                 ));
             }
             if !row_ok {
-                return Some(format!("`affine_row` returned false for the row through x = {x:?}"));
+                return Some(format!("`affine_row_tabled` returned false for the row through x = {x:?}"));
             }
             let differ = |term: String, from_row: f64, from_point: f64| {
                 (!close(from_row, from_point)).then(|| {

@@ -2,7 +2,7 @@
 //! frame: `x' = −v_e + v_p cos ψ + u y`, `y' = v_p sin ψ − u x`, `ψ' = d − u`, with the
 //! evader's turn rate `u` the control and the pursuer's turn rate `d` the disturbance.
 
-use hjr::model::dynamics::RowTerms;
+use hjr::model::dynamics::{LastAxisTable, RowTerms};
 use hjr::model::sets::{BoxSet, InputSet};
 use hjr::{AffineTerms, Dims, Dynamics, DynamicsSpec, Error, Result, System};
 use serde::{Deserialize, Serialize};
@@ -53,10 +53,21 @@ impl Dynamics for Air3D {
         true
     }
     fn affine_row(&self, x: &mut [f64], last: &[f64], rows: &mut RowTerms) -> bool {
-        for (i, &psi) in last.iter().enumerate() {
-            let (s, c) = psi.sin_cos();
-            rows.f0_mut(0)[i] = -self.evader_speed + self.pursuer_speed * c;
-            rows.f0_mut(1)[i] = self.pursuer_speed * s;
+        let table = self.last_axis_table(last);
+        self.affine_row_tabled(x, last, LastAxisTable::new(&table, 0, last.len()), rows)
+    }
+    /// `cos ψ` and `sin ψ` along ψ: per node they cost more than the rest of the stage.
+    fn last_axis_table(&self, last: &[f64]) -> Vec<Vec<f64>> {
+        let (s, c): (Vec<f64>, Vec<f64>) = last.iter().map(|psi| psi.sin_cos()).unzip();
+        vec![c, s]
+    }
+    fn affine_row_tabled(&self, x: &mut [f64], _last: &[f64], table: LastAxisTable, rows: &mut RowTerms) -> bool {
+        let (cos, sin) = (table.column(0), table.column(1));
+        for (f, c) in rows.f0_mut(0).iter_mut().zip(cos) {
+            *f = -self.evader_speed + self.pursuer_speed * c;
+        }
+        for (f, s) in rows.f0_mut(1).iter_mut().zip(sin) {
+            *f = self.pursuer_speed * s;
         }
         rows.g_mut(0, 0).fill(x[1]);
         rows.g_mut(1, 0).fill(-x[0]);
