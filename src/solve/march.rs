@@ -410,7 +410,7 @@ fn check_rows<D: Dynamics>(grid: &Grid, model: &D) -> Result<()> {
             }
             let differ = |term: String, from_row: f64, from_point: f64| {
                 (!close(from_row, from_point)).then(|| {
-                    format!("at x = {x:?}, {term} is {from_row} from `affine_row` but {from_point} from `affine`")
+                    format!("at x = {x:?}, {term} is {from_row} from the row path (`affine_row`, `affine_row_tabled`) but {from_point} from `affine`")
                 })
             };
             for k in 0..dims.state {
