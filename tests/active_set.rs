@@ -117,6 +117,64 @@ fn a_local_bound_change_costs_in_proportion_to_its_region() {
     );
 }
 
+/// The quadrotor's corner wind (`[table.local_update]` of quad10d_small.toml, learned by a
+/// GP from the shipped data): the x subsystem's bound changes only where the wind was
+/// measured, the change only widens it (the hull over the py, pz it lacks keeps the prior),
+/// and the warm update computes less than a cold solve of the new bound, labelling the same.
+#[test]
+fn the_corner_wind_changes_x_in_one_region_and_its_warm_update_computes_less() {
+    use hjr::app::resolve::Job;
+    use hjr::app::run::solve_job;
+    let text = example("quad10d_small");
+    let declared = hjr::app::config::parse_table(&text).unwrap();
+    let updates = hjr::app::table::updates(&declared, vec![], vec![]).unwrap();
+    assert!(updates.local[0].starts_with("disturbance="), "{:?}", updates.local);
+    let x = |set: &[String]| -> Job {
+        let jobs = Config::from_toml(&text, set).unwrap().jobs().unwrap();
+        jobs.into_iter().find(|j| j.subsystem.as_ref().unwrap().name == "x").unwrap()
+    };
+    let (before, after) = (x(&[]), x(&updates.local));
+    let grid = &after.fine.grid;
+    let DisturbanceBounds::PerNode(b) = &after.fine.disturbance else { panic!("a learned bound is per node") };
+    let (mut changed, mut node) = (0, vec![0.0; 4]);
+    for n in 0..grid.len() {
+        grid.node(n, &mut node);
+        let moved = (b.lo[n], b.hi[n]) != (-0.3, 0.3);
+        assert!(b.lo[n] <= -0.3 && b.hi[n] >= 0.3, "px {}: [{}, {}] must hold the prior", node[0], b.lo[n], b.hi[n]);
+        // The data lie in px ≤ -1.7; their support ends half a length scale further.
+        assert!(!moved || node[0] < -1.0, "the bound moved at px = {}", node[0]);
+        changed += moved as usize;
+    }
+    let share = changed as f64 / grid.len() as f64;
+    assert!((0.05..0.4).contains(&share), "{:.0} % of the nodes changed bound", 100.0 * share);
+    let policy = OnTighter::Relax;
+    let initial = solve_job(&before, None, policy, &mut Silent).unwrap();
+    let cold = solve_job(&after, None, policy, &mut Silent).unwrap();
+    let from = WarmStart::of(&initial.problem, &initial.outcome, "the initial solve");
+    let warm = solve_job(&after, Some(&from), policy, &mut Silent).unwrap();
+    let report = warm.warm_start.as_ref().unwrap();
+    assert!(report.used && !report.conservative, "{report:?}");
+    assert!(cold.outcome.converged && warm.outcome.converged);
+    let (w, c) = (warm.outcome.values.to_f64(), cold.outcome.values.to_f64());
+    let (bad, within) = optimistic(grid, &w, &c);
+    let (worse, _) = optimistic(grid, &c, &w);
+    eprintln!("labels differ {:.4} %: {bad} safe only warm, {worse} safe only cold", 100.0 * label_share(&w, &c));
+    // Both stop at the same tolerance from different sides of the march; on 17^4 that leaves
+    // 58 of 83,521 labels apart (4 safe only warm, each within a cell of the cold set).
+    assert!(label_share(&w, &c) <= 1e-3, "{:.4} % of the labels differ", 100.0 * label_share(&w, &c));
+    assert!(within, "{bad} optimistic nodes, some more than a cell out");
+    let cost = warm.outcome.node_updates as f64 / cold.outcome.node_updates as f64;
+    eprintln!(
+        "corner wind: {:.1} % of x's nodes changed bound; warm {} node updates ({} steps), cold {} ({} steps)",
+        100.0 * share,
+        warm.outcome.node_updates,
+        warm.outcome.steps,
+        cold.outcome.node_updates,
+        cold.outcome.steps
+    );
+    assert!(cost < 0.75, "the warm local update computed {:.0} % of the cold solve", 100.0 * cost);
+}
+
 #[test]
 fn a_value_floor_near_the_zero_level_is_refused_and_a_deep_one_changes_no_label() {
     let text = example("double_integrator");

@@ -35,6 +35,7 @@ fn unknown_keys_are_named() {
     assert_error(&["grid.spacing=0.1"], "grid.spacing", &["unknown field", "shape"]);
     assert_error(&["colour=1"], "colour", &["unknown field"]);
     assert_error(&["solve.tolerence=1e-3"], "solve.tolerence", &["tolerance"]);
+    assert_error(&["table.lokal_update.disturbance={}"], "table.lokal_update", &["unknown field", "local_update"]);
 }
 
 #[test]

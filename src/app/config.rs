@@ -28,6 +28,23 @@ pub struct Config {
     #[serde(default = "default_scheme")]
     pub scheme: Box<dyn Scheme>,
     pub solve: SolveConfig,
+    /// What `hjr table` measures besides the initial solve (every other command ignores it).
+    #[serde(default)]
+    pub table: Option<TableConfig>,
+}
+
+/// `[table]`: the updates `hjr table` measures. Each is a table of the config's top-level
+/// keys it replaces, whole: `[table.local_update.disturbance]` is the `[disturbance]` of
+/// the local update.
+#[derive(Debug, Clone, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TableConfig {
+    /// The global update (default: every Box disturbance bound widened by 5/3).
+    #[serde(default)]
+    pub update: Option<toml::Table>,
+    /// An update that changes the problem in one region only (no local rows without it).
+    #[serde(default)]
+    pub local_update: Option<toml::Table>,
 }
 
 fn default_scheme() -> Box<dyn Scheme> {

@@ -67,9 +67,14 @@ enum Command {
         /// Override a config key for every solve (repeatable).
         #[arg(long = "set", value_name = "KEY=VALUE")]
         set: Vec<String>,
-        /// The update's new setting (repeatable); default: the Box disturbance widened by 5/3.
+        /// The update's new setting (repeatable); default: the config's `[table.update]`,
+        /// else the Box disturbance widened by 5/3.
         #[arg(long = "update-set", value_name = "KEY=VALUE")]
         update_set: Vec<String>,
+        /// The local update's new setting (repeatable); default: the config's
+        /// `[table.local_update]`, else no local-update rows.
+        #[arg(long = "local-update-set", value_name = "KEY=VALUE")]
+        local_update_set: Vec<String>,
         /// No per-solve progress lines on stderr.
         #[arg(long)]
         quiet: bool,
@@ -180,15 +185,11 @@ fn run(cli: Cli) -> hjr::Result<()> {
             Ok(())
         }
         Command::Plot { dir, name, axes, at, out } => plot::plot(&dir, name.as_deref(), &axes, at.as_deref(), &out),
-        Command::Table { config, out, set, update_set, quiet } => {
+        Command::Table { config, out, set, update_set, local_update_set, quiet } => {
             let text = std::fs::read_to_string(&config).map_err(|e| hjr::Error::io(&config, e))?;
-            let update = if update_set.is_empty() {
-                let mut table: hjr::app::config::TomlTable = toml_table(&text, &config)?;
-                hjr::app::config::apply_overrides(&mut table, &set)?;
-                hjr::app::table::default_update(&table)?
-            } else {
-                update_set
-            };
+            let mut table: hjr::app::config::TomlTable = toml_table(&text, &config)?;
+            hjr::app::config::apply_overrides(&mut table, &set)?;
+            let updates = hjr::app::table::updates(&table, update_set, local_update_set)?;
             if out.exists() && !out.is_dir() {
                 return Err(hjr::Error::input("--out", format!("{} exists and is not a directory", out.display())));
             }
@@ -207,13 +208,17 @@ fn run(cli: Cli) -> hjr::Result<()> {
                     eprintln!("{} {} {}: {how}", r.subsystem, r.phase, r.method);
                 }
             };
-            let table = hjr::app::table::computation_table_with(&text, &set, &update, &mut progress)?;
+            let table = hjr::app::table::computation_table_with(&text, &set, &updates, &mut progress)?;
             std::fs::create_dir_all(&out).map_err(|e| hjr::Error::io(&out, e))?;
             let json = serde_json::to_string_pretty(&table).map_err(|e| hjr::Error::io(&out, e))?;
             hjr::app::output::write_atomically(&out.join("table.json"), |w| {
                 std::io::Write::write_all(w, json.as_bytes())
             })?;
-            println!("update: {}\n\n{}", table.update.join(" "), table.markdown());
+            println!("update: {}", table.update.join(" "));
+            if !table.local_update.is_empty() {
+                println!("local_update: {}", table.local_update.join(" "));
+            }
+            println!("\n{}", table.markdown());
             Ok(())
         }
         Command::Bench(args) => bench::run(&args),

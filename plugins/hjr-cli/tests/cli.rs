@@ -212,32 +212,48 @@ fn warm_start_reads_an_earlier_output_directory() {
 #[test]
 fn table_prints_markdown_and_writes_every_row_once_per_identical_subsystem() {
     let out = scratch("table_quad10d");
-    let o = hjr(&[
-        "table",
-        &example("quad10d_small.toml"),
-        "--out",
-        out.to_str().unwrap(),
-        "--set",
-        "grid.shape=[11,11,11,11,11,11,11,11,21,21]",
-    ]);
+    // From the repository root, as the README runs it: the local update's data paths are
+    // relative to the working directory.
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
+    let o = Command::new(env!("CARGO_BIN_EXE_hjr"))
+        .current_dir(&root)
+        .args([
+            "table",
+            "examples/configs/quad10d_small.toml",
+            "--out",
+            out.to_str().unwrap(),
+            "--set",
+            "grid.shape=[11,11,11,11,11,11,11,11,21,21]",
+        ])
+        .output()
+        .unwrap();
     assert!(o.status.success(), "{}", stderr(&o));
     let text = String::from_utf8_lossy(&o.stdout);
     assert!(text.contains("| subsystem | phase |") && text.contains("| **total** | update |"), "{text}");
+    assert!(text.contains("| **total** | local_update |"), "the config declares a local update: {text}");
     assert!(text.contains("disturbance.hi=[0.5, 0.5, 0.5]"), "the default update widens ±0.3 to ±0.5: {text}");
+    assert!(text.contains("local_update: disturbance={"), "{text}");
     let table: serde_json::Value = json(&out.join("table.json"));
+    assert!(table["local_update"][0].as_str().unwrap().contains("corner_wind_dx.csv"), "{table}");
     let rows = table["rows"].as_array().unwrap();
-    // x, y, z × (initial prior/new, update prior/warm/new).
-    assert_eq!(rows.len(), 15);
+    // x, y, z × (initial prior/new, update prior/warm/new, local_update prior/warm/new).
+    assert_eq!(rows.len(), 24);
     for r in rows {
         let d = r["label_difference"].as_f64().unwrap();
         assert!((0.0..=1.0).contains(&d), "{r}");
-        assert!(["initial", "update"].contains(&r["phase"].as_str().unwrap()));
+        assert!(["initial", "update", "local_update"].contains(&r["phase"].as_str().unwrap()));
         assert!(["prior", "warm", "new"].contains(&r["method"].as_str().unwrap()));
+        assert!(r["same_as"].is_string() || r["node_updates"].as_u64().unwrap() > 0, "{r}");
     }
-    // y poses exactly x's problems: reported as x's, solved once.
+    // y poses exactly x's initial and global-update problems: reported as x's, solved once;
+    // its wind (dy) differs from x's (dx), so its local update is solved.
     let y: Vec<&serde_json::Value> = rows.iter().filter(|r| r["subsystem"] == "y").collect();
-    assert_eq!(y.len(), 5);
-    assert!(y.iter().all(|r| r["same_as"] == "x" && r["seconds"] == 0.0), "{y:?}");
+    assert_eq!(y.len(), 8);
+    for r in &y {
+        let twin = r["phase"] != "local_update";
+        assert_eq!(r["same_as"] == "x", twin, "{r}");
+        assert_eq!(r["seconds"] == 0.0, twin, "{r}");
+    }
     assert!(text.contains("= x"), "{text}");
     let bad = hjr(&["table", &example("quad10d_small.toml"), "--out", out.to_str().unwrap(), "--update-set", "nope"]);
     assert_eq!(bad.status.code(), Some(2), "{}", stderr(&bad));
