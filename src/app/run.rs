@@ -170,13 +170,20 @@ pub(crate) fn same_job(a: &Job, b: &Job) -> bool {
     let dims = a.system.dims();
     a.levels().all(|level| {
         let grid = &level.grid;
-        (0..grid.len()).into_par_iter().all(|n| {
-            let mut x = vec![0.0; grid.ndim()];
-            grid.node(n, &mut x);
-            let (mut s, mut t) =
-                (crate::model::dynamics::AffineTerms::new(dims), crate::model::dynamics::AffineTerms::new(dims));
-            a.system.affine(&x, &mut s) && b.system.affine(&x, &mut t) && s.f0 == t.f0 && s.g == t.g && s.h == t.h
-        })
+        // Buffers per rayon job, not per node: this compares millions of nodes.
+        let buffers = || {
+            let terms = || crate::model::dynamics::AffineTerms::new(dims);
+            (vec![0.0; grid.ndim()], terms(), terms())
+        };
+        (0..grid.len())
+            .into_par_iter()
+            .map_init(buffers, |(x, s, t), n| {
+                grid.node(n, x);
+                s.clear();
+                t.clear();
+                a.system.affine(x, s) && b.system.affine(x, t) && s.f0 == t.f0 && s.g == t.g && s.h == t.h
+            })
+            .all(|same| same)
     })
 }
 

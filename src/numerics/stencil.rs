@@ -187,33 +187,71 @@ pub fn weno3<T: Real>(w: &Window<T>, inv_dx: T, left: &mut [T], right: &mut [T])
     }
 }
 
-/// Fifth-order WENO combination of the first differences `v1..v5` (upwind first).
+/// Both fifth-order WENO derivatives of a node from its six first differences `d1..d6`
+/// (`d_j = D⁺φ_{i−4+j}`): `D⁻` reconstructs from `d1..d5`, `D⁺` from `d6..d2` (the mirror).
+///
+/// The two share most of their smoothness work: each indicator is a symmetric part
+/// `13/12·(a − 2b + c)²` over three consecutive differences plus a one-sided part, and the
+/// three middle triples serve both sides (`D⁻`'s second and third are `D⁺`'s third and
+/// second); the squared differences behind ε are shared the same way. Four symmetric parts
+/// instead of six, six squares instead of ten.
 #[inline(always)]
-fn weno5_combine<T: Real>(v1: T, v2: T, v3: T, v4: T, v5: T) -> T {
+fn weno5_pair<T: Real>(d1: T, d2: T, d3: T, d4: T, d5: T, d6: T) -> (T, T) {
     let k = |v: f64| c::<T>(v);
-    let phi1 = k(1.0 / 3.0) * v1 - k(7.0 / 6.0) * v2 + k(11.0 / 6.0) * v3;
-    let phi2 = k(-1.0 / 6.0) * v2 + k(5.0 / 6.0) * v3 + k(1.0 / 3.0) * v4;
-    let phi3 = k(1.0 / 3.0) * v3 + k(5.0 / 6.0) * v4 - k(1.0 / 6.0) * v5;
     let sq = |a: T| a * a;
-    let s1 = k(13.0 / 12.0) * sq(v1 - k(2.0) * v2 + v3) + k(0.25) * sq(v1 - k(4.0) * v2 + k(3.0) * v3);
-    let s2 = k(13.0 / 12.0) * sq(v2 - k(2.0) * v3 + v4) + k(0.25) * sq(v2 - v4);
-    let s3 = k(13.0 / 12.0) * sq(v3 - k(2.0) * v4 + v5) + k(0.25) * sq(k(3.0) * v3 - k(4.0) * v4 + v5);
+    let two = k(2.0);
+    let sym = |a: T, b: T, c: T| k(13.0 / 12.0) * sq(a - two * b + c);
+    let (a1, a2, a3, a4) = (sym(d1, d2, d3), sym(d2, d3, d4), sym(d3, d4, d5), sym(d4, d5, d6));
+    let quarter = k(0.25);
+    // One-sided parts: `(a − 4b + 3c)²/4` leads into the node, `(a − c)²/4` is centred.
+    let lead = |a: T, b: T, c: T| quarter * sq(a - k(4.0) * b + k(3.0) * c);
+    let centred = |a: T, c: T| quarter * sq(a - c);
     // ε scaled by the data (Osher–Fedkiw): keeps the weights meaningful at any magnitude.
-    let big = larger(larger(larger(sq(v1), sq(v2)), larger(sq(v3), sq(v4))), sq(v5));
-    let eps = k(1e-6) * big + T::TINY;
-    let (q1, q2, q3) = (sq(s1 + eps), sq(s2 + eps), sq(s3 + eps));
+    let middle = larger(larger(sq(d2), sq(d3)), larger(sq(d4), sq(d5)));
+    let eps_left = k(1e-6) * larger(middle, sq(d1)) + T::TINY;
+    let eps_right = k(1e-6) * larger(middle, sq(d6)) + T::TINY;
+    let left = weno5_weigh(
+        eno_candidates(d1, d2, d3, d4, d5),
+        [a1 + lead(d1, d2, d3), a2 + centred(d2, d4), a3 + lead(d5, d4, d3)],
+        eps_left,
+    );
+    let right = weno5_weigh(
+        eno_candidates(d6, d5, d4, d3, d2),
+        [a4 + lead(d6, d5, d4), a3 + centred(d5, d3), a2 + lead(d2, d3, d4)],
+        eps_right,
+    );
+    (left, right)
+}
+
+/// The three third-order ENO candidates from `v1..v5` (upwind first).
+#[inline(always)]
+fn eno_candidates<T: Real>(v1: T, v2: T, v3: T, v4: T, v5: T) -> [T; 3] {
+    let k = |v: f64| c::<T>(v);
+    [
+        k(1.0 / 3.0) * v1 - k(7.0 / 6.0) * v2 + k(11.0 / 6.0) * v3,
+        k(-1.0 / 6.0) * v2 + k(5.0 / 6.0) * v3 + k(1.0 / 3.0) * v4,
+        k(1.0 / 3.0) * v3 + k(5.0 / 6.0) * v4 - k(1.0 / 6.0) * v5,
+    ]
+}
+
+/// The WENO5 combination of the candidates `phi` with smoothness indicators `s`.
+#[inline(always)]
+fn weno5_weigh<T: Real>(phi: [T; 3], s: [T; 3], eps: T) -> T {
+    let k = |v: f64| c::<T>(v);
+    let sq = |a: T| a * a;
+    let (q1, q2, q3) = (sq(s[0] + eps), sq(s[1] + eps), sq(s[2] + eps));
     if T::WIDE_EXPONENT {
         // αᵢ = dᵢ/qᵢ scaled by q1·q2·q3: one division per evaluation instead of four.
         // Safe in f64: each qᵢ ≥ TINY² = 1e-140, so products of two stay normal.
         let a1 = k(0.1) * q2 * q3;
         let a2 = k(0.6) * q1 * q3;
         let a3 = k(0.3) * q1 * q2;
-        (a1 * phi1 + a2 * phi2 + a3 * phi3) / (a1 + a2 + a3)
+        (a1 * phi[0] + a2 * phi[1] + a3 * phi[2]) / (a1 + a2 + a3)
     } else {
         let a1 = k(0.1) / q1;
         let a2 = k(0.6) / q2;
         let a3 = k(0.3) / q3;
-        (a1 * phi1 + a2 * phi2 + a3 * phi3) / (a1 + a2 + a3)
+        (a1 * phi[0] + a2 * phi[1] + a3 * phi[2]) / (a1 + a2 + a3)
     }
 }
 
@@ -229,7 +267,61 @@ pub fn weno5<T: Real>(w: &Window<T>, inv_dx: T, left: &mut [T], right: &mut [T])
         let d4 = (p1[i] - z[i]) * inv_dx;
         let d5 = (p2[i] - p1[i]) * inv_dx;
         let d6 = (p3[i] - p2[i]) * inv_dx;
-        left[i] = weno5_combine(d1, d2, d3, d4, d5);
-        right[i] = weno5_combine(d6, d5, d4, d3, d2);
+        (left[i], right[i]) = weno5_pair(d1, d2, d3, d4, d5, d6);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::numerics::rng::SplitMix;
+
+    /// Jiang–Shu WENO5 written out per side (Osher–Fedkiw (3.28)–(3.39)), the oracle for
+    /// the shared evaluation.
+    fn textbook(v: [f64; 5]) -> f64 {
+        let [v1, v2, v3, v4, v5] = v;
+        let phi = [
+            v1 / 3.0 - 7.0 * v2 / 6.0 + 11.0 * v3 / 6.0,
+            -v2 / 6.0 + 5.0 * v3 / 6.0 + v4 / 3.0,
+            v3 / 3.0 + 5.0 * v4 / 6.0 - v5 / 6.0,
+        ];
+        let s = [
+            13.0 / 12.0 * (v1 - 2.0 * v2 + v3).powi(2) + 0.25 * (v1 - 4.0 * v2 + 3.0 * v3).powi(2),
+            13.0 / 12.0 * (v2 - 2.0 * v3 + v4).powi(2) + 0.25 * (v2 - v4).powi(2),
+            13.0 / 12.0 * (v3 - 2.0 * v4 + v5).powi(2) + 0.25 * (3.0 * v3 - 4.0 * v4 + v5).powi(2),
+        ];
+        let eps = 1e-6 * v.iter().map(|x| x * x).fold(0.0, f64::max) + 1e-70;
+        let a: Vec<f64> = [0.1, 0.6, 0.3].iter().zip(s).map(|(d, s)| d / (s + eps).powi(2)).collect();
+        (a[0] * phi[0] + a[1] * phi[1] + a[2] * phi[2]) / a.iter().sum::<f64>()
+    }
+
+    #[test]
+    fn the_shared_weno5_pair_is_the_textbook_reconstruction_on_both_sides() {
+        let mut rng = SplitMix::new(5);
+        for case in 0..20_000 {
+            // Smooth data, kinks, jumps and flat stretches, at magnitudes 1e-8..1e8.
+            let scale = 10f64.powi(case % 17 - 8);
+            let d: Vec<f64> = (0..6)
+                .map(|j| match case % 4 {
+                    0 => scale * (0.3 * j as f64 + rng.uniform()).sin(),
+                    1 => scale * if j < 3 { 1.0 } else { -0.5 },
+                    2 => scale * (rng.normal() * if rng.uniform() < 0.3 { 50.0 } else { 1.0 }),
+                    _ => scale * if rng.uniform() < 0.5 { 0.0 } else { rng.uniform() },
+                })
+                .collect();
+            let (left, right) = weno5_pair(d[0], d[1], d[2], d[3], d[4], d[5]);
+            let want_left = textbook([d[0], d[1], d[2], d[3], d[4]]);
+            let want_right = textbook([d[5], d[4], d[3], d[2], d[1]]);
+            let size = d.iter().fold(0.0f64, |m, x| m.max(x.abs()));
+            for (got, want) in [(left, want_left), (right, want_right)] {
+                assert!((got - want).abs() <= 1e-12 * size, "case {case}: {got} vs {want} from {d:?}");
+            }
+            let (l32, r32) = weno5_pair(d[0] as f32, d[1] as f32, d[2] as f32, d[3] as f32, d[4] as f32, d[5] as f32);
+            if (1e-4..=1e4).contains(&scale) {
+                for (got, want) in [(l32 as f64, want_left), (r32 as f64, want_right)] {
+                    assert!((got - want).abs() <= 2e-5 * size, "f32 case {case}: {got} vs {want} from {d:?}");
+                }
+            }
+        }
     }
 }

@@ -408,19 +408,21 @@ fn check_rows<D: Dynamics>(grid: &Grid, model: &D) -> Result<()> {
             if !row_ok {
                 return Some(format!("`affine_row_tabled` returned false for the row through x = {x:?}"));
             }
-            let differ = |term: String, from_row: f64, from_point: f64| {
+            // The term's name is formatted only for the mismatch reported (this runs at every
+            // node of every solve).
+            let differ = |term: &dyn Fn() -> String, from_row: f64, from_point: f64| {
                 (!close(from_row, from_point)).then(|| {
-                    format!("at x = {x:?}, {term} is {from_row} from the row path (`affine_row`, `affine_row_tabled`) but {from_point} from `affine`")
+                    format!("at x = {x:?}, {} is {from_row} from the row path (`affine_row`, `affine_row_tabled`) but {from_point} from `affine`", term())
                 })
             };
             for k in 0..dims.state {
-                let bad = differ(format!("f0[{k}]"), row.f0(k)[i], point.f0[k])
+                let bad = differ(&|| format!("f0[{k}]"), row.f0(k)[i], point.f0[k])
                     .or_else(|| {
-                        (0..dims.control).find_map(|j| differ(format!("G[{k}][{j}]"), row.g(k, j)[i], point.g[k][j]))
+                        (0..dims.control).find_map(|j| differ(&|| format!("G[{k}][{j}]"), row.g(k, j)[i], point.g[k][j]))
                     })
                     .or_else(|| {
                         (0..dims.disturbance)
-                            .find_map(|j| differ(format!("H[{k}][{j}]"), row.h(k, j)[i], point.h[k][j]))
+                            .find_map(|j| differ(&|| format!("H[{k}][{j}]"), row.h(k, j)[i], point.h[k][j]))
                     });
                 if bad.is_some() {
                     return bad;
