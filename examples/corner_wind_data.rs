@@ -3,13 +3,16 @@
 //!
 //! `cargo run --release --example corner_wind_data`
 //!
-//! The wind blows into the room's `(−x, −y, low z)` corner: its mean acceleration is
-//! `−A·g(p)·(1, 1, ½)` with `g(p) = exp(−|p − corner|² / (2 s²))`, corner
-//! `(−2.5, −2.5, 0.35)`, `A` = [`PEAK`], `s` = [`SPREAD`], plus zero-mean turbulence of std
-//! [`NOISE`] per component. The vehicle measured it while flying near hover inside the
-//! corner region only (`px, py ∈ [−2.5, −1.7]`, `pz ∈ [0.35, 1.2]`): elsewhere the learned
-//! bound keeps the prior, so the change is local. Every draw comes from one seeded
-//! generator: the files are a function of this program.
+//! A gust in the room's `(−x, −y, low z)` corner pushes towards it: its mean acceleration
+//! is `−A·g(p)·(1, 1, ½)` with `g(p) = exp(−|p − c|² / (2 s²))`, centre `c = (−1.9, −1.9,
+//! 0.9)`, `A` = [`PEAK`], `s` = [`SPREAD`], plus zero-mean turbulence of std [`NOISE`] per
+//! component. The centre sits 0.6 m from the walls, so the gust has died down (to a tenth)
+//! at the walls and at the edge of the data. The vehicle measured it while flying near hover in the corner's
+//! quarter of the room (`px, py ∈ [−2.5, −0.7]`, `pz ∈ [0.35, 1.6]`), out to where the wind
+//! has died down: there the learned band is narrower than the prior, so the prior bound
+//! holds and the change starts continuously; beyond the data the bound is the prior. So the
+//! change is local, and has no jump at the edge of the data. Every draw comes from one
+//! seeded generator: the files are a function of this program.
 
 use hjr::numerics::rng::SplitMix;
 use std::path::Path;
@@ -17,17 +20,17 @@ use std::path::Path;
 /// Peak mean acceleration at the corner (m/s²).
 pub const PEAK: f64 = 0.6;
 /// How far the wind reaches (m): the mean falls to `e^{-1/2}` of the peak at this distance.
-pub const SPREAD: f64 = 0.45;
+pub const SPREAD: f64 = 0.3;
 /// Turbulence: the std of each measured component (m/s²).
 pub const NOISE: f64 = 0.03;
 /// Measurements per file.
-pub const SAMPLES: usize = 150;
-const CORNER: [f64; 3] = [-2.5, -2.5, 0.35];
+pub const SAMPLES: usize = 250;
+const CENTRE: [f64; 3] = [-1.9, -1.9, 0.9];
 const COLUMNS: &str = "px,vx,thx,wx,py,vy,thy,wy,pz,vz";
 
 /// The mean wind acceleration `(dx, dy, dz)` at position `p`.
 pub fn mean_wind(p: [f64; 3]) -> [f64; 3] {
-    let r2: f64 = p.iter().zip(CORNER).map(|(a, c)| (a - c) * (a - c)).sum();
+    let r2: f64 = p.iter().zip(CENTRE).map(|(a, c)| (a - c) * (a - c)).sum();
     let g = PEAK * (-r2 / (2.0 * SPREAD * SPREAD)).exp();
     [-g, -g, -0.5 * g]
 }
@@ -38,7 +41,7 @@ pub fn files() -> [String; 3] {
     let mut between = |a: f64, b: f64| a + (b - a) * rng.uniform();
     let mut rows: Vec<([f64; 10], [f64; 3])> = Vec::with_capacity(SAMPLES);
     for _ in 0..SAMPLES {
-        let (px, py, pz) = (between(-2.5, -1.7), between(-2.5, -1.7), between(0.35, 1.2));
+        let (px, py, pz) = (between(-2.5, -0.7), between(-2.5, -0.7), between(0.35, 1.6));
         // Near hover: small velocities, angles and rates (the GP reads position only).
         let mut s = [0.0; 10];
         s[0] = px;

@@ -160,7 +160,7 @@ fn the_corner_wind_changes_x_in_one_region_and_its_warm_update_computes_less() {
     let (worse, _) = optimistic(grid, &c, &w);
     eprintln!("labels differ {:.4} %: {bad} safe only warm, {worse} safe only cold", 100.0 * label_share(&w, &c));
     // Both stop at the same tolerance from different sides of the march; on 17^4 that leaves
-    // 58 of 83,521 labels apart (4 safe only warm, each within a cell of the cold set).
+    // 14 of 83,521 labels apart (11 safe only warm, each within a cell of the cold set).
     assert!(label_share(&w, &c) <= 1e-3, "{:.4} % of the labels differ", 100.0 * label_share(&w, &c));
     assert!(within, "{bad} optimistic nodes, some more than a cell out");
     let cost = warm.outcome.node_updates as f64 / cold.outcome.node_updates as f64;

@@ -35,7 +35,7 @@ fn corner_wind_data_are_the_generators_output() {
     let table = hjr::gp::Table::parse(&corner_wind_data::files()[0], "dx").unwrap();
     let strongest = table.d.iter().cloned().fold(f64::INFINITY, f64::min);
     assert!(strongest < -0.6 * corner_wind_data::PEAK, "{strongest}");
-    assert!(table.states.iter().all(|s| s[0] <= -1.7 && s[4] <= -1.7 && s[8] <= 1.2));
-    let at_corner = corner_wind_data::mean_wind([-2.5, -2.5, 0.35]);
+    assert!(table.states.iter().all(|s| s[0] <= -0.7 && s[4] <= -0.7 && s[8] <= 1.6));
+    let at_corner = corner_wind_data::mean_wind([-1.9, -1.9, 0.9]);
     assert_eq!(at_corner, [-corner_wind_data::PEAK, -corner_wind_data::PEAK, -0.5 * corner_wind_data::PEAK]);
 }

@@ -51,6 +51,8 @@ pub struct Updates {
     pub global: Vec<String>,
     /// Empty: no `local_update` rows.
     pub local: Vec<String>,
+    /// Measure only these subsystems (empty: all).
+    pub only: Vec<String>,
 }
 
 /// The updates: `global` / `local` when given (`--update-set`, `--local-update-set`), else
@@ -79,7 +81,7 @@ pub fn updates(config: &toml::Table, global: Vec<String>, local: Vec<String>) ->
         false => local,
         true => section("local_update")?.unwrap_or_default(),
     };
-    Ok(Updates { global, local })
+    Ok(Updates { global, local, only: Vec::new() })
 }
 
 /// The default update: every Box disturbance bound widened by 5/3 (±0.3 becomes ±0.5).
@@ -189,6 +191,16 @@ pub fn computation_table_with(
         true => (fine(&Config::from_toml(text, &with_local)?)?, staged(&with_local)?),
         false => (Vec::new(), Vec::new()),
     };
+    let subsystem_name = |job: &crate::app::resolve::Job| {
+        job.subsystem.as_ref().map_or_else(|| job.fine().name.clone(), |s| s.name.clone())
+    };
+    if let Some(unknown) = updates.only.iter().find(|o| !prior_jobs.iter().any(|j| &subsystem_name(j) == *o)) {
+        let known: Vec<String> = prior_jobs.iter().map(subsystem_name).collect();
+        return Err(Error::input(
+            "--subsystem",
+            format!("no subsystem `{unknown}`; this config has {}", known.join(", ")),
+        ));
+    }
     let mut names: Vec<String> = Vec::new();
     // The initial `prior` and `new` solves (the warm starts of the updates) of every
     // subsystem solved, and per subsystem which of them are its own (a twin's: the earlier
@@ -197,8 +209,13 @@ pub fn computation_table_with(
     let mut initial_of: Vec<usize> = Vec::new();
     let mut owns: Vec<bool> = Vec::new();
     for (i, job) in prior_jobs.iter().enumerate() {
-        let name = job.subsystem.as_ref().map_or_else(|| job.fine().name.clone(), |s| s.name.clone());
+        let name = subsystem_name(job);
         names.push(name.clone());
+        if !updates.only.is_empty() && !updates.only.contains(&name) {
+            initial_of.push(usize::MAX); // never read: a skipped subsystem owns nothing
+            owns.push(false);
+            continue;
+        }
         // Identical subsystems are solved once per phase: every job of those phases must
         // match (the quadrotor's x and y pose the same initial and global-update problems,
         // and different local ones when their winds differ).

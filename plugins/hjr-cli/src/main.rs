@@ -75,6 +75,9 @@ enum Command {
         /// `[table.local_update]`, else no local-update rows.
         #[arg(long = "local-update-set", value_name = "KEY=VALUE")]
         local_update_set: Vec<String>,
+        /// Measure only this subsystem (repeatable; default: all).
+        #[arg(long = "subsystem", value_name = "NAME")]
+        subsystem: Vec<String>,
         /// No per-solve progress lines on stderr.
         #[arg(long)]
         quiet: bool,
@@ -185,11 +188,12 @@ fn run(cli: Cli) -> hjr::Result<()> {
             Ok(())
         }
         Command::Plot { dir, name, axes, at, out } => plot::plot(&dir, name.as_deref(), &axes, at.as_deref(), &out),
-        Command::Table { config, out, set, update_set, local_update_set, quiet } => {
+        Command::Table { config, out, set, update_set, local_update_set, subsystem, quiet } => {
             let text = std::fs::read_to_string(&config).map_err(|e| hjr::Error::io(&config, e))?;
             let mut table: hjr::app::config::TomlTable = toml_table(&text, &config)?;
             hjr::app::config::apply_overrides(&mut table, &set)?;
-            let updates = hjr::app::table::updates(&table, update_set, local_update_set)?;
+            let mut updates = hjr::app::table::updates(&table, update_set, local_update_set)?;
+            updates.only = subsystem;
             if out.exists() && !out.is_dir() {
                 return Err(hjr::Error::input("--out", format!("{} exists and is not a directory", out.display())));
             }

@@ -257,6 +257,10 @@ fn table_prints_markdown_and_writes_every_row_once_per_identical_subsystem() {
     assert!(text.contains("= x"), "{text}");
     let bad = hjr(&["table", &example("quad10d_small.toml"), "--out", out.to_str().unwrap(), "--update-set", "nope"]);
     assert_eq!(bad.status.code(), Some(2), "{}", stderr(&bad));
+    let small = ["table", &example("quad10d_small.toml"), "--out", out.to_str().unwrap()];
+    let bad = hjr(&[&small[..], &["--local-update-set", "solve.horizon=1", "--subsystem", "w"]].concat());
+    assert_eq!(bad.status.code(), Some(2), "{}", stderr(&bad));
+    assert!(stderr(&bad).contains("--subsystem") && stderr(&bad).contains("x, y, z"), "{}", stderr(&bad));
 }
 
 #[test]
