@@ -440,16 +440,22 @@ impl DynamicsSpec for ForgetfulRows {
     }
 }
 
-#[test]
-fn a_fast_row_path_that_disagrees_with_the_model_is_an_error() {
+/// The error of solving the double-integrator example with dynamics `model` (a test model
+/// without disturbance) in place of its own.
+fn row_check_error(model: &str) -> hjr::Error {
     let text = common::example("double_integrator.toml")
         .replace(
             "type = \"DoubleIntegrator\"\ncontrol = { type = \"Box\", lo = [-1.0], hi = [1.0] }",
-            "type = \"ForgetfulRows\"",
+            &format!("type = \"{model}\""),
         )
         .replace("[disturbance]\ntype = \"Box\"\nlo = [-0.2]\nhi = [0.2]", "");
     let (system, problem) = Config::from_toml(&text, &["grid.shape=[21,21]".into()]).unwrap().resolve().unwrap();
-    let e = system.solve(&problem, None, &mut Silent).unwrap_err();
+    system.solve(&problem, None, &mut Silent).unwrap_err()
+}
+
+#[test]
+fn a_fast_row_path_that_disagrees_with_the_model_is_an_error() {
+    let e = row_check_error("ForgetfulRows");
     assert_eq!((e.key.as_str(), e.exit_code()), ("dynamics", 2), "{e}");
     assert!(e.message.contains("ForgetfulRows") && e.message.contains("f0[0]"), "{e}");
 }
@@ -491,14 +497,7 @@ impl DynamicsSpec for WrongTable {
 
 #[test]
 fn a_last_axis_table_that_disagrees_with_the_model_is_an_error() {
-    let text = common::example("double_integrator.toml")
-        .replace(
-            "type = \"DoubleIntegrator\"\ncontrol = { type = \"Box\", lo = [-1.0], hi = [1.0] }",
-            "type = \"WrongTable\"",
-        )
-        .replace("[disturbance]\ntype = \"Box\"\nlo = [-0.2]\nhi = [0.2]", "");
-    let (system, problem) = Config::from_toml(&text, &["grid.shape=[21,21]".into()]).unwrap().resolve().unwrap();
-    let e = system.solve(&problem, None, &mut Silent).unwrap_err();
+    let e = row_check_error("WrongTable");
     assert_eq!((e.key.as_str(), e.exit_code()), ("dynamics", 2), "{e}");
     assert!(e.message.contains("WrongTable") && e.message.contains("f0[0]"), "{e}");
 }
