@@ -215,3 +215,35 @@ fn only_viability_marches_freeze_and_an_unconverged_one_says_so() {
     assert_eq!(tube.active_threshold, None);
     assert_eq!(tube.node_updates, full_march(&tube, &problem.grid));
 }
+
+/// Once the set has stopped, WENO5 + RK3 keeps a few nodes moving by about the tolerance
+/// for ever; the stopping rule lets `flip_share` of the nodes be that noisy. Where it stops,
+/// the labels must be those of a march that goes on.
+#[test]
+fn a_march_stopped_at_its_noise_floor_labels_what_a_longer_march_labels() {
+    use hjr::Start;
+    let text = example("quad10d_small");
+    let jobs = Config::from_toml(&text, &[]).unwrap().jobs().unwrap();
+    let job = jobs.into_iter().find(|j| j.subsystem.as_ref().unwrap().name == "x").unwrap();
+    let stopped = job.system.solve(&job.fine, None, &mut Silent).unwrap();
+    assert!(stopped.converged, "not converged by {} s", stopped.horizon);
+    let allowed = (job.fine.stop.flip_share * job.fine.grid.len() as f64) as usize;
+    eprintln!(
+        "stopped at {:.2} s ({} steps): {} band nodes at the tolerance or above, {} flips (allowed {allowed})",
+        stopped.horizon, stopped.steps, stopped.band_over, stopped.membership_changes
+    );
+    // The test is about the noise: the plain rule (max |dV| below the tolerance) would march on.
+    assert!(stopped.band_over > 0, "no node at the tolerance: the plain rule stops here too");
+    let mut longer = job.fine.clone();
+    longer.stop.tolerance = 0.0;
+    longer.stop.horizon = stopped.horizon + 3.0;
+    let start = Start { values: &stopped.values, elapsed: stopped.horizon, changed: None };
+    let on = job.system.solve_from(&longer, Some(start), &mut Silent).unwrap();
+    assert!(!on.converged && (on.horizon - longer.stop.horizon).abs() < 1e-9, "stopped at {} s", on.horizon);
+    let (s, o) = (stopped.values.to_f64(), on.values.to_f64());
+    let (bad, within) = optimistic(&job.fine.grid, &s, &o);
+    let share = label_share(&s, &o);
+    eprintln!("3 s further: {:.4} % of the labels differ, {bad} safe only at the stop", 100.0 * share);
+    assert!(share <= 5e-4, "{:.4} % of the labels differ", 100.0 * share);
+    assert!(within, "{bad} nodes safe only at the stop, some more than a cell out");
+}

@@ -115,6 +115,10 @@ pub struct ProblemReport {
     /// Nodes in the convergence band at the last check (an empty band never converges).
     #[serde(default)]
     pub band_nodes: usize,
+    /// Band nodes that moved by `solve.tolerance` or more at the last check (at most
+    /// `flip_share` of the nodes at convergence).
+    #[serde(default)]
+    pub band_over: usize,
     pub membership_changes: usize,
     pub time_step: f64,
     pub precision: String,
@@ -208,6 +212,7 @@ impl ProblemReport {
             safe_fraction: outcome.safe_fraction,
             max_delta_band: outcome.max_delta_band.is_finite().then_some(outcome.max_delta_band),
             band_nodes: outcome.band_nodes,
+            band_over: outcome.band_over,
             membership_changes: outcome.membership_changes,
             time_step: outcome.time_step,
             precision: match outcome.values {

@@ -10,7 +10,7 @@
 use crate::app::config::Config;
 use crate::app::run::{same_job, solve_job, Solved};
 use crate::error::{Error, Result};
-use crate::solve::problem::Silent;
+use crate::solve::problem::{Observer, Silent};
 use crate::solve::warm_start::{OnTighter, WarmStart};
 use serde::{Deserialize, Serialize};
 
@@ -129,16 +129,18 @@ fn warm_from(initial: &crate::app::resolve::Job, s: &Solved) -> WarmStart {
 /// of the updates. The `new` method uses `solve.refine` when given, else one level at
 /// half resolution.
 pub fn computation_table(text: &str, overrides: &[String], updates: &Updates) -> Result<Table> {
-    computation_table_with(text, overrides, updates, &mut |_| {})
+    computation_table_with(text, overrides, updates, &mut |_| {}, &mut Silent)
 }
 
 /// As [`computation_table`], calling `done` with each row as soon as it is measured (the
-/// paper-grid table runs for minutes; the CLI prints these as progress).
+/// paper-grid table runs for minutes; the CLI prints these as progress) and `observer` at
+/// every convergence check of every solve.
 pub fn computation_table_with(
     text: &str,
     overrides: &[String],
     updates: &Updates,
     done: &mut dyn FnMut(&Row),
+    observer: &mut dyn Observer,
 ) -> Result<Table> {
     let initial = Config::from_toml(text, overrides)?;
     // Warm starts from another bound and coarse levels speed up converging viability solves
@@ -262,15 +264,15 @@ pub fn computation_table_with(
                 owns.push(false);
             }
             None => {
-                let prior = solve_job(job, None, policy, &mut Silent)?;
+                let prior = solve_job(job, None, policy, observer)?;
                 record(&mut rows, done, measure("initial", "prior", &prior, &prior));
-                let new = solve_job(&new_jobs[i], None, policy, &mut Silent)?;
+                let new = solve_job(&new_jobs[i], None, policy, observer)?;
                 record(&mut rows, done, measure("initial", "new", &new, &prior));
-                let prior_up = solve_job(&prior_up_jobs[i], None, policy, &mut Silent)?;
+                let prior_up = solve_job(&prior_up_jobs[i], None, policy, observer)?;
                 record(&mut rows, done, measure("update", "prior", &prior_up, &prior_up));
-                let warm_up = solve_job(&prior_up_jobs[i], Some(&warm_from(job, &prior)), policy, &mut Silent)?;
+                let warm_up = solve_job(&prior_up_jobs[i], Some(&warm_from(job, &prior)), policy, observer)?;
                 record(&mut rows, done, measure("update", "warm", &warm_up, &prior_up));
-                let new_up = solve_job(&new_up_jobs[i], Some(&warm_from(&new_jobs[i], &new)), policy, &mut Silent)?;
+                let new_up = solve_job(&new_up_jobs[i], Some(&warm_from(&new_jobs[i], &new)), policy, observer)?;
                 record(&mut rows, done, measure("update", "new", &new_up, &prior_up));
                 initial_of.push(initials.len());
                 owns.push(true);
@@ -285,11 +287,11 @@ pub fn computation_table_with(
             continue;
         }
         let (prior, new) = &initials[initial_of[i]];
-        let prior_loc = solve_job(&prior_loc_jobs[i], None, policy, &mut Silent)?;
+        let prior_loc = solve_job(&prior_loc_jobs[i], None, policy, observer)?;
         record(&mut rows, done, measure("local_update", "prior", &prior_loc, &prior_loc));
-        let warm_loc = solve_job(&prior_loc_jobs[i], Some(&warm_from(job, prior)), policy, &mut Silent)?;
+        let warm_loc = solve_job(&prior_loc_jobs[i], Some(&warm_from(job, prior)), policy, observer)?;
         record(&mut rows, done, measure("local_update", "warm", &warm_loc, &prior_loc));
-        let new_loc = solve_job(&new_loc_jobs[i], Some(&warm_from(&new_jobs[i], new)), policy, &mut Silent)?;
+        let new_loc = solve_job(&new_loc_jobs[i], Some(&warm_from(&new_jobs[i], new)), policy, observer)?;
         record(&mut rows, done, measure("local_update", "new", &new_loc, &prior_loc));
     }
     Ok(Table { rows, update: updates.global.clone(), local_update: updates.local.clone() })

@@ -29,6 +29,8 @@ pub struct Comparison {
     /// How many nodes the band holds. Convergence is never declared on an empty band: a set
     /// with no zero level in sight (empty, or the whole grid) says nothing about its motion.
     pub band_nodes: usize,
+    /// How many band nodes moved by `tolerance` or more.
+    pub band_over: usize,
     /// Nodes whose `V ≤ 0` label changed, anywhere on the grid.
     pub membership_changes: usize,
     /// How many of those entered the set (`V > 0` → `V ≤ 0`). A monotone scheme only lets
@@ -69,17 +71,19 @@ pub fn compare<T: Real>(
     old: &[T],
     new: &[T],
     band: Band,
+    tolerance: f64,
     frozen: Option<(&Tiles, &[f64])>,
 ) -> Result<Comparison> {
     #[derive(Clone, Copy)]
     struct Acc {
         delta: f64,
         band: usize,
+        over: usize,
         changes: usize,
         entered: usize,
         nan: bool,
     }
-    let zero = Acc { delta: 0.0, band: 0, changes: 0, entered: 0, nan: false };
+    let zero = Acc { delta: 0.0, band: 0, over: 0, changes: 0, entered: 0, nan: false };
     let acc = (0..new.len())
         .into_par_iter()
         .fold(
@@ -99,8 +103,10 @@ pub fn compare<T: Real>(
                 };
                 if in_band {
                     let unseen = frozen.map_or(0.0, |(tiles, motion)| motion[tiles.of_node(n)]);
-                    acc.delta = acc.delta.max((b - a).abs().to_f64_lossy()).max(unseen);
+                    let moved = (b - a).abs().to_f64_lossy().max(unseen);
+                    acc.delta = acc.delta.max(moved);
                     acc.band += 1;
+                    acc.over += (moved >= tolerance) as usize;
                 }
                 acc.changes += flipped as usize;
                 acc.entered += (flipped && b <= T::zero()) as usize;
@@ -113,6 +119,7 @@ pub fn compare<T: Real>(
             |a, b| Acc {
                 delta: a.delta.max(b.delta),
                 band: a.band + b.band,
+                over: a.over + b.over,
                 changes: a.changes + b.changes,
                 entered: a.entered + b.entered,
                 nan: a.nan || b.nan,
@@ -124,6 +131,7 @@ pub fn compare<T: Real>(
     Ok(Comparison {
         max_delta_band: acc.delta,
         band_nodes: acc.band,
+        band_over: acc.over,
         membership_changes: acc.changes,
         entered: acc.entered,
     })

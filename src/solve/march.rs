@@ -255,6 +255,7 @@ pub(crate) fn solve<D: Dynamics, T: Real>(
         stage_seconds: end.stage_seconds,
         max_delta_band: end.last.max_delta_band,
         band_nodes: end.last.band_nodes,
+        band_over: end.last.band_over,
         membership_changes: end.last.membership_changes,
         time_step,
         node_updates: end.node_updates,
@@ -300,7 +301,8 @@ impl<D: Dynamics, T: Real> March<'_, D, T> {
         // The clock starts where the start left off: a continued march (a finer level, a warm
         // start from the same problem) covers the rest of the horizon, not the horizon again.
         let (mut tau, mut steps, mut checks) = (elapsed, 0usize, 1usize);
-        let mut last = Comparison { max_delta_band: f64::NAN, band_nodes: 0, membership_changes: 0, entered: 0 };
+        let mut last =
+            Comparison { max_delta_band: f64::NAN, band_nodes: 0, band_over: 0, membership_changes: 0, entered: 0 };
         let mut stage_seconds = 0.0;
         let mut node_updates = 0u64;
         let tiles = &self.tiles;
@@ -354,23 +356,18 @@ impl<D: Dynamics, T: Real> March<'_, D, T> {
             if tau >= next_check {
                 checks += 1;
                 let frozen = self.active.as_ref().and_then(ActiveTiles::unseen_motion).map(|m| (tiles, m));
-                last = compare(grid, &self.snapshot, v, stop.band, frozen)?;
+                last = compare(grid, &self.snapshot, v, stop.band, stop.tolerance, frozen)?;
                 self.snapshot.copy_from_slice(v);
                 observer.progress(&Progress {
                     horizon_reached: tau,
                     horizon: stop.horizon,
                     steps,
                     max_delta_band: last.max_delta_band,
+                    band_over: last.band_over,
                     membership_changes: last.membership_changes,
                     entered: last.entered,
                 });
-                let allowed_flips = (stop.flip_share * grid.len() as f64).floor() as usize;
-                if problem.mode.converges()
-                    && stop.tolerance > 0.0
-                    && last.band_nodes > 0
-                    && last.max_delta_band < stop.tolerance
-                    && last.membership_changes <= allowed_flips
-                {
+                if problem.mode.converges() && stop.settled(&last, grid.len()) {
                     return Ok(End { tau, steps, converged: true, last, stage_seconds, node_updates });
                 }
             }

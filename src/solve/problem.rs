@@ -76,11 +76,12 @@ pub struct StopRule {
     pub horizon: f64,
     /// Convergence is tested every `check_every` seconds of horizon.
     pub check_every: f64,
-    /// Converged when the band's max |ΔV| is below this and at most `flip_share` of the nodes
-    /// changed sides; 0 disables.
+    /// Converged when every band node moved by less than this since the last check and no
+    /// node changed sides, up to `flip_share` (see [`StopRule::settled`]); 0 disables.
     pub tolerance: f64,
-    /// The share of the grid's nodes that may still change sides at a converged check
-    /// (default 0: none). Fine grids with WENO noise need a little slack.
+    /// The share of the grid's nodes that may still be noisy at a converged check (default
+    /// 0: none): as many nodes may change sides, and as many band nodes may move by
+    /// `tolerance` or more. Fine grids with WENO noise need a little slack.
     pub flip_share: f64,
     /// The nodes near the zero level set where ΔV is measured.
     pub band: crate::solve::convergence::Band,
@@ -88,6 +89,23 @@ pub struct StopRule {
     pub time_steps: TimeSteps,
     /// Active-set marching (converging modes only).
     pub active_set: ActiveSet,
+}
+
+impl StopRule {
+    /// Whether a check's comparison says the set has stopped moving, on a grid of `nodes`.
+    ///
+    /// WENO5 + RK3 never settles exactly: once the set has stopped, a few nodes near kinks of
+    /// `V` keep moving back and forth (on the quadrotor's x subsystem at 33⁴, 12–37 band
+    /// nodes by 10⁻² or more per check, and 20–40 flips, half of them into the set, for as
+    /// long as it runs), while a set still moving shows hundreds to hundreds of thousands.
+    /// The largest `|ΔV|` alone is decided by the noisiest node, and stopping became a
+    /// matter of chance; so `flip_share` of the nodes may be noisy, counted twice: that many
+    /// may change sides, and that many band nodes may move by `tolerance` or more. With
+    /// `flip_share = 0` this is the plain rule: max `|ΔV|` below `tolerance`, no flip.
+    pub fn settled(&self, last: &crate::solve::convergence::Comparison, nodes: usize) -> bool {
+        let allowed = (self.flip_share * nodes as f64).floor() as usize;
+        self.tolerance > 0.0 && last.band_nodes > 0 && last.band_over <= allowed && last.membership_changes <= allowed
+    }
 }
 
 /// Where a march starts: a value function on the problem's grid and the backward time it
@@ -158,6 +176,8 @@ pub struct Outcome {
     pub max_delta_band: f64,
     /// Nodes in the band at the last check (0: no zero level in sight, never converged).
     pub band_nodes: usize,
+    /// Band nodes that moved by `tolerance` or more at the last check.
+    pub band_over: usize,
     /// Nodes that changed sides of the zero level at the last check.
     pub membership_changes: usize,
     /// The CFL time step used.
@@ -180,6 +200,8 @@ pub struct Progress {
     pub horizon: f64,
     pub steps: usize,
     pub max_delta_band: f64,
+    /// How many band nodes moved by the tolerance or more.
+    pub band_over: usize,
     pub membership_changes: usize,
     /// Of the changes, how many entered the set.
     pub entered: usize,
@@ -193,3 +215,42 @@ pub trait Observer {
 /// An observer that ignores everything.
 pub struct Silent;
 impl Observer for Silent {}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::solve::convergence::{Band, Comparison};
+
+    fn rule(tolerance: f64, flip_share: f64) -> StopRule {
+        StopRule {
+            horizon: 1.0,
+            check_every: 0.1,
+            tolerance,
+            flip_share,
+            band: Band::Cells(2),
+            time_steps: TimeSteps::Uniform,
+            active_set: ActiveSet::Off,
+        }
+    }
+
+    fn check(band_over: usize, flips: usize) -> Comparison {
+        Comparison { max_delta_band: 0.5, band_nodes: 100, band_over, membership_changes: flips, entered: 0 }
+    }
+
+    #[test]
+    fn a_check_settles_with_at_most_the_noisy_share_of_nodes_moving_or_flipping() {
+        // 1e-3 of 10,000 nodes: 10 may be noisy, counted for motion and flips separately.
+        let noisy = rule(1e-2, 1e-3);
+        assert!(noisy.settled(&check(10, 10), 10_000));
+        assert!(!noisy.settled(&check(11, 0), 10_000));
+        assert!(!noisy.settled(&check(0, 11), 10_000));
+        // Without slack a single node at the tolerance, or a single flip, keeps it marching.
+        let plain = rule(1e-2, 0.0);
+        assert!(plain.settled(&check(0, 0), 10_000));
+        assert!(!plain.settled(&check(1, 0), 10_000));
+        assert!(!plain.settled(&check(0, 1), 10_000));
+        // An empty band, or a tolerance of 0, never settles.
+        assert!(!noisy.settled(&Comparison { band_nodes: 0, ..check(0, 0) }, 10_000));
+        assert!(!rule(0.0, 1e-3).settled(&check(0, 0), 10_000));
+    }
+}

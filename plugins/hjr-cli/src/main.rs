@@ -81,6 +81,9 @@ enum Command {
         /// No per-solve progress lines on stderr.
         #[arg(long)]
         quiet: bool,
+        /// Also one line per convergence check of every solve on stderr.
+        #[arg(long)]
+        log: bool,
     },
     /// Time the Runge–Kutta stage kernel: ns per grid node per stage.
     Bench(bench::BenchArgs),
@@ -188,7 +191,7 @@ fn run(cli: Cli) -> hjr::Result<()> {
             Ok(())
         }
         Command::Plot { dir, name, axes, at, out } => plot::plot(&dir, name.as_deref(), &axes, at.as_deref(), &out),
-        Command::Table { config, out, set, update_set, local_update_set, subsystem, quiet } => {
+        Command::Table { config, out, set, update_set, local_update_set, subsystem, quiet, log } => {
             let text = std::fs::read_to_string(&config).map_err(|e| hjr::Error::io(&config, e))?;
             let mut table: hjr::app::config::TomlTable = toml_table(&text, &config)?;
             hjr::app::config::apply_overrides(&mut table, &set)?;
@@ -212,7 +215,8 @@ fn run(cli: Cli) -> hjr::Result<()> {
                     eprintln!("{} {} {}: {how}", r.subsystem, r.phase, r.method);
                 }
             };
-            let table = hjr::app::table::computation_table_with(&text, &set, &updates, &mut progress)?;
+            let mut checks = progress::Bar::new(false, log);
+            let table = hjr::app::table::computation_table_with(&text, &set, &updates, &mut progress, &mut checks)?;
             std::fs::create_dir_all(&out).map_err(|e| hjr::Error::io(&out, e))?;
             let json = serde_json::to_string_pretty(&table).map_err(|e| hjr::Error::io(&out, e))?;
             hjr::app::output::write_atomically(&out.join("table.json"), |w| {

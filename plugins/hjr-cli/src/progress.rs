@@ -38,8 +38,8 @@ impl Observer for Bar {
     fn progress(&mut self, p: &Progress) {
         if self.log {
             eprintln!(
-                "t {:.3} s, {} steps, max |dV| in band {:.3e}, flips {} ({} into the set)",
-                p.horizon_reached, p.steps, p.max_delta_band, p.membership_changes, p.entered
+                "t {:.3} s, {} steps, max |dV| in band {:.3e} ({} nodes at the tolerance or above), flips {} ({} into the set)",
+                p.horizon_reached, p.steps, p.max_delta_band, p.band_over, p.membership_changes, p.entered
             );
         }
         if let Some(b) = &self.bar {
