@@ -151,7 +151,7 @@ fn same_warm_start(a: Option<&WarmStart>, b: Option<&WarmStart>) -> bool {
 /// Two jobs pose the same problem: equal levels (grids, `c`, bounds, settings) and models
 /// whose control sets and control-affine terms agree at every node of every level's grid —
 /// exactly what the solver reads, so the solutions are identical.
-pub(crate) fn same_job(a: &Job, b: &Job) -> bool {
+pub fn same_job(a: &Job, b: &Job) -> bool {
     use rayon::prelude::*;
     let same_levels = a.coarse.len() == b.coarse.len()
         && a.levels().zip(b.levels()).all(|(p, q)| {

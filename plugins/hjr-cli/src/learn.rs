@@ -12,6 +12,15 @@ pub fn run(config: &Path, out: &Path, seed: Option<u64>, set: &[String], quiet: 
     if let Some(seed) = seed {
         overrides.push(format!("run.seed={seed}"));
     }
+    let text = std::fs::read_to_string(config).map_err(|e| Error::io(config, e))?;
+    let table = hjr::app::config::parse_table(&text).map_err(|mut e| {
+        e.key = config.display().to_string();
+        e
+    })?;
+    if hjr_learn::quad10d::is_quad10d(&table) {
+        let config = hjr_learn::quad10d::Quad10DConfig::from_table(table, &overrides)?;
+        return crate::learn10d::run(&config, out, quiet);
+    }
     let config = hjr_learn::LearnConfig::from_file(config, &overrides)?;
     if out.exists() && !out.is_dir() {
         return Err(Error::input("--out", format!("{} exists and is not a directory", out.display())));

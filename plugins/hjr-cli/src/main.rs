@@ -9,6 +9,7 @@ use std::process::ExitCode;
 mod bench;
 mod gp;
 mod learn;
+mod learn10d;
 mod learn_plot;
 mod plot;
 mod progress;

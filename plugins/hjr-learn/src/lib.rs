@@ -10,6 +10,8 @@ use hjr_plugins as _;
 pub mod config;
 pub mod controller;
 pub mod experiment;
+pub mod lqr;
+pub mod quad10d;
 pub mod reference;
 pub mod sac;
 pub mod wind;

@@ -116,3 +116,30 @@ fn bad_configs_name_their_key() {
     };
     assert_eq!(e.exit_code(), 2, "{e}");
 }
+
+/// The 10-D demo before its wind (the first 12 s on the demo's 17^4, 17^4, 41^2 grids): the
+/// LQR per subsystem flies the figure-eight inside the room, every subsystem's first update
+/// keeps a safe set, and a run is fixed by its seed.
+#[test]
+fn the_10d_demo_tracks_its_figure_eight_inside_the_room_before_the_wind() {
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
+    let set = ["run.duration=12.0".to_string(), "wind.start_time=11.5".to_string()];
+    let text = std::fs::read_to_string(root.join("examples/configs/learn_quad10d.toml")).unwrap();
+    let mut table = hjr::app::config::parse_table(&text).unwrap();
+    table
+        .insert("safety".into(), toml::Value::String(root.join("examples/configs/quad10d.toml").display().to_string()));
+    let config = hjr_learn::quad10d::Quad10DConfig::from_table(table, &set).unwrap();
+    let out = hjr_learn::quad10d::run(&config, &mut |_, _| {}).unwrap();
+    let s = &out.summary;
+    eprintln!("{s:?}");
+    assert_eq!(s.violations, 0);
+    assert!(s.rmse_before_wind < 0.35, "tracking RMSE {:.3} m", s.rmse_before_wind);
+    // One scheduled update at 10 s, of every subsystem, each leaving a safe set.
+    assert_eq!(out.updates.len(), 3, "{:?}", out.updates);
+    for u in &out.updates {
+        assert!(!u.failed && u.safe_fraction > 0.1, "{u:?}");
+    }
+    // The figure-eight reaches its extremes: the vehicle follows it across the room.
+    let reach = |k: usize| out.steps.iter().map(|st| st.x[k]).fold(f64::NEG_INFINITY, f64::max);
+    assert!(reach(0) > 1.2 && reach(4) > 1.0, "px up to {:.2}, py up to {:.2}", reach(0), reach(4));
+}

@@ -1,0 +1,747 @@
+//! The 10-D demonstration: the near-hover quadrotor tracks a 3-D figure-eight under an LQR
+//! per subsystem, a least-restrictive filter per subsystem keeps it in the room, a wind
+//! starts in one corner, a GP per wind component learns it over position, and the
+//! decomposed safety analysis (x, y: 4-D; z: 2-D) is updated in the background, each
+//! subsystem warm-started from its own value function.
+//!
+//! Each subsystem owns one input (`Sx`, `Sy`, `Tz`), its value function, its filter and its
+//! contraction: a measurement outside the x subsystem's bound contracts x's level only.
+//! Updates are requested for every subsystem at once and run in parallel; with the
+//! deterministic clock each lands `steps · seconds_per_step` simulated seconds after its
+//! request.
+
+use crate::config::{Filter, FilterRule, Learning};
+use crate::lqr::{lqr, Lqr};
+use crate::wind::CornerWind;
+use hjr::app::config::Config;
+use hjr::gp::model::{Component, GaussianProcessModel, Prior};
+use hjr::gp::{GaussianProcess, Samples, Settings};
+use hjr::model::disturbance::DisturbanceModel;
+use hjr::model::dynamics::Subsystem;
+use hjr::model::sets::SetShape;
+use hjr::model::shape::Shape;
+use hjr::numerics::field::DisturbanceBounds;
+use hjr::numerics::rng::SplitMix as Rng;
+use hjr::safety::contraction::Contraction;
+use hjr::safety::control::SafetyController;
+use hjr::safety::filter::SafetyFilter;
+use hjr::safety::measure::DisturbanceMeter;
+use hjr::safety::online::{Event, Live, OnlineSafety};
+use hjr::{AffineTerms, Error, Problem, Result, Silent, System};
+use nalgebra::{DMatrix, DVector};
+use serde::{Deserialize, Serialize};
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use std::time::Instant;
+
+/// `hjr learn` config of the 10-D demo (`experiment = "quad10d"`).
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Quad10DConfig {
+    pub name: String,
+    pub experiment: String,
+    /// The safety analysis: a decomposable `hjr solve` config of `NearHoverQuad10D`.
+    pub safety: PathBuf,
+    #[serde(default)]
+    pub safety_set: Vec<String>,
+    /// The safety analysis's grid (`grid.shape` of the safety config, all ten axes): the
+    /// demo's is small; `--set 'grid.shape=[49, 49, 49, 49, 49, 49, 49, 49, 100, 100]'`
+    /// runs the study's.
+    #[serde(default)]
+    pub grid: Option<GridShape>,
+    pub run: Run,
+    #[serde(default)]
+    pub filter: Filter,
+    pub wind: CornerWind,
+    #[serde(default)]
+    pub reference: FigureEight,
+    #[serde(default)]
+    pub controller: LqrWeights,
+    #[serde(default)]
+    pub learning: Learning,
+}
+
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct GridShape {
+    pub shape: Vec<usize>,
+}
+
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Run {
+    pub duration: f64,
+    #[serde(default = "hundredth")]
+    pub control_period: f64,
+    #[serde(default)]
+    pub seed: u64,
+    #[serde(default = "four")]
+    pub substeps: usize,
+}
+
+fn hundredth() -> f64 {
+    0.01
+}
+fn four() -> usize {
+    4
+}
+
+/// `p(t) = centre + (size_x sin ωt, size_y sin 2ωt, size_z sin ωt)` with `ω = 2π/period`:
+/// a figure-eight seen from above that climbs on one lobe and sinks on the other. The
+/// vehicle starts at rest on `p(0) = centre`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct FigureEight {
+    #[serde(default = "centre")]
+    pub centre: [f64; 3],
+    #[serde(default = "size")]
+    pub size: [f64; 3],
+    #[serde(default = "eight_period")]
+    pub period: f64,
+}
+
+fn centre() -> [f64; 3] {
+    [0.0, 0.0, 1.4]
+}
+fn size() -> [f64; 3] {
+    [1.6, 1.4, 0.5]
+}
+fn eight_period() -> f64 {
+    16.0
+}
+
+impl Default for FigureEight {
+    fn default() -> Self {
+        FigureEight { centre: centre(), size: size(), period: eight_period() }
+    }
+}
+
+impl FigureEight {
+    /// Position, velocity and acceleration at `t`.
+    pub fn at(&self, t: f64) -> [[f64; 3]; 3] {
+        let w = 2.0 * std::f64::consts::PI / self.period;
+        let harmonic = [1.0, 2.0, 1.0];
+        let mut out = [[0.0; 3]; 3];
+        for k in 0..3 {
+            let (a, f) = (self.size[k], harmonic[k] * w);
+            out[0][k] = self.centre[k] + a * (f * t).sin();
+            out[1][k] = a * f * (f * t).cos();
+            out[2][k] = -a * f * f * (f * t).sin();
+        }
+        out
+    }
+
+    fn validate(&self) -> Result<()> {
+        if !(self.period.is_finite() && self.period > 0.0) {
+            return Err(Error::input("reference.period", format!("expected a period > 0, got {}", self.period)));
+        }
+        if !self.centre.iter().chain(&self.size).all(|v| v.is_finite()) {
+            return Err(Error::input("reference.centre", "expected finite centre and size"));
+        }
+        Ok(())
+    }
+}
+
+/// LQR stage weights per subsystem state, by role: the subsystem's first state (a position),
+/// its second (a velocity), and the rest (angles, rates); `input` weights its one input.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct LqrWeights {
+    #[serde(default = "w_position")]
+    pub position: f64,
+    #[serde(default = "w_velocity")]
+    pub velocity: f64,
+    #[serde(default = "w_other")]
+    pub other: f64,
+    #[serde(default = "w_input")]
+    pub input: f64,
+}
+
+fn w_position() -> f64 {
+    4.0
+}
+fn w_velocity() -> f64 {
+    1.0
+}
+fn w_other() -> f64 {
+    0.1
+}
+fn w_input() -> f64 {
+    1.0
+}
+
+impl Default for LqrWeights {
+    fn default() -> Self {
+        LqrWeights { position: w_position(), velocity: w_velocity(), other: w_other(), input: w_input() }
+    }
+}
+
+impl Quad10DConfig {
+    /// Reads a config with `--set` overrides; every error names its key.
+    pub fn from_table(mut table: toml::Table, overrides: &[String]) -> Result<Quad10DConfig> {
+        hjr::app::config::apply_overrides(&mut table, overrides)?;
+        let config: Quad10DConfig = serde_path_to_error::deserialize(toml::Value::Table(table)).map_err(|e| {
+            let key = e.path().to_string();
+            let key = if key == "." { String::new() } else { key };
+            Error::input(key, e.into_inner().message().to_string())
+        })?;
+        config.validate()?;
+        Ok(config)
+    }
+
+    fn validate(&self) -> Result<()> {
+        let r = &self.run;
+        let positive = |key: &str, v: f64| {
+            if v.is_finite() && v > 0.0 {
+                Ok(())
+            } else {
+                Err(Error::input(key, format!("expected a finite number > 0, got {v}")))
+            }
+        };
+        positive("run.duration", r.duration)?;
+        positive("run.control_period", r.control_period)?;
+        if r.control_period > r.duration {
+            return Err(Error::input("run.control_period", "expected a control period shorter than run.duration"));
+        }
+        if r.substeps == 0 {
+            return Err(Error::input("run.substeps", "expected at least 1 RK4 step per control period"));
+        }
+        positive("filter.margin", self.filter.margin)?;
+        self.wind.validate(r.duration)?;
+        self.reference.validate()?;
+        let c = &self.controller;
+        for (key, w) in
+            [("controller.position", c.position), ("controller.velocity", c.velocity), ("controller.other", c.other)]
+        {
+            if !(w.is_finite() && w > 0.0) {
+                return Err(Error::input(key, format!("expected a weight > 0, got {w}")));
+            }
+        }
+        positive("controller.input", c.input)?;
+        let l = &self.learning;
+        if l.window == 0 || l.max_samples < 2 {
+            return Err(Error::input("learning.window", "expected window >= 1 and max_samples >= 2"));
+        }
+        positive("learning.sample_every", l.sample_every)?;
+        positive("learning.refit_every", l.refit_every)?;
+        positive("learning.confidence", l.confidence)?;
+        positive("learning.prior", l.prior)?;
+        positive("learning.seconds_per_step", l.seconds_per_step)?;
+        Ok(())
+    }
+}
+
+/// One control step of the log.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Step {
+    pub t: f64,
+    pub x: [f64; 10],
+    /// Applied inputs `(Sx, Sy, Tz)`.
+    pub u: [f64; 3],
+    pub u_perf: [f64; 3],
+    pub reference: [f64; 3],
+    pub wind: [f64; 3],
+    /// Per subsystem (x, y, z): value, level, whether the filter overrode.
+    pub value: [f64; 3],
+    pub level: [f64; 3],
+    pub overridden: [bool; 3],
+    /// Per subsystem: the positions the live set `{V ≤ level}` spans along its axis with the
+    /// other states as they are (NaN when none).
+    pub safe_lo: [f64; 3],
+    pub safe_hi: [f64; 3],
+}
+
+/// One landed (or failed) update of one subsystem.
+#[derive(Debug, Clone, PartialEq)]
+pub struct UpdateRow {
+    pub subsystem: String,
+    pub trigger: String,
+    pub t_start: f64,
+    pub t_end: f64,
+    pub seconds: f64,
+    /// Seconds of the GP fit and the bound on the grid (before the solve).
+    pub bound_seconds: f64,
+    pub steps: usize,
+    pub safe_fraction: f64,
+    pub failed: bool,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Summary {
+    /// Control steps that ended outside the constraint set.
+    pub violations: usize,
+    /// Contractions per subsystem (x, y, z) and in all.
+    pub contractions: usize,
+    pub contractions_per_subsystem: [usize; 3],
+    /// Share of control steps each subsystem's filter overrode.
+    pub override_fraction: [f64; 3],
+    /// Seconds of the updates' solves (each subsystem's own; they run in parallel), and of
+    /// a whole decomposed update (the slowest subsystem of a round).
+    pub update_seconds_mean: f64,
+    pub update_seconds_max: f64,
+    pub updates: usize,
+    pub failed_updates: usize,
+    /// Tracking RMSE (m, 3-D position) before the wind and after it started.
+    pub rmse_before_wind: f64,
+    pub rmse_after_wind: f64,
+    pub steps: usize,
+    pub wall_seconds: f64,
+}
+
+pub struct Outcome {
+    pub steps: Vec<Step>,
+    pub updates: Vec<UpdateRow>,
+    pub summary: Summary,
+    /// The constraint's bounds on `(px, py, pz)` (for figures).
+    pub room: [(f64, f64); 3],
+    pub wind_start: f64,
+    pub wind_corner: [f64; 3],
+}
+
+/// One subsystem's share of the loop.
+struct Part {
+    sub: Subsystem,
+    system: System,
+    online: OnlineSafety,
+    live: Arc<Live>,
+    contraction: Contraction,
+    regulator: Lqr,
+    /// The input that holds the operating point (least squares of `G u = −f0`).
+    hover: f64,
+    /// How much the input accelerates the subsystem's velocity (its second state), for the
+    /// reference's feedforward; 0 where it acts through other states (the lateral axes).
+    accel: f64,
+    control: (f64, f64),
+    /// An update solved and waiting for its modelled landing time, and the measurement count
+    /// its data held.
+    pending: Option<(f64, Arc<Live>, usize)>,
+    contractions: usize,
+    overrides: usize,
+}
+
+fn column(terms: &AffineTerms, n: usize, j: usize) -> DVector<f64> {
+    DVector::from_iterator(n, (0..n).map(|i| terms.g[i][j]))
+}
+
+/// The LQR of a subsystem's model linearized at `op` (central differences of `f0 + G u`).
+fn regulator(system: &System, op: &[f64], weights: &LqrWeights, h: f64, key: &str) -> Result<(Lqr, f64, f64)> {
+    let dims = system.dims();
+    let n = dims.state;
+    if dims.control != 1 {
+        return Err(Error::input(key, format!("expected one input per subsystem, got {}", dims.control)));
+    }
+    let terms_at = |x: &[f64]| -> Result<AffineTerms> {
+        let mut t = AffineTerms::new(dims);
+        if !system.affine(x, &mut t) {
+            return Err(Error::input(key, "expected a control-affine model"));
+        }
+        Ok(t)
+    };
+    let at_op = terms_at(op)?;
+    let g = column(&at_op, n, 0);
+    let f0 = DVector::from_iterator(n, (0..n).map(|i| at_op.f0[i]));
+    let hover = -g.dot(&f0) / g.norm_squared();
+    let mut a = DMatrix::zeros(n, n);
+    for k in 0..n {
+        let eps = 1e-6 * (1.0 + op[k].abs());
+        let (mut plus, mut minus) = (op.to_vec(), op.to_vec());
+        plus[k] += eps;
+        minus[k] -= eps;
+        let (tp, tm) = (terms_at(&plus)?, terms_at(&minus)?);
+        for i in 0..n {
+            a[(i, k)] = (tp.f0[i] + tp.g[i][0] * hover - tm.f0[i] - tm.g[i][0] * hover) / (2.0 * eps);
+        }
+    }
+    let b = DMatrix::from_column_slice(n, 1, g.as_slice());
+    let q = DMatrix::from_diagonal(&DVector::from_iterator(
+        n,
+        (0..n).map(|i| match i {
+            0 => weights.position,
+            1 => weights.velocity,
+            _ => weights.other,
+        }),
+    ));
+    let r = DMatrix::from_element(1, 1, weights.input);
+    let accel = if n > 1 { g[1] } else { 0.0 };
+    Ok((lqr(&a, &b, &q, &r, h, key)?, hover, accel))
+}
+
+fn rk4(system: &System, x: &mut [f64], u: &[f64], d: &[f64], h: f64) {
+    let n = x.len();
+    let rate = |y: &[f64]| {
+        let mut out = vec![0.0; n];
+        system.rate(y, u, d, &mut out);
+        out
+    };
+    let k1 = rate(x);
+    let y: Vec<f64> = (0..n).map(|i| x[i] + 0.5 * h * k1[i]).collect();
+    let k2 = rate(&y);
+    let y: Vec<f64> = (0..n).map(|i| x[i] + 0.5 * h * k2[i]).collect();
+    let k3 = rate(&y);
+    let y: Vec<f64> = (0..n).map(|i| x[i] + h * k3[i]).collect();
+    let k4 = rate(&y);
+    (0..n).for_each(|i| x[i] += h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]));
+}
+
+/// The GP-learned bound of every wind component over position, projected onto `part`'s
+/// subsystem (the worst case over the positions it lacks) on its grid.
+fn learned_bound(
+    samples: &[([f64; 3], [f64; 3])],
+    learning: &Learning,
+    seed: u64,
+    sub: &Subsystem,
+    ranges: &[(f64, f64)],
+    problem: &Problem,
+) -> Result<DisturbanceBounds> {
+    let settings =
+        Settings { confidence: learning.confidence, max_samples: learning.max_samples, seed, ..Settings::default() };
+    let mut components = Vec::new();
+    for &j in &sub.disturbances {
+        let mut s = Samples::new(3);
+        for (p, d) in samples {
+            s.push(p, d[j], 0.0)?;
+        }
+        let gp = GaussianProcess::fit(&s, settings.clone())?;
+        components.push(Component::fitted(j, vec![0, 4, 8], Arc::new(gp)));
+    }
+    let model = GaussianProcessModel {
+        prior: Prior { lo: vec![-learning.prior; 3], hi: vec![learning.prior; 3] },
+        data: None,
+        inputs: None,
+        components,
+        min_width: learning.min_width,
+        support_margin: 0.5,
+        // Lattice points per length scale over the positions a subsystem lacks (the slack
+        // between them is added to the bound, so coarse stays conservative): 8 made each
+        // update's projection cost tens of seconds of GP variances at 17^4.
+        projection_resolution: 2.0,
+        settings,
+    };
+    let projected = model.project(&sub.disturbances, &sub.states, ranges)?;
+    DisturbanceBounds::of(&*projected, &problem.grid)
+}
+
+/// The positions along `axis` of `live`'s grid where `V ≤ level` with the subsystem's other
+/// states at `state` (NaN when none).
+fn safe_span(safety: &SafetyController, state: &[f64], level: f64) -> (f64, f64) {
+    let mut x = state.to_vec();
+    let inside: Vec<f64> = safety
+        .grid
+        .axis_coordinates(0)
+        .into_iter()
+        .filter(|&p| {
+            x[0] = p;
+            safety.value(&x) <= level
+        })
+        .collect();
+    match (inside.first(), inside.last()) {
+        (Some(&lo), Some(&hi)) => (lo, hi),
+        _ => (f64::NAN, f64::NAN),
+    }
+}
+
+/// Runs the demo; `progress` is told the simulated time now and then.
+pub fn run(config: &Quad10DConfig, progress: &mut dyn FnMut(f64, f64)) -> Result<Outcome> {
+    let wall = Instant::now();
+    let within =
+        |e: Error| Error { message: format!("{} (in the safety config {})", e.message, config.safety.display()), ..e };
+    let mut safety_set = config.safety_set.clone();
+    if let Some(grid) = &config.grid {
+        safety_set.push(format!("grid.shape={:?}", grid.shape));
+    }
+    let safety = Config::from_file(&config.safety, &safety_set).map_err(|e| {
+        if e.key == "grid.shape" {
+            Error { message: format!("{} (the learn config's grid.shape)", e.message), ..e }
+        } else {
+            within(e)
+        }
+    })?;
+    let shape: &dyn Shape = safety
+        .constraint
+        .as_deref()
+        .ok_or_else(|| Error::input("safety", "expected a viability config (with a [constraint])"))?;
+    let full = safety.dynamics.build().map_err(within)?;
+    let dims = full.dims();
+    if (dims.state, dims.control, dims.disturbance) != (10, 3, 3) {
+        return Err(Error::input(
+            "safety",
+            format!("expected the near-hover quadrotor (10 states, 3 inputs, 3 disturbances), got {dims:?}"),
+        ));
+    }
+    let ranges: Vec<(f64, f64)> = safety.grid.lo.iter().zip(&safety.grid.hi).map(|(&l, &h)| (l, h)).collect();
+    let jobs = safety.jobs().map_err(within)?;
+    let (run, learning, wind, reference) = (&config.run, &config.learning, &config.wind, &config.reference);
+    let dt = run.control_period;
+    let start = reference.at(0.0)[0];
+    let mut parts: Vec<Part> = Vec::new();
+    let mut solved: Vec<Vec<f64>> = Vec::new();
+    for (n, job) in jobs.iter().enumerate() {
+        let Some(sub) = job.subsystem.clone() else {
+            return Err(Error::input("safety", "expected a decomposed safety config (solve.decompose = true)"));
+        };
+        if sub.controls.len() != 1 || sub.disturbances.len() != 1 {
+            return Err(Error::input(
+                "safety",
+                format!("subsystem {}: expected one input and one disturbance", sub.name),
+            ));
+        }
+        // Identical subsystems (x and y at first) are solved once.
+        let twin = (0..n).find(|&i| hjr::app::run::same_job(&jobs[i], job));
+        let values = match twin {
+            Some(i) => solved[i].clone(),
+            None => job.system.solve(&job.fine, None, &mut Silent)?.values.to_f64(),
+        };
+        solved.push(values.clone());
+        let axis = sub.states[0];
+        let mut op = vec![0.0; sub.states.len()];
+        op[0] = start[[0, 4, 8].iter().position(|&k| k == axis).unwrap_or(0)];
+        let key = format!("controller ({})", sub.name);
+        let (regulator, hover, accel) = regulator(&job.system, &op, &config.controller, dt, &key)?;
+        let control = match job.system.control() {
+            SetShape::Box { lo, hi } => (lo[0], hi[0]),
+            _ => (f64::NEG_INFINITY, f64::INFINITY),
+        };
+        let mut online = OnlineSafety::new(job.system.clone(), job.fine.clone(), values, learning.on_tighter)?;
+        online.compare_cold = false;
+        let live = online.live();
+        parts.push(Part {
+            sub,
+            system: job.system.clone(),
+            accel,
+            online,
+            live,
+            contraction: Contraction::default(),
+            regulator,
+            hover,
+            control,
+            pending: None,
+            contractions: 0,
+            overrides: 0,
+        });
+    }
+    let filter = match config.filter.rule {
+        FilterRule::Switch => SafetyFilter::switch(config.filter.margin),
+        FilterRule::Qp => SafetyFilter::minimally_invasive(config.filter.margin),
+    };
+    let mut rng = Rng::new(run.seed ^ 0x10D);
+    let mut meter = DisturbanceMeter::new(learning.window)?;
+    let mut samples: Vec<([f64; 3], [f64; 3])> = Vec::new();
+    let mut x = [0.0; 10];
+    (x[0], x[4], x[8]) = (start[0], start[1], start[2]);
+    let periods = (run.duration / dt).round() as usize;
+    let sample_stride = ((learning.sample_every / dt).round() as usize).max(1);
+    let refit_stride = ((learning.refit_every / dt).round() as usize).max(1);
+    let (mut log, mut rows) = (Vec::with_capacity(periods), Vec::new());
+    let mut violations = 0;
+    let mut round_seconds: Vec<f64> = Vec::new();
+    for k in 0..periods {
+        let t = k as f64 * dt;
+        for part in parts.iter_mut() {
+            if let Some((lands_at, _, _)) = &part.pending {
+                if t >= *lands_at {
+                    let (_, live, learned_from) = part.pending.take().expect("checked above");
+                    part.live = live;
+                    let live = part.live.clone();
+                    part.contraction.land(learning.release, learned_from, |xs, d| {
+                        live.problem.disturbance.at_point(&live.problem.grid, xs).contains(d, 1e-9)
+                    });
+                }
+            }
+        }
+        let [p_ref, v_ref, a_ref] = reference.at(t);
+        let mut step_u = [0.0; 3];
+        let (mut u_perf, mut value, mut level, mut overridden) = ([0.0; 3], [0.0; 3], [0.0; 3], [false; 3]);
+        let (mut safe_lo, mut safe_hi) = ([f64::NAN; 3], [f64::NAN; 3]);
+        for (i, part) in parts.iter_mut().enumerate() {
+            let xs: Vec<f64> = part.sub.states.iter().map(|&s| x[s]).collect();
+            let axis = [0, 4, 8].iter().position(|&a| a == part.sub.states[0]).unwrap_or(i);
+            let mut target = vec![0.0; xs.len()];
+            target[0] = p_ref[axis];
+            if target.len() > 1 {
+                target[1] = v_ref[axis];
+            }
+            let feedforward = if part.accel != 0.0 { a_ref[axis] / part.accel } else { 0.0 };
+            let error = DVector::from_iterator(xs.len(), xs.iter().zip(&target).map(|(a, b)| a - b));
+            let u = part.hover + feedforward - (&part.regulator.gain * error)[0];
+            let u = u.clamp(part.control.0, part.control.1);
+            let safety = SafetyController::new(&part.system, &part.live.problem, &part.live.values);
+            let filtered = filter.apply(&safety, part.contraction.level(), &xs, &[u])?;
+            let c = part.sub.controls[0];
+            step_u[c] = filtered.u[0];
+            u_perf[c] = u;
+            value[i] = filtered.value;
+            level[i] = part.contraction.level();
+            overridden[i] = filtered.overridden;
+            part.overrides += filtered.overridden as usize;
+            (safe_lo[i], safe_hi[i]) = safe_span(&safety, &xs, level[i]);
+        }
+        let (mean, std) = wind.distribution([x[0], x[4], x[8]], t);
+        let gust = mean.map(|m| m + std * rng.normal());
+        let before = x;
+        for _ in 0..run.substeps {
+            rk4(&full, &mut x, &step_u, &gust, dt / run.substeps as f64);
+        }
+        if !x.iter().all(|v| v.is_finite()) {
+            return Err(Error::numerical("the simulated state left the representable range"));
+        }
+        violations += (shape.value(&x) > 0.0) as usize;
+        let d_meas = meter.push(&full, &before, &step_u, &x, dt)?;
+        let mid: Vec<f64> = before.iter().zip(&x).map(|(a, b)| 0.5 * (a + b)).collect();
+        let mut contracted = false;
+        if k % sample_stride == 0 && k >= learning.window {
+            samples.push(([mid[0], mid[4], mid[8]], [d_meas[0], d_meas[1], d_meas[2]]));
+            if samples.len() > learning.max_samples {
+                samples.remove(0);
+            }
+            for (i, part) in parts.iter_mut().enumerate() {
+                let xs: Vec<f64> = part.sub.states.iter().map(|&s| mid[s]).collect();
+                let ds: Vec<f64> = part.sub.disturbances.iter().map(|&j| d_meas[j]).collect();
+                let bound = part.live.problem.disturbance.at_point(&part.live.problem.grid, &xs);
+                if part.contraction.observe(value[i], &xs, &ds, &bound, 1e-9) {
+                    part.contractions += 1;
+                    contracted = true;
+                }
+            }
+        }
+        let scheduled = k > 0 && k % refit_stride == 0;
+        let idle = parts.iter().all(|p| p.pending.is_none() && !p.online.busy());
+        if (contracted || scheduled) && idle && samples.len() >= 2 {
+            let trigger = if contracted { "contraction" } else { "schedule" };
+            let mut slowest: f64 = 0.0;
+            for part in parts.iter_mut() {
+                let (snapshot, settings, seed, sub, ranges) =
+                    (samples.clone(), learning.clone(), run.seed, part.sub.clone(), ranges.clone());
+                let learned_from = part.contraction.observed();
+                part.online
+                    .request(trigger, move |p: &Problem| learned_bound(&snapshot, &settings, seed, &sub, &ranges, p));
+                part.pending = Some((f64::INFINITY, part.live.clone(), learned_from));
+            }
+            for part in parts.iter_mut() {
+                for event in part.online.wait() {
+                    match event {
+                        Event::Swapped(r) => {
+                            let lands_at = t + r.steps as f64 * learning.seconds_per_step;
+                            slowest = slowest.max(r.bound_seconds + r.solve_seconds);
+                            rows.push(UpdateRow {
+                                subsystem: part.sub.name.clone(),
+                                trigger: r.trigger.clone(),
+                                t_start: t,
+                                t_end: lands_at,
+                                seconds: r.solve_seconds,
+                                bound_seconds: r.bound_seconds,
+                                steps: r.steps,
+                                safe_fraction: r.safe_fraction,
+                                failed: false,
+                            });
+                            let learned_from = part.pending.as_ref().map_or(0, |p| p.2);
+                            part.pending = Some((lands_at, part.online.live(), learned_from));
+                        }
+                        Event::Failed { trigger, .. } => {
+                            rows.push(UpdateRow {
+                                subsystem: part.sub.name.clone(),
+                                trigger,
+                                t_start: t,
+                                t_end: t,
+                                seconds: 0.0,
+                                bound_seconds: 0.0,
+                                steps: 0,
+                                safe_fraction: f64::NAN,
+                                failed: true,
+                            });
+                            part.pending = None;
+                        }
+                        Event::Cold(_) => {}
+                    }
+                }
+                if part.pending.as_ref().is_some_and(|p| p.0.is_infinite()) {
+                    part.pending = None;
+                }
+            }
+            round_seconds.push(slowest);
+        }
+        log.push(Step {
+            t,
+            x,
+            u: step_u,
+            u_perf,
+            reference: p_ref,
+            wind: gust,
+            value,
+            level,
+            overridden,
+            safe_lo,
+            safe_hi,
+        });
+        if k % 100 == 0 {
+            progress(t, run.duration);
+        }
+    }
+    let rmse = |steps: &mut dyn Iterator<Item = &Step>| {
+        let (sum, n) = steps.fold((0.0, 0usize), |(s, n), st| {
+            let e: f64 = [0usize, 4, 8].iter().zip(&st.reference).map(|(&k, r)| (st.x[k] - r).powi(2)).sum();
+            (s + e, n + 1)
+        });
+        if n == 0 {
+            f64::NAN
+        } else {
+            (sum / n as f64).sqrt()
+        }
+    };
+    let per = |f: &dyn Fn(&Part) -> usize| -> [usize; 3] {
+        let mut out = [0; 3];
+        parts.iter().enumerate().take(3).for_each(|(i, p)| out[i] = f(p));
+        out
+    };
+    let contractions_per_subsystem = per(&|p| p.contractions);
+    let overrides = per(&|p| p.overrides);
+    let summary = Summary {
+        violations,
+        contractions: contractions_per_subsystem.iter().sum(),
+        contractions_per_subsystem,
+        override_fraction: overrides.map(|o| o as f64 / log.len().max(1) as f64),
+        update_seconds_mean: if round_seconds.is_empty() {
+            f64::NAN
+        } else {
+            round_seconds.iter().sum::<f64>() / round_seconds.len() as f64
+        },
+        update_seconds_max: round_seconds.iter().copied().fold(f64::NAN, f64::max),
+        updates: round_seconds.len(),
+        failed_updates: rows.iter().filter(|r| r.failed).count(),
+        rmse_before_wind: rmse(&mut log.iter().filter(|s| s.t < wind.start_time)),
+        rmse_after_wind: rmse(&mut log.iter().filter(|s| s.t >= wind.start_time)),
+        steps: log.len(),
+        wall_seconds: wall.elapsed().as_secs_f64(),
+    };
+    let room = [0usize, 4, 8].map(|k| room_extent(shape, k, &ranges));
+    Ok(Outcome { steps: log, updates: rows, summary, room, wind_start: wind.start_time, wind_corner: wind.corner })
+}
+
+/// The extent of the constraint set along state `k` with the other states at the middle of
+/// the grid's range, sampled finely over it; the grid's range where that misses the set.
+fn room_extent(shape: &dyn Shape, k: usize, ranges: &[(f64, f64)]) -> (f64, f64) {
+    let mut x: Vec<f64> = ranges.iter().map(|&(lo, hi)| 0.5 * (lo + hi)).collect();
+    let (lo, hi) = ranges[k];
+    let inside: Vec<f64> = (0..=4000)
+        .map(|i| lo + (hi - lo) * i as f64 / 4000.0)
+        .filter(|&p| {
+            x[k] = p;
+            shape.value(&x) <= 0.0
+        })
+        .collect();
+    match (inside.first(), inside.last()) {
+        (Some(&a), Some(&b)) => (a, b),
+        _ => (lo, hi),
+    }
+}
+
+/// Whether a config table is the 10-D demo's (`experiment = "quad10d"`).
+pub fn is_quad10d(table: &toml::Table) -> bool {
+    table.get("experiment").and_then(|v| v.as_str()) == Some("quad10d")
+}
+
+/// The config's path-relative reading, for the CLI.
+pub fn read(path: &Path, overrides: &[String]) -> Result<Quad10DConfig> {
+    let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
+    let table = hjr::app::config::parse_table(&text)?;
+    Quad10DConfig::from_table(table, overrides)
+}
