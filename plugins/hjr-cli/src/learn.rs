@@ -7,6 +7,19 @@ use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 use std::io::{IsTerminal, Write};
 use std::path::Path;
 
+/// A progress bar on a terminal's stderr (none when `quiet` or not a terminal).
+pub(crate) fn progress_bar(quiet: bool) -> Option<ProgressBar> {
+    (!quiet && std::io::stderr().is_terminal()).then(|| {
+        let bar = ProgressBar::with_draw_target(Some(1000), ProgressDrawTarget::stderr());
+        bar.set_style(
+            ProgressStyle::with_template("{spinner} {msg} [{bar:30}] eta {eta}")
+                .unwrap_or_else(|_| ProgressStyle::default_bar())
+                .progress_chars("=> "),
+        );
+        bar
+    })
+}
+
 pub fn run(config: &Path, out: &Path, seed: Option<u64>, set: &[String], quiet: bool) -> Result<()> {
     let mut overrides = set.to_vec();
     if let Some(seed) = seed {
@@ -25,15 +38,7 @@ pub fn run(config: &Path, out: &Path, seed: Option<u64>, set: &[String], quiet: 
     if out.exists() && !out.is_dir() {
         return Err(Error::input("--out", format!("{} exists and is not a directory", out.display())));
     }
-    let bar = (!quiet && std::io::stderr().is_terminal()).then(|| {
-        let bar = ProgressBar::with_draw_target(Some(1000), ProgressDrawTarget::stderr());
-        bar.set_style(
-            ProgressStyle::with_template("{spinner} {msg} [{bar:30}] eta {eta}")
-                .unwrap_or_else(|_| ProgressStyle::default_bar())
-                .progress_chars("=> "),
-        );
-        bar
-    });
+    let bar = progress_bar(quiet);
     let mut progress = |t: f64, total: f64| {
         if let Some(bar) = &bar {
             bar.set_position((t / total * 1000.0) as u64);

@@ -2,13 +2,12 @@
 //! summary and two figures — the x–y trajectory seen from above, coloured by phase, and each
 //! axis's position with its subsystem's safe bounds over time.
 
-use crate::plot::register_font;
+use crate::learn_plot::{draw_atomically, Drawn};
 use hjr::app::output::write_atomically;
 use hjr::{Error, Result};
 use hjr_learn::quad10d::{Outcome, Quad10DConfig, Step, UpdateRow};
-use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 use plotters::prelude::*;
-use std::io::{IsTerminal, Write};
+use std::io::Write;
 use std::path::Path;
 
 const SUBSYSTEMS: [&str; 3] = ["x", "y", "z"];
@@ -17,15 +16,7 @@ pub fn run(config: &Quad10DConfig, out: &Path, quiet: bool) -> Result<()> {
     if out.exists() && !out.is_dir() {
         return Err(Error::input("--out", format!("{} exists and is not a directory", out.display())));
     }
-    let bar = (!quiet && std::io::stderr().is_terminal()).then(|| {
-        let bar = ProgressBar::with_draw_target(Some(1000), ProgressDrawTarget::stderr());
-        bar.set_style(
-            ProgressStyle::with_template("{spinner} {msg} [{bar:30}] eta {eta}")
-                .unwrap_or_else(|_| ProgressStyle::default_bar())
-                .progress_chars("=> "),
-        );
-        bar
-    });
+    let bar = crate::learn::progress_bar(quiet);
     let mut progress = |t: f64, total: f64| {
         if let Some(bar) = &bar {
             bar.set_position((t / total * 1000.0) as u64);
@@ -109,30 +100,6 @@ fn write_updates(w: &mut dyn Write, updates: &[UpdateRow]) -> std::io::Result<()
         )?;
     }
     Ok(())
-}
-
-type Drawn = std::result::Result<(), Box<dyn std::error::Error>>;
-
-fn draw_atomically(
-    out: &Path,
-    size: (u32, u32),
-    paint: impl FnOnce(&DrawingArea<BitMapBackend, plotters::coord::Shift>) -> Drawn,
-) -> Result<()> {
-    register_font();
-    let file = out.file_name().ok_or_else(|| Error::input("--out", "expected a file path"))?.to_string_lossy();
-    let tmp = out.with_file_name(format!(".{file}.{}.tmp.png", std::process::id()));
-    let result = (|| -> Drawn {
-        let root = BitMapBackend::new(&tmp, size).into_drawing_area();
-        root.fill(&WHITE)?;
-        paint(&root)?;
-        root.present()?;
-        Ok(())
-    })();
-    if let Err(e) = result {
-        let _ = std::fs::remove_file(&tmp);
-        return Err(Error::io(out, e.to_string()));
-    }
-    std::fs::rename(&tmp, out).map_err(|e| Error::io(out, e))
 }
 
 /// The phase of a step: before the wind, contracted (some subsystem's level below 0), or

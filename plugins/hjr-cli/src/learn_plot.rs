@@ -47,7 +47,7 @@ pub fn figures(dir: &Path, name: &str, steps: &[Step], floor: f64, ceiling: f64,
         }
         let path = dir.join(w.file);
         let shown: Vec<&Step> = steps.iter().filter(|s| s.t >= w.from && s.t <= w.to).collect();
-        draw_atomically(&path, |root| {
+        draw_atomically(&path, (1200, 520), |root| {
             draw(root, &format!("{name}: {}", w.title), &shown, (w.from, w.to), floor, ceiling, shift)
         })?;
         written.push(path);
@@ -55,17 +55,19 @@ pub fn figures(dir: &Path, name: &str, steps: &[Step], floor: f64, ceiling: f64,
     Ok(written)
 }
 
-type Drawn = std::result::Result<(), Box<dyn std::error::Error>>;
+pub(crate) type Drawn = std::result::Result<(), Box<dyn std::error::Error>>;
 
-fn draw_atomically(
+/// Draws a `size` PNG into a temporary file beside `out`, then renames it into place.
+pub(crate) fn draw_atomically(
     out: &Path,
+    size: (u32, u32),
     paint: impl FnOnce(&DrawingArea<BitMapBackend, plotters::coord::Shift>) -> Drawn,
 ) -> Result<()> {
     register_font();
     let file = out.file_name().ok_or_else(|| Error::input("--out", "expected a file path"))?.to_string_lossy();
     let tmp = out.with_file_name(format!(".{file}.{}.tmp.png", std::process::id()));
     let result = (|| -> Drawn {
-        let root = BitMapBackend::new(&tmp, (1200, 520)).into_drawing_area();
+        let root = BitMapBackend::new(&tmp, size).into_drawing_area();
         root.fill(&WHITE)?;
         paint(&root)?;
         root.present()?;

@@ -230,42 +230,73 @@ fn per_step() -> f64 {
     5e-4
 }
 
+/// A config table with `--set` overrides applied, deserialized; errors name the key.
+pub(crate) fn deserialize<T: serde::de::DeserializeOwned>(mut table: toml::Table, overrides: &[String]) -> Result<T> {
+    hjr::app::config::apply_overrides(&mut table, overrides)?;
+    serde_path_to_error::deserialize(toml::Value::Table(table)).map_err(|e| {
+        let key = e.path().to_string();
+        let key = if key == "." { String::new() } else { key };
+        Error::input(key, e.into_inner().message().to_string())
+    })
+}
+
+pub(crate) fn positive(key: &str, v: f64) -> Result<()> {
+    if v.is_finite() && v > 0.0 {
+        Ok(())
+    } else {
+        Err(Error::input(key, format!("expected a finite number > 0, got {v}")))
+    }
+}
+
+/// The checks every loop's `[run]` timing and `[filter]` share.
+pub(crate) fn validate_timing(duration: f64, control_period: f64, substeps: usize, margin: f64) -> Result<()> {
+    positive("run.duration", duration)?;
+    positive("run.control_period", control_period)?;
+    if control_period > duration {
+        return Err(Error::input("run.control_period", "expected a control period shorter than run.duration"));
+    }
+    if substeps == 0 {
+        return Err(Error::input("run.substeps", "expected at least 1 RK4 step per control period"));
+    }
+    positive("filter.margin", margin)
+}
+
+impl Learning {
+    pub(crate) fn validate(&self) -> Result<()> {
+        if self.refit_hyper_every == 0 {
+            return Err(Error::input("learning.refit_hyper_every", "expected at least 1"));
+        }
+        if self.window == 0 || self.max_samples < 2 {
+            return Err(Error::input("learning.window", "expected window >= 1 and max_samples >= 2"));
+        }
+        positive("learning.sample_every", self.sample_every)?;
+        positive("learning.refit_every", self.refit_every)?;
+        positive("learning.confidence", self.confidence)?;
+        positive("learning.prior", self.prior)?;
+        positive("learning.seconds_per_step", self.seconds_per_step)?;
+        if !(self.min_width.is_finite() && self.min_width >= 0.0) {
+            return Err(Error::input("learning.min_width", "expected a width >= 0"));
+        }
+        Ok(())
+    }
+}
+
 impl LearnConfig {
     /// Reads a config with `--set` overrides; every error names its key.
     pub fn from_file(path: &Path, overrides: &[String]) -> Result<LearnConfig> {
         let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
-        let mut table = hjr::app::config::parse_table(&text).map_err(|mut e| {
+        let table = hjr::app::config::parse_table(&text).map_err(|mut e| {
             e.key = path.display().to_string();
             e
         })?;
-        hjr::app::config::apply_overrides(&mut table, overrides)?;
-        let config: LearnConfig = serde_path_to_error::deserialize(toml::Value::Table(table)).map_err(|e| {
-            let key = e.path().to_string();
-            let key = if key == "." { String::new() } else { key };
-            Error::input(key, e.into_inner().message().to_string())
-        })?;
+        let config: LearnConfig = deserialize(table, overrides)?;
         config.validate()?;
         Ok(config)
     }
 
     fn validate(&self) -> Result<()> {
         let r = &self.run;
-        let positive = |key: &str, v: f64| {
-            if v.is_finite() && v > 0.0 {
-                Ok(())
-            } else {
-                Err(Error::input(key, format!("expected a finite number > 0, got {v}")))
-            }
-        };
-        positive("run.duration", r.duration)?;
-        positive("run.control_period", r.control_period)?;
-        if r.control_period > r.duration {
-            return Err(Error::input("run.control_period", "expected a control period shorter than run.duration"));
-        }
-        if r.substeps == 0 {
-            return Err(Error::input("run.substeps", "expected at least 1 RK4 step per control period"));
-        }
-        positive("filter.margin", self.filter.margin)?;
+        validate_timing(r.duration, r.control_period, r.substeps, self.filter.margin)?;
         for (key, w) in [
             ("reward.tracking", self.reward.tracking),
             ("reward.velocity", self.reward.velocity),
@@ -280,21 +311,6 @@ impl LearnConfig {
         // A controller's settings are checked by building one (cheap: no training yet).
         self.controller.build(r.seed)?;
         self.reference.validate()?;
-        let l = &self.learning;
-        if l.refit_hyper_every == 0 {
-            return Err(Error::input("learning.refit_hyper_every", "expected at least 1"));
-        }
-        if l.window == 0 || l.max_samples < 2 {
-            return Err(Error::input("learning.window", "expected window >= 1 and max_samples >= 2"));
-        }
-        positive("learning.sample_every", l.sample_every)?;
-        positive("learning.refit_every", l.refit_every)?;
-        positive("learning.confidence", l.confidence)?;
-        positive("learning.prior", l.prior)?;
-        positive("learning.seconds_per_step", l.seconds_per_step)?;
-        if !(l.min_width.is_finite() && l.min_width >= 0.0) {
-            return Err(Error::input("learning.min_width", "expected a width >= 0"));
-        }
-        Ok(())
+        self.learning.validate()
     }
 }

@@ -108,7 +108,8 @@ fn safe_altitudes(safety: &SafetyController, vz: f64, level: f64) -> (f64, f64) 
     }
 }
 
-fn rk4(system: &System, x: &mut [f64], u: &[f64], d: &[f64], h: f64) {
+/// One classical Runge–Kutta step of `h` seconds of the true dynamics.
+pub(crate) fn rk4(system: &System, x: &mut [f64], u: &[f64], d: &[f64], h: f64) {
     let n = x.len();
     let rate = |y: &[f64]| {
         let mut out = vec![0.0; n];

@@ -11,6 +11,7 @@
 //! request.
 
 use crate::config::{Filter, FilterRule, Learning};
+use crate::experiment::rk4;
 use crate::lqr::{lqr, Lqr};
 use crate::wind::CornerWind;
 use hjr::app::config::Config;
@@ -177,57 +178,28 @@ impl Default for LqrWeights {
 }
 
 impl Quad10DConfig {
-    /// Reads a config with `--set` overrides; every error names its key.
-    pub fn from_table(mut table: toml::Table, overrides: &[String]) -> Result<Quad10DConfig> {
-        hjr::app::config::apply_overrides(&mut table, overrides)?;
-        let config: Quad10DConfig = serde_path_to_error::deserialize(toml::Value::Table(table)).map_err(|e| {
-            let key = e.path().to_string();
-            let key = if key == "." { String::new() } else { key };
-            Error::input(key, e.into_inner().message().to_string())
-        })?;
+    /// Reads a config table with `--set` overrides; every error names its key.
+    pub fn from_table(table: toml::Table, overrides: &[String]) -> Result<Quad10DConfig> {
+        let config: Quad10DConfig = crate::config::deserialize(table, overrides)?;
         config.validate()?;
         Ok(config)
     }
 
     fn validate(&self) -> Result<()> {
         let r = &self.run;
-        let positive = |key: &str, v: f64| {
-            if v.is_finite() && v > 0.0 {
-                Ok(())
-            } else {
-                Err(Error::input(key, format!("expected a finite number > 0, got {v}")))
-            }
-        };
-        positive("run.duration", r.duration)?;
-        positive("run.control_period", r.control_period)?;
-        if r.control_period > r.duration {
-            return Err(Error::input("run.control_period", "expected a control period shorter than run.duration"));
-        }
-        if r.substeps == 0 {
-            return Err(Error::input("run.substeps", "expected at least 1 RK4 step per control period"));
-        }
-        positive("filter.margin", self.filter.margin)?;
+        crate::config::validate_timing(r.duration, r.control_period, r.substeps, self.filter.margin)?;
         self.wind.validate(r.duration)?;
         self.reference.validate()?;
         let c = &self.controller;
-        for (key, w) in
-            [("controller.position", c.position), ("controller.velocity", c.velocity), ("controller.other", c.other)]
-        {
-            if !(w.is_finite() && w > 0.0) {
-                return Err(Error::input(key, format!("expected a weight > 0, got {w}")));
-            }
+        for (key, w) in [
+            ("controller.position", c.position),
+            ("controller.velocity", c.velocity),
+            ("controller.other", c.other),
+            ("controller.input", c.input),
+        ] {
+            crate::config::positive(key, w)?;
         }
-        positive("controller.input", c.input)?;
-        let l = &self.learning;
-        if l.window == 0 || l.max_samples < 2 {
-            return Err(Error::input("learning.window", "expected window >= 1 and max_samples >= 2"));
-        }
-        positive("learning.sample_every", l.sample_every)?;
-        positive("learning.refit_every", l.refit_every)?;
-        positive("learning.confidence", l.confidence)?;
-        positive("learning.prior", l.prior)?;
-        positive("learning.seconds_per_step", l.seconds_per_step)?;
-        Ok(())
+        self.learning.validate()
     }
 }
 
@@ -364,23 +336,6 @@ fn regulator(system: &System, op: &[f64], weights: &LqrWeights, h: f64, key: &st
     let r = DMatrix::from_element(1, 1, weights.input);
     let accel = if n > 1 { g[1] } else { 0.0 };
     Ok((lqr(&a, &b, &q, &r, h, key)?, hover, accel))
-}
-
-fn rk4(system: &System, x: &mut [f64], u: &[f64], d: &[f64], h: f64) {
-    let n = x.len();
-    let rate = |y: &[f64]| {
-        let mut out = vec![0.0; n];
-        system.rate(y, u, d, &mut out);
-        out
-    };
-    let k1 = rate(x);
-    let y: Vec<f64> = (0..n).map(|i| x[i] + 0.5 * h * k1[i]).collect();
-    let k2 = rate(&y);
-    let y: Vec<f64> = (0..n).map(|i| x[i] + 0.5 * h * k2[i]).collect();
-    let k3 = rate(&y);
-    let y: Vec<f64> = (0..n).map(|i| x[i] + h * k3[i]).collect();
-    let k4 = rate(&y);
-    (0..n).for_each(|i| x[i] += h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]));
 }
 
 /// The GP-learned bound of every wind component over position, projected onto `part`'s
