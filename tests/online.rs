@@ -73,3 +73,23 @@ fn a_failed_update_keeps_the_live_value_function() {
     assert!(online.wait().iter().any(|e| matches!(e, Event::Swapped(_))));
     assert_eq!(online.live().version, 1);
 }
+
+/// A march cut off by the horizon lies between the old fixed point and the new one: its set
+/// may be larger than the new bound allows, so the update fails and the old one stays.
+#[test]
+fn an_update_that_does_not_converge_is_not_swapped_in() {
+    let (system, problem) =
+        Config::from_toml(&common::example("quad2d.toml"), &["grid.shape=[41,41]".into()]).unwrap().resolve().unwrap();
+    let values = system.solve(&problem, None, &mut Silent).unwrap().values.to_f64();
+    let mut short = problem.clone();
+    short.stop.horizon = 0.05;
+    let mut online = OnlineSafety::new(system, short, values.clone(), OnTighter::Cold).unwrap();
+    online.compare_cold = false;
+    assert!(online.request("schedule", widened));
+    let events = online.wait();
+    match &events[..] {
+        [Event::Failed { error, .. }] => assert!(error.message.contains("did not converge"), "{}", error.message),
+        other => panic!("expected a failed update, got {other:?}"),
+    }
+    assert_eq!((online.live().version, &online.live().values), (0, &values));
+}

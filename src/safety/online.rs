@@ -244,6 +244,16 @@ where
     let solve_clock = Instant::now();
     let from = start.as_ref().map(Prepared::start);
     let outcome = system.solve_from(&problem, from, &mut Silent)?;
+    // Stopped by the horizon, a viability march lies between the old fixed point and the new
+    // one: its set may be larger than the new bound allows. It is not swapped in; the value
+    // function in force stays, and so does a contracted level.
+    if !outcome.converged {
+        return Err(Error::numerical(format!(
+            "the update did not converge by solve.horizon = {} ({} steps, safe fraction {:.4}): its set could be \
+             too large, so it is not used",
+            problem.stop.horizon, outcome.steps, outcome.safe_fraction
+        )));
+    }
     let solve_seconds = solve_clock.elapsed().as_secs_f64();
     let report = UpdateReport {
         trigger: trigger.to_string(),

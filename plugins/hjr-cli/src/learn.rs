@@ -84,6 +84,13 @@ pub fn run(config: &Path, out: &Path, seed: Option<u64>, set: &[String], quiet: 
             config.filter.margin, s.margin_needed, s.violations
         );
     }
+    if s.failed_updates > 0 {
+        eprintln!(
+            "note: {} updates failed (e.g. did not converge by solve.horizon: their sets could be too large) and were \
+             not used; the value function in force stayed, and so did a contracted level (updates.csv)",
+            s.failed_updates
+        );
+    }
     if s.released_uncovered > 0 {
         eprintln!(
             "note: {} measurements that left the bound were still outside the learned bound that released the level \

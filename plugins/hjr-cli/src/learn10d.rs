@@ -57,6 +57,13 @@ pub fn run(config: &Quad10DConfig, out: &Path, quiet: bool) -> Result<()> {
         s.wall_seconds,
         out.display()
     );
+    if s.failed_updates > 0 {
+        eprintln!(
+            "note: {} subsystem updates failed (e.g. did not converge by solve.horizon: their sets could be too large) \
+             and were not used; the value functions in force stayed, and so did contracted levels (updates.csv)",
+            s.failed_updates
+        );
+    }
     Ok(())
 }
 

@@ -108,6 +108,23 @@ fn safe_altitudes(safety: &SafetyController, vz: f64, level: f64) -> (f64, f64) 
     }
 }
 
+/// The loop's first value function: a converged viability solve, or an error (one cut off
+/// by the horizon may hold states the kernel does not).
+pub(crate) fn solve_initial(system: &System, problem: &Problem) -> Result<Vec<f64>> {
+    let outcome = system.solve(problem, None, &mut Silent)?;
+    if !outcome.converged {
+        return Err(Error::input(
+            "safety",
+            format!(
+                "{}: the initial safety solve did not converge by solve.horizon = {} ({} steps); its set could be \
+                 too large to fly on: raise solve.horizon or solve.tolerance in the safety config",
+                problem.name, problem.stop.horizon, outcome.steps
+            ),
+        ));
+    }
+    Ok(outcome.values.to_f64())
+}
+
 /// One classical Runge–Kutta step of `h` seconds of the true dynamics.
 pub(crate) fn rk4(system: &System, x: &mut [f64], u: &[f64], d: &[f64], h: f64) {
     let n = x.len();
@@ -227,7 +244,7 @@ pub fn run(config: &LearnConfig, progress: &mut dyn FnMut(f64, f64)) -> Result<O
             format!("expected a vertical vehicle (2 states, 1 control, 1 disturbance), got {dims:?}"),
         ));
     }
-    let values = system.solve(&problem, None, &mut Silent)?.values.to_f64();
+    let values = solve_initial(&system, &problem)?;
     let mut online = OnlineSafety::new(system.clone(), problem.clone(), values, config.learning.on_tighter)?;
     let mut live = online.live();
     let mut needed = margin_needed(&system, &live, config.filter.margin, config.run.control_period)?;

@@ -28,7 +28,7 @@ use hjr::safety::control::SafetyController;
 use hjr::safety::filter::SafetyFilter;
 use hjr::safety::measure::DisturbanceMeter;
 use hjr::safety::online::{Event, Live, OnlineSafety};
-use hjr::{AffineTerms, Error, Problem, Result, Silent, System};
+use hjr::{AffineTerms, Error, Problem, Result, System};
 use nalgebra::{DMatrix, DVector};
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
@@ -291,10 +291,6 @@ struct Part {
     overrides: usize,
 }
 
-fn column(terms: &AffineTerms, n: usize, j: usize) -> DVector<f64> {
-    DVector::from_iterator(n, (0..n).map(|i| terms.g[i][j]))
-}
-
 /// The LQR of a subsystem's model linearized at `op` (central differences of `f0 + G u`).
 fn regulator(system: &System, op: &[f64], weights: &LqrWeights, h: f64, key: &str) -> Result<(Lqr, f64, f64)> {
     let dims = system.dims();
@@ -310,7 +306,7 @@ fn regulator(system: &System, op: &[f64], weights: &LqrWeights, h: f64, key: &st
         Ok(t)
     };
     let at_op = terms_at(op)?;
-    let g = column(&at_op, n, 0);
+    let g = DVector::from_iterator(n, (0..n).map(|i| at_op.g[i][0]));
     let f0 = DVector::from_iterator(n, (0..n).map(|i| at_op.f0[i]));
     let hover = -g.dot(&f0) / g.norm_squared();
     let mut a = DMatrix::zeros(n, n);
@@ -444,7 +440,7 @@ pub fn run(config: &Quad10DConfig, progress: &mut dyn FnMut(f64, f64)) -> Result
         let twin = (0..n).find(|&i| hjr::app::run::same_job(&jobs[i], job));
         let values = match twin {
             Some(i) => solved[i].clone(),
-            None => job.system.solve(&job.fine, None, &mut Silent)?.values.to_f64(),
+            None => crate::experiment::solve_initial(&job.system, &job.fine)?,
         };
         solved.push(values.clone());
         let axis = sub.states[0];
@@ -563,15 +559,15 @@ pub fn run(config: &Quad10DConfig, progress: &mut dyn FnMut(f64, f64)) -> Result
         if (contracted || scheduled) && idle && samples.len() >= 2 {
             let trigger = if contracted { "contraction" } else { "schedule" };
             let mut slowest: f64 = 0.0;
+            // Every subsystem's update starts before any is waited for: they run in parallel.
             for part in parts.iter_mut() {
                 let (snapshot, settings, seed, sub, ranges) =
                     (samples.clone(), learning.clone(), run.seed, part.sub.clone(), ranges.clone());
-                let learned_from = part.contraction.observed();
                 part.online
                     .request(trigger, move |p: &Problem| learned_bound(&snapshot, &settings, seed, &sub, &ranges, p));
-                part.pending = Some((f64::INFINITY, part.live.clone(), learned_from));
             }
             for part in parts.iter_mut() {
+                let learned_from = part.contraction.observed();
                 for event in part.online.wait() {
                     match event {
                         Event::Swapped(r) => {
@@ -588,7 +584,6 @@ pub fn run(config: &Quad10DConfig, progress: &mut dyn FnMut(f64, f64)) -> Result
                                 safe_fraction: r.safe_fraction,
                                 failed: false,
                             });
-                            let learned_from = part.pending.as_ref().map_or(0, |p| p.2);
                             part.pending = Some((lands_at, part.online.live(), learned_from));
                         }
                         Event::Failed { trigger, .. } => {
@@ -603,13 +598,9 @@ pub fn run(config: &Quad10DConfig, progress: &mut dyn FnMut(f64, f64)) -> Result
                                 safe_fraction: f64::NAN,
                                 failed: true,
                             });
-                            part.pending = None;
                         }
                         Event::Cold(_) => {}
                     }
-                }
-                if part.pending.as_ref().is_some_and(|p| p.0.is_infinite()) {
-                    part.pending = None;
                 }
             }
             round_seconds.push(slowest);
