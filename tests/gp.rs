@@ -356,3 +356,113 @@ fn the_posterior_moves_no_more_than_its_projection_bounds_allow() {
         }
     }
 }
+
+/// A gust the data of a circular path pass through, off-centre in (px, pz).
+fn gust(px: f64, pz: f64) -> f64 {
+    0.8 * (-((px + 1.0).powi(2) + (pz - 1.0).powi(2)) / 0.5).exp()
+}
+
+/// Data along a path through two inputs leave most of their box unvisited, where the GP's
+/// band is its prior `±3σ_f`. With `support = "neighbourhood"` the learned bound applies
+/// only within `support_margin` length scales of a sample (the prior elsewhere); projected
+/// onto altitude, the worst case over px must still hold the dense hull of exactly that —
+/// computed here from the samples themselves — and not be much looser (a lattice cell that
+/// meets a neighbourhood brings the GP's band over the whole cell).
+#[test]
+fn a_neighbourhood_support_holds_the_dense_hull_and_is_narrower_than_the_box() {
+    use hjr::gp::model::{Component, GaussianProcessModel, Prior, Support};
+    use hjr::model::disturbance::DisturbanceModel;
+    use hjr::numerics::field::DisturbanceBounds;
+    use hjr::numerics::grid::Grid;
+    use std::sync::Arc;
+    let mut rng = Lcg(5);
+    let mut samples = Samples::new(2);
+    for i in 0..200 {
+        let t = std::f64::consts::TAU * i as f64 / 200.0;
+        let (px, pz) = (2.0 * t.cos(), 1.6 + 1.0 * t.sin());
+        samples.push(&[px, pz], gust(px, pz) + 0.03 * rng.normal(), 0.0).unwrap();
+    }
+    let gp = Arc::new(GaussianProcess::fit(&samples, Settings::default()).unwrap());
+    let model = |support: Support| GaussianProcessModel {
+        prior: Prior { lo: vec![-0.3; 3], hi: vec![0.3; 3] },
+        data: None,
+        inputs: None,
+        components: vec![Component::fitted(2, vec![0, 8], gp.clone())],
+        min_width: 0.0,
+        support_margin: 0.5,
+        support,
+        projection_resolution: 8.0,
+        settings: Settings::default(),
+    };
+    let mut ranges = vec![(-4.0, 4.0); 10];
+    ranges[0] = (-3.0, 3.0);
+    ranges[8] = (0.0, 3.2);
+    let z_grid = Grid::new(&[0.0, -4.0], &[3.2, 4.0], &[33, 3], &[]).unwrap();
+    let on_z = |support: Support| match DisturbanceBounds::of(
+        &*model(support).project(&[2], &[8, 9], &ranges).unwrap(),
+        &z_grid,
+    )
+    .unwrap()
+    {
+        DisturbanceBounds::PerNode(b) => b,
+        other => panic!("expected per-node bounds, got {other:?}"),
+    };
+    let (near, boxed) = (on_z(Support::Neighbourhood), on_z(Support::Box));
+    let near_a_sample = |x: &[f64]| {
+        (0..samples.len()).any(|i| {
+            let s = samples.input(i);
+            (0..2).map(|k| ((x[k] - s[k]) / gp.hyper.lengths[k]).powi(2)).sum::<f64>() <= 0.25
+        })
+    };
+    let (mut learned, mut narrower) = (0, 0);
+    for (k, &pz) in z_grid.axis_coordinates(0).iter().enumerate() {
+        // The dense hull over px (every 5 mm): the learned band near a sample, else the prior.
+        let (mut lo, mut hi, mut any) = (f64::INFINITY, f64::NEG_INFINITY, false);
+        for px in (0..1201).map(|i| -3.0 + 0.005 * i as f64) {
+            let (l, h) = if near_a_sample(&[px, pz]) {
+                any = true;
+                gp.predict(&[px, pz]).bounds(3.0)
+            } else {
+                (-0.3, 0.3)
+            };
+            lo = lo.min(l);
+            hi = hi.max(h);
+        }
+        let n = k * 3;
+        let (plo, phi) = (near.lo[n], near.hi[n]);
+        assert!(
+            plo <= lo + 1e-9 && phi >= hi - 1e-9,
+            "pz {pz}: projected {:?} misses the dense hull {:?}",
+            (plo, phi),
+            (lo, hi)
+        );
+        assert!(
+            plo > lo - 0.15 && phi < hi + 0.15,
+            "pz {pz}: projected {:?} far looser than {:?}",
+            (plo, phi),
+            (lo, hi)
+        );
+        if !any {
+            assert_eq!((plo, phi), (-0.3, 0.3), "pz {pz}: no sample near, the prior");
+        }
+        learned += any as usize;
+        narrower += (boxed.hi[n] - boxed.lo[n] > phi - plo + 0.05) as usize;
+    }
+    assert!(learned > 20, "the path crosses most altitudes: {learned} of 33");
+    assert!(narrower >= 12, "off the path the box's band is the GP's prior: narrower at {narrower} of 33");
+}
+
+/// `max_signal` bounds the fitted signal variance by a multiple of the samples' mean square
+/// (zero prior mean); a bound that cannot hold a signal is refused.
+#[test]
+fn the_signal_variance_stays_under_its_cap() {
+    let data = draw(60, 0.05, 3);
+    let mean_square = data.y.iter().map(|y| y * y).sum::<f64>() / data.len() as f64;
+    let free = GaussianProcess::fit(&data, Settings::default()).unwrap();
+    let cap = 0.1;
+    assert!(free.hyper.signal > 2.0 * cap * mean_square, "the cap must bind: {:?}", free.hyper);
+    let capped = GaussianProcess::fit(&data, Settings { max_signal: cap, ..Settings::default() }).unwrap();
+    assert!(capped.hyper.signal <= cap * mean_square * (1.0 + 1e-9), "{:?} vs {}", capped.hyper, cap * mean_square);
+    let refused = GaussianProcess::fit(&data, Settings { max_signal: 0.0, ..Settings::default() }).unwrap_err();
+    assert_eq!(refused.key, "max_signal");
+}

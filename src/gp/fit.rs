@@ -100,18 +100,20 @@ pub fn log_marginal_and_gradient(
 /// Box bounds on the parameters, scaled by the data: signal variance within 10⁻⁶…10³ of
 /// the sample variance, length scales within 10⁻²…10² of each input's range, noise variance
 /// within 10⁻⁸…10 of the sample variance, a constant mean within the samples' range.
-pub(crate) fn bounds(samples: &Samples, mean: PriorMean) -> (Vec<f64>, Vec<f64>) {
+pub(crate) fn bounds(samples: &Samples, mean: PriorMean, max_signal: f64, max_length: f64) -> (Vec<f64>, Vec<f64>) {
     let n = samples.len() as f64;
     let avg = samples.y.iter().sum::<f64>() / n;
     let var = (samples.y.iter().map(|y| (y - avg).powi(2)).sum::<f64>() / n).max(1e-12 * (1.0 + avg * avg));
-    let (mut lo, mut hi) = (vec![(1e-6 * var).ln()], vec![(1e3 * var).ln()]);
+    // The signal's scale: the second moment about the prior mean (about 0 for a zero mean).
+    let scale = if mean == PriorMean::Constant { var } else { var + avg * avg };
+    let (mut lo, mut hi) = (vec![(1e-6 * var).ln()], vec![(max_signal * scale).ln().max((1e-6 * var).ln())]);
     for k in 0..samples.dim {
         let (a, b) = (0..samples.len())
             .map(|j| samples.input(j)[k])
             .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), x| (a.min(x), b.max(x)));
         let range = (b - a).max(1e-9);
         lo.push((1e-2 * range).ln());
-        hi.push((1e2 * range).ln());
+        hi.push((max_length.max(1e-2) * range).ln());
     }
     lo.push((1e-8 * var).ln());
     hi.push((10.0 * var).ln());

@@ -71,6 +71,26 @@ pub struct Settings {
     /// Seeds the restarts (fits are reproducible).
     #[serde(default)]
     pub seed: u64,
+    /// The fitted signal variance `σ_f²` is at most this multiple of the samples' second
+    /// moment about the prior mean (their mean square for a zero mean, their variance for a
+    /// constant one): a hyper-prior against fits that explain data along a path by a huge
+    /// signal the data never show (whose band, away from the path, is `±confidence·σ_f`).
+    #[serde(default = "thousand")]
+    pub max_signal: f64,
+    /// Each fitted length scale is at most this multiple of the samples' extent along its
+    /// input: a hyper-prior against fits that call an input irrelevant (a length scale far
+    /// beyond the data), which a support measured in length scales would then extend to
+    /// the whole axis.
+    #[serde(default = "hundred")]
+    pub max_length: f64,
+}
+
+fn hundred() -> f64 {
+    100.0
+}
+
+fn thousand() -> f64 {
+    1e3
 }
 
 fn three() -> f64 {
@@ -96,6 +116,8 @@ impl Default for Settings {
             max_samples: two_thousand(),
             fit_samples: three_hundred(),
             seed: 0,
+            max_signal: thousand(),
+            max_length: hundred(),
         }
     }
 }
@@ -104,6 +126,18 @@ impl Settings {
     pub fn validate(&self) -> Result<()> {
         if !(self.confidence.is_finite() && self.confidence > 0.0) {
             return Err(Error::input("confidence", format!("expected a number > 0, got {}", self.confidence)));
+        }
+        if !(self.max_signal.is_finite() && self.max_signal > 1e-3) {
+            return Err(Error::input(
+                "max_signal",
+                format!("expected a multiple of the samples' second moment > 0.001, got {}", self.max_signal),
+            ));
+        }
+        if !(self.max_length.is_finite() && self.max_length > 0.01) {
+            return Err(Error::input(
+                "max_length",
+                format!("expected a multiple of the samples' extent > 0.01, got {}", self.max_length),
+            ));
         }
         if self.max_samples == 0 || self.fit_samples < 2 {
             return Err(Error::input("max_samples", "expected max_samples >= 1 and fit_samples >= 2"));
@@ -328,7 +362,7 @@ impl GaussianProcess {
 /// start and `restarts` seeded random points; returns the best.
 fn fit_hyper(samples: &Samples, settings: &Settings) -> Result<(Hyper, f64)> {
     let (cov, mean, dim) = (settings.covariance, settings.mean, samples.dim);
-    let (lo, hi) = fit::bounds(samples, mean);
+    let (lo, hi) = fit::bounds(samples, mean, settings.max_signal, settings.max_length);
     let mut objective = |p: &[f64]| log_marginal_and_gradient(samples, cov, mean, &fit::from_vector(p, dim, mean));
     let mut rng = crate::numerics::rng::SplitMix(settings.seed ^ 0x5EED);
     let mut best: Option<(Vec<f64>, f64)> = None;

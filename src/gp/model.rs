@@ -3,9 +3,13 @@
 //!
 //! Each disturbance component with data gets its own GP over chosen state coordinates; its
 //! bound at a state is `mean ± confidence·std` (std of a new measurement) inside the data's
-//! support — the box spanned by the samples' inputs, padded by `support_margin` length
-//! scales — never narrower than `min_width`, and the `prior` bound outside it. Components
-//! without data keep the prior bound.
+//! support, never narrower than `min_width`, and the `prior` bound outside it. The support
+//! is either the box spanned by the samples' inputs, padded by `support_margin` length
+//! scales (`support = "box"`, the default), or the points within `support_margin` length
+//! scales (scaled Euclidean distance) of some sample (`support = "neighbourhood"`: for data
+//! along a path through a space of several inputs, whose box is mostly unvisited, where the
+//! GP's band reverts to its prior `±confidence·σ_f`). Components without data keep the
+//! prior bound.
 //!
 //! A grid is evaluated once per distinct tuple of input coordinates (a GP over altitude on a
 //! 101 × 101 grid predicts 101 points), and fitted GPs and grid evaluations are cached for
@@ -95,6 +99,10 @@ pub struct GaussianProcessModel {
     /// (near the edge of the data the GP's own band widens).
     #[serde(default = "half")]
     pub support_margin: f64,
+    /// The shape of the data's support: their input box, padded, or the union of the
+    /// samples' neighbourhoods (see the module's documentation).
+    #[serde(default)]
+    pub support: Support,
     /// Projected onto a subsystem, a coordinate it lacks is sampled over the full grid's
     /// extent at this many points per fitted length scale; the bound is the hull over the
     /// cells between samples, each widened by how far the GP can move inside one, so no
@@ -104,6 +112,18 @@ pub struct GaussianProcessModel {
     pub projection_resolution: f64,
     #[serde(flatten)]
     pub settings: Settings,
+}
+
+/// Where the learned bound applies (outside: the prior).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Support {
+    /// The box of the samples' inputs, padded by `support_margin` length scales per axis.
+    #[default]
+    Box,
+    /// The points within `support_margin` length scales (scaled distance
+    /// `sqrt(Σ_k ((x_k − s_k)/ℓ_k)²)`) of some sample `s`.
+    Neighbourhood,
 }
 
 fn half() -> f64 {
@@ -217,10 +237,26 @@ impl GaussianProcessModel {
         self.prior.lo.len()
     }
 
-    /// The bound of component `j` at input `x` from prediction `p`; `support` is the box
-    /// of the data's inputs.
-    fn bound(&self, j: usize, x: &[f64], support: &[(f64, f64)], p: &super::Prediction) -> (f64, f64) {
-        if x.iter().zip(support).any(|(v, (a, b))| v < a || v > b) {
+    /// Whether input `x` lies in `gp`'s support (`padded` is the padded box of its data).
+    fn supports(&self, gp: &GaussianProcess, padded: &[(f64, f64)], x: &[f64]) -> bool {
+        match self.support {
+            Support::Box => x.iter().zip(padded).all(|(v, (a, b))| v >= a && v <= b),
+            Support::Neighbourhood => {
+                let samples = gp.samples();
+                let lengths = &gp.hyper.lengths;
+                let r2 = self.support_margin * self.support_margin;
+                (0..samples.len()).any(|i| {
+                    let s = samples.input(i);
+                    x.iter().zip(s).zip(lengths).map(|((v, c), l)| ((v - c) / l).powi(2)).sum::<f64>() <= r2
+                })
+            }
+        }
+    }
+
+    /// The bound of component `j` at a point of the support (`inside`) or not, from
+    /// prediction `p` there.
+    fn bound(&self, j: usize, inside: bool, p: &super::Prediction) -> (f64, f64) {
+        if !inside {
             return (self.prior.lo[j], self.prior.hi[j]);
         }
         let (lo, hi) = p.bounds(self.settings.confidence);
@@ -273,7 +309,10 @@ impl GaussianProcessModel {
         gp.predict_batch(&points)
             .iter()
             .enumerate()
-            .map(|(t, p)| self.bound(j, &points[t * d..(t + 1) * d], &support, p))
+            .map(|(t, p)| {
+                let x = &points[t * d..(t + 1) * d];
+                self.bound(j, self.supports(gp, &support, x), p)
+            })
             .unzip()
     }
 
@@ -335,6 +374,8 @@ impl GaussianProcessModel {
         let mean_slack = curved.min(gp.mean_norm() * std_slack);
         let support = self.support(gp);
         let inside = |slot: usize, v: f64| v >= support[slot].0 && v <= support[slot].1;
+        let neighbourhoods = (self.support == Support::Neighbourhood)
+            .then(|| Neighbourhoods::new(gp, slots, &lattice, self.support_margin));
         let corners = tuples(&lattice);
         let strides: Vec<usize> = (0..m).map(|k| counts[k + 1..].iter().product()).collect();
         let confidence = self.settings.confidence;
@@ -355,14 +396,63 @@ impl GaussianProcessModel {
                         })
                         .collect()
                 };
+                // Per sample, the present coordinates' part of the scaled squared distance.
+                let near = neighbourhoods.as_ref().map(|n| n.present(tuple));
                 // A present coordinate outside the support: the prior, whatever is missing.
                 let present_slots = slots.iter().enumerate().filter(|(_, s)| s.is_some()).map(|(k, _)| k);
-                if !present_slots.zip(tuple.iter()).all(|(slot, &v)| inside(slot, v)) {
+                let outside = match (&neighbourhoods, &near) {
+                    (Some(n), Some(near)) => near.iter().all(|&d| d > n.r2),
+                    _ => !present_slots.zip(tuple.iter()).all(|(slot, &v)| inside(slot, v)),
+                };
+                if outside {
                     return prior;
+                }
+                let range_inside = match &neighbourhoods {
+                    None => missing_slots.iter().zip(missing).all(|(&s, &(lo, hi))| inside(s, lo) && inside(s, hi)),
+                    // Until a cell is found not to lie in one sample's neighbourhood.
+                    Some(_) => true,
+                };
+                let mut uncovered = false;
+                // The first corner of every cell that meets the support.
+                let cells: usize = counts.iter().map(|n| n - 1).product();
+                let mut index = vec![0usize; m];
+                let mut meeting = Vec::new();
+                for cell in 0..cells {
+                    let (mut first, mut rest, mut meets) = (0, cell, true);
+                    for k in (0..m).rev() {
+                        let i = rest % (counts[k] - 1);
+                        rest /= counts[k] - 1;
+                        first += i * strides[k];
+                        index[k] = i;
+                        let (a, b) = (lattice[k][i], lattice[k][i + 1]);
+                        let (sa, sb) = support[missing_slots[k]];
+                        meets &= b >= sa && a <= sb;
+                    }
+                    if let (Some(n), Some(near)) = (&neighbourhoods, &near) {
+                        let (touches, covered) = n.cell(near, &index);
+                        meets = touches;
+                        uncovered |= !covered;
+                    }
+                    if meets {
+                        meeting.push(first);
+                    }
+                }
+                let corner_of = |first: usize, corner: usize| {
+                    first + (0..m).filter(|k| corner >> k & 1 == 1).map(|k| strides[k]).sum::<usize>()
+                };
+                // The GP at the corners of those cells only (a neighbourhood support is a thin
+                // tube around the data: most corners are never needed).
+                let mut needed = vec![false; corners.len()];
+                for &first in &meeting {
+                    (0..1usize << m).for_each(|corner| needed[corner_of(first, corner)] = true);
                 }
                 let values: Vec<(f64, f64)> = corners
                     .iter()
-                    .map(|corner| {
+                    .zip(&needed)
+                    .map(|(corner, &need)| {
+                        if !need {
+                            return (f64::NAN, f64::NAN);
+                        }
                         let x = point(corner);
                         if gp.samples().len() <= EXACT_VARIANCE_SAMPLES {
                             let p = gp.predict(&x);
@@ -372,28 +462,11 @@ impl GaussianProcessModel {
                         }
                     })
                     .collect();
-                let range_inside =
-                    missing_slots.iter().zip(missing).all(|(&s, &(lo, hi))| inside(s, lo) && inside(s, hi));
                 let (mut lo, mut hi) = if range_inside { (f64::INFINITY, f64::NEG_INFINITY) } else { prior };
-                let cells: usize = counts.iter().map(|n| n - 1).product();
-                for cell in 0..cells {
-                    // The cell's first corner and whether it meets the support.
-                    let (mut first, mut rest, mut meets) = (0, cell, true);
-                    for k in (0..m).rev() {
-                        let i = rest % (counts[k] - 1);
-                        rest /= counts[k] - 1;
-                        first += i * strides[k];
-                        let (a, b) = (lattice[k][i], lattice[k][i + 1]);
-                        let (sa, sb) = support[missing_slots[k]];
-                        meets &= b >= sa && a <= sb;
-                    }
-                    if !meets {
-                        continue;
-                    }
+                for &first in &meeting {
                     let (mut mean_lo, mut mean_hi, mut std) = (f64::INFINITY, f64::NEG_INFINITY, 0.0f64);
                     for corner in 0..1usize << m {
-                        let at = first + (0..m).filter(|k| corner >> k & 1 == 1).map(|k| strides[k]).sum::<usize>();
-                        let (mu, sd) = values[at];
+                        let (mu, sd) = values[corner_of(first, corner)];
                         mean_lo = mean_lo.min(mu);
                         mean_hi = mean_hi.max(mu);
                         std = std.max(sd);
@@ -402,9 +475,91 @@ impl GaussianProcessModel {
                     lo = lo.min(mean_lo - mean_slack - spread);
                     hi = hi.max(mean_hi + mean_slack + spread);
                 }
+                // Part of the range outside every neighbourhood (or none of it inside): the
+                // prior joins the hull.
+                if uncovered || lo > hi {
+                    lo = lo.min(prior.0);
+                    hi = hi.max(prior.1);
+                }
                 (lo, hi)
             })
             .unzip()
+    }
+}
+
+/// The samples' neighbourhoods (scaled radius `sqrt(r2)`) against the cells of a
+/// projection lattice over the missing coordinates.
+struct Neighbourhoods {
+    r2: f64,
+    /// Per present slot (in slot order): its sample coordinates scaled by `1/ℓ`, and `1/ℓ`.
+    present: Vec<(Vec<f64>, f64)>,
+    /// Per missing coordinate and lattice interval `i`: each sample's least and greatest
+    /// scaled squared distance to `[a_i, a_{i+1}]` (`[i * n + s]`).
+    near: Vec<Vec<f64>>,
+    far: Vec<Vec<f64>>,
+    samples: usize,
+}
+
+impl Neighbourhoods {
+    fn new(gp: &GaussianProcess, slots: &[Option<usize>], lattice: &[Vec<f64>], margin: f64) -> Self {
+        let samples = gp.samples();
+        let n = samples.len();
+        let lengths = &gp.hyper.lengths;
+        let column = |k: usize| (0..n).map(move |s| samples.input(s)[k]);
+        let present = (0..slots.len())
+            .filter(|&k| slots[k].is_some())
+            .map(|k| (column(k).map(|v| v / lengths[k]).collect(), 1.0 / lengths[k]))
+            .collect();
+        let (mut near, mut far) = (Vec::new(), Vec::new());
+        for (k, axis) in (0..slots.len()).filter(|&k| slots[k].is_none()).zip(lattice) {
+            let (mut lo, mut hi) = (Vec::new(), Vec::new());
+            for w in axis.windows(2) {
+                for c in column(k) {
+                    let gap = (w[0] - c).max(c - w[1]).max(0.0) / lengths[k];
+                    let reach = (c - w[0]).abs().max((w[1] - c).abs()) / lengths[k];
+                    lo.push(gap * gap);
+                    hi.push(reach * reach);
+                }
+            }
+            near.push(lo);
+            far.push(hi);
+        }
+        Neighbourhoods { r2: margin * margin, present, near, far, samples: n }
+    }
+
+    /// Per sample, the scaled squared distance over the present coordinates `tuple`.
+    fn present(&self, tuple: &[f64]) -> Vec<f64> {
+        let mut d = vec![0.0; self.samples];
+        for ((scaled, inverse), &v) in self.present.iter().zip(tuple) {
+            let x = v * inverse;
+            for (d, c) in d.iter_mut().zip(scaled) {
+                *d += (x - c).powi(2);
+            }
+        }
+        d
+    }
+
+    /// Whether the cell with lattice intervals `index` meets some sample's neighbourhood,
+    /// and whether it lies wholly inside one.
+    fn cell(&self, present: &[f64], index: &[usize]) -> (bool, bool) {
+        let (mut meets, mut covered) = (false, false);
+        for (s, &p) in present.iter().enumerate() {
+            if p > self.r2 {
+                continue;
+            }
+            let mut near = p;
+            let mut far = p;
+            for (k, &i) in index.iter().enumerate() {
+                near += self.near[k][i * self.samples + s];
+                far += self.far[k][i * self.samples + s];
+            }
+            meets |= near <= self.r2;
+            covered |= far <= self.r2;
+            if covered {
+                break;
+            }
+        }
+        (meets, covered)
     }
 }
 
@@ -442,7 +597,7 @@ impl DisturbanceModel for GaussianProcessModel {
             // Fitted GPs live in the fit cache for the process, so the pointer names the data
             // and settings.
             let id = format!(
-                "{:p}|{:?}|{:?}|{:?}|{:?}|{}|{}|{}",
+                "{:p}|{:?}|{:?}|{:?}|{:?}|{}|{}|{:?}|{}",
                 Arc::as_ptr(&gp),
                 c.component,
                 axes,
@@ -450,6 +605,7 @@ impl DisturbanceModel for GaussianProcessModel {
                 self.prior,
                 self.min_width,
                 self.support_margin,
+                self.support,
                 self.projection_resolution
             );
             // In-memory fits are not cached: their address may be reused once dropped.

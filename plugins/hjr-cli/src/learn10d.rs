@@ -57,6 +57,16 @@ pub fn run(config: &Quad10DConfig, out: &Path, quiet: bool) -> Result<()> {
         s.wall_seconds,
         out.display()
     );
+    for (name, needed) in ["x", "y", "z"].iter().zip(s.margin_needed) {
+        if config.filter.margin < needed {
+            eprintln!(
+                "note: filter.margin = {} is below {needed:.3}, the most one control period can move V_{name} near its \
+                 set's edge: the state may cross the level between two checks (violations counted: {}); raise \
+                 filter.margin or shorten run.control_period",
+                config.filter.margin, s.violations
+            );
+        }
+    }
     if s.failed_updates > 0 {
         eprintln!(
             "note: {} subsystem updates failed (e.g. did not converge by solve.horizon: their sets could be too large) \
@@ -90,11 +100,11 @@ fn write_log(w: &mut dyn Write, steps: &[Step]) -> std::io::Result<()> {
 }
 
 fn write_updates(w: &mut dyn Write, updates: &[UpdateRow]) -> std::io::Result<()> {
-    writeln!(w, "subsystem,trigger,t_start,t_end,bound_seconds,solve_seconds,steps,safe_fraction,failed")?;
+    writeln!(w, "subsystem,trigger,t_start,t_end,bound_seconds,solve_seconds,steps,safe_fraction,failed,why")?;
     for u in updates {
         writeln!(
             w,
-            "{},{},{:.2},{:.3},{:.4},{:.4},{},{:.5},{}",
+            "{},{},{:.2},{:.3},{:.4},{:.4},{},{:.5},{},\"{}\"",
             u.subsystem,
             u.trigger,
             u.t_start,
@@ -103,7 +113,8 @@ fn write_updates(w: &mut dyn Write, updates: &[UpdateRow]) -> std::io::Result<()
             u.seconds,
             u.steps,
             u.safe_fraction,
-            u.failed as u8
+            u.failed as u8,
+            u.why.replace('"', "\"\"")
         )?;
     }
     Ok(())

@@ -11,7 +11,7 @@
 use crate::config::{Clock, FilterRule, LearnConfig};
 use crate::controller::Observation;
 use hjr::app::config::Config;
-use hjr::gp::model::{Component, GaussianProcessModel, Prior};
+use hjr::gp::model::{Component, GaussianProcessModel, Prior, Support};
 use hjr::gp::{GaussianProcess, Hyper, Samples, Settings};
 use hjr::model::shape::Shape;
 use hjr::numerics::field::DisturbanceBounds;
@@ -185,6 +185,7 @@ fn learned_bound(
         components: vec![Component::fitted(0, vec![0], Arc::new(gp))],
         min_width: learning.min_width,
         support_margin: 0.5,
+        support: Support::Box,
         projection_resolution: 32.0,
         settings,
     };
@@ -202,7 +203,7 @@ struct Pending {
 /// How far one control period can move `V` where the switch is about to engage (grid nodes
 /// with `−2·margin ≤ V ≤ 0`): a margin below it can let the state cross the level between
 /// two checks.
-fn margin_needed(system: &System, live: &Live, margin: f64, dt: f64) -> Result<f64> {
+pub(crate) fn margin_needed(system: &System, live: &Live, margin: f64, dt: f64) -> Result<f64> {
     let safety = SafetyController::new(system, &live.problem, &live.values);
     let grid = &live.problem.grid;
     let mut x = vec![0.0; grid.ndim()];

@@ -15,7 +15,7 @@ use crate::experiment::rk4;
 use crate::lqr::{lqr, Lqr};
 use crate::wind::CornerWind;
 use hjr::app::config::Config;
-use hjr::gp::model::{Component, GaussianProcessModel, Prior};
+use hjr::gp::model::{Component, GaussianProcessModel, Prior, Support};
 use hjr::gp::{GaussianProcess, Samples, Settings};
 use hjr::model::disturbance::DisturbanceModel;
 use hjr::model::dynamics::Subsystem;
@@ -60,6 +60,64 @@ pub struct Quad10DConfig {
     pub controller: LqrWeights,
     #[serde(default)]
     pub learning: Learning,
+    #[serde(default)]
+    pub gp: GpOptions,
+}
+
+/// How the wind's GPs (one per component, over `(px, py, pz)`) become each subsystem's bound.
+///
+/// The figure-eight samples the wind along a path, whose box is mostly unvisited; there the
+/// GP's band reverts to its prior `±confidence·σ_f`, and the worst case over the positions a
+/// subsystem lacks would find it at every node. So by default the learned bound holds within
+/// `support_margin` length scales of a sample and the prior (`learning.prior`) elsewhere —
+/// the same assumption the prior makes before any data — the fitted signal variance is at
+/// most `max_signal` times the samples' mean square, and no length scale exceeds
+/// `max_length` times the samples' extent along its position (a GP that calls a position
+/// irrelevant would otherwise carry what it learned along the path to the whole axis).
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct GpOptions {
+    #[serde(default = "neighbourhood")]
+    pub support: Support,
+    #[serde(default = "half")]
+    pub support_margin: f64,
+    #[serde(default = "ten")]
+    pub max_signal: f64,
+    /// Length scales at most this multiple of the samples' extent along each position.
+    #[serde(default = "one")]
+    pub max_length: f64,
+    /// Lattice points per length scale over the positions a subsystem lacks (the slack
+    /// between them is added to the bound, so coarse stays conservative).
+    #[serde(default = "two")]
+    pub projection_resolution: f64,
+}
+
+impl Default for GpOptions {
+    fn default() -> Self {
+        GpOptions {
+            support: neighbourhood(),
+            support_margin: half(),
+            max_signal: ten(),
+            max_length: one(),
+            projection_resolution: two(),
+        }
+    }
+}
+
+fn neighbourhood() -> Support {
+    Support::Neighbourhood
+}
+fn half() -> f64 {
+    0.5
+}
+fn ten() -> f64 {
+    10.0
+}
+fn two() -> f64 {
+    2.0
+}
+fn one() -> f64 {
+    1.0
 }
 
 #[derive(Debug, Clone, Deserialize)]
@@ -87,9 +145,9 @@ fn four() -> usize {
     4
 }
 
-/// `p(t) = centre + (size_x sin ωt, size_y sin 2ωt, size_z sin ωt)` with `ω = 2π/period`:
-/// a figure-eight seen from above that climbs on one lobe and sinks on the other. The
-/// vehicle starts at rest on `p(0) = centre`.
+/// `p(t) = centre + (size_x sin(ωt + φ_x), size_y sin(2ωt + φ_y), size_z sin(ωt + φ_z))`
+/// with `ω = 2π/period`: a figure-eight seen from above, lowest where it starts and highest
+/// half a lap later (default phases `φ = (0, 0, −π/2)`). The vehicle starts at rest on `p(0)`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct FigureEight {
@@ -99,6 +157,11 @@ pub struct FigureEight {
     pub size: [f64; 3],
     #[serde(default = "eight_period")]
     pub period: f64,
+    /// Added to each axis's argument (rad). The default puts the altitude a quarter lap
+    /// behind px, so the path is a closed loop in (px, pz) rather than a line: on a line a GP
+    /// over position cannot tell px from pz.
+    #[serde(default = "quarter_behind")]
+    pub phase: [f64; 3],
 }
 
 fn centre() -> [f64; 3] {
@@ -110,10 +173,13 @@ fn size() -> [f64; 3] {
 fn eight_period() -> f64 {
     16.0
 }
+fn quarter_behind() -> [f64; 3] {
+    [0.0, 0.0, -std::f64::consts::FRAC_PI_2]
+}
 
 impl Default for FigureEight {
     fn default() -> Self {
-        FigureEight { centre: centre(), size: size(), period: eight_period() }
+        FigureEight { centre: centre(), size: size(), period: eight_period(), phase: quarter_behind() }
     }
 }
 
@@ -124,10 +190,10 @@ impl FigureEight {
         let harmonic = [1.0, 2.0, 1.0];
         let mut out = [[0.0; 3]; 3];
         for k in 0..3 {
-            let (a, f) = (self.size[k], harmonic[k] * w);
-            out[0][k] = self.centre[k] + a * (f * t).sin();
-            out[1][k] = a * f * (f * t).cos();
-            out[2][k] = -a * f * f * (f * t).sin();
+            let (a, f, arg) = (self.size[k], harmonic[k] * w, harmonic[k] * w * t + self.phase[k]);
+            out[0][k] = self.centre[k] + a * arg.sin();
+            out[1][k] = a * f * arg.cos();
+            out[2][k] = -a * f * f * arg.sin();
         }
         out
     }
@@ -136,8 +202,8 @@ impl FigureEight {
         if !(self.period.is_finite() && self.period > 0.0) {
             return Err(Error::input("reference.period", format!("expected a period > 0, got {}", self.period)));
         }
-        if !self.centre.iter().chain(&self.size).all(|v| v.is_finite()) {
-            return Err(Error::input("reference.centre", "expected finite centre and size"));
+        if !self.centre.iter().chain(&self.size).chain(&self.phase).all(|v| v.is_finite()) {
+            return Err(Error::input("reference.centre", "expected finite centre, size and phase"));
         }
         Ok(())
     }
@@ -190,6 +256,25 @@ impl Quad10DConfig {
         crate::config::validate_timing(r.duration, r.control_period, r.substeps, self.filter.margin)?;
         self.wind.validate(r.duration)?;
         self.reference.validate()?;
+        let g = &self.gp;
+        if !(g.support_margin.is_finite() && g.support_margin >= 0.0) {
+            return Err(Error::input(
+                "gp.support_margin",
+                format!("expected a finite number of length scales >= 0, got {}", g.support_margin),
+            ));
+        }
+        if !(g.max_signal.is_finite() && g.max_signal > 1e-3) {
+            return Err(Error::input("gp.max_signal", format!("expected a multiple > 0.001, got {}", g.max_signal)));
+        }
+        if !(g.max_length.is_finite() && g.max_length > 0.01) {
+            return Err(Error::input("gp.max_length", format!("expected a multiple > 0.01, got {}", g.max_length)));
+        }
+        if !(g.projection_resolution.is_finite() && g.projection_resolution >= 1.0) {
+            return Err(Error::input(
+                "gp.projection_resolution",
+                format!("expected at least 1 point per length scale, got {}", g.projection_resolution),
+            ));
+        }
         let c = &self.controller;
         for (key, w) in [
             ("controller.position", c.position),
@@ -236,6 +321,8 @@ pub struct UpdateRow {
     pub steps: usize,
     pub safe_fraction: f64,
     pub failed: bool,
+    /// Why a failed update failed (empty otherwise).
+    pub why: String,
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize)]
@@ -247,6 +334,10 @@ pub struct Summary {
     pub contractions_per_subsystem: [usize; 3],
     /// Share of control steps each subsystem's filter overrode.
     pub override_fraction: [f64; 3],
+    /// Per subsystem: the most one control period can move its `V` near its set's edge, over
+    /// every value function in force (a `filter.margin` below it can let the state cross the
+    /// level between two checks).
+    pub margin_needed: [f64; 3],
     /// Seconds of the updates' solves (each subsystem's own; they run in parallel), and of
     /// a whole decomposed update (the slowest subsystem of a round).
     pub update_seconds_mean: f64,
@@ -289,6 +380,7 @@ struct Part {
     pending: Option<(f64, Arc<Live>, usize)>,
     contractions: usize,
     overrides: usize,
+    margin_needed: f64,
 }
 
 /// The LQR of a subsystem's model linearized at `op` (central differences of `f0 + G u`).
@@ -339,13 +431,20 @@ fn regulator(system: &System, op: &[f64], weights: &LqrWeights, h: f64, key: &st
 fn learned_bound(
     samples: &[([f64; 3], [f64; 3])],
     learning: &Learning,
+    options: &GpOptions,
     seed: u64,
     sub: &Subsystem,
     ranges: &[(f64, f64)],
     problem: &Problem,
 ) -> Result<DisturbanceBounds> {
-    let settings =
-        Settings { confidence: learning.confidence, max_samples: learning.max_samples, seed, ..Settings::default() };
+    let settings = Settings {
+        confidence: learning.confidence,
+        max_samples: learning.max_samples,
+        max_signal: options.max_signal,
+        max_length: options.max_length,
+        seed,
+        ..Settings::default()
+    };
     let mut components = Vec::new();
     for &j in &sub.disturbances {
         let mut s = Samples::new(3);
@@ -361,11 +460,9 @@ fn learned_bound(
         inputs: None,
         components,
         min_width: learning.min_width,
-        support_margin: 0.5,
-        // Lattice points per length scale over the positions a subsystem lacks (the slack
-        // between them is added to the bound, so coarse stays conservative): 8 made each
-        // update's projection cost tens of seconds of GP variances at 17^4.
-        projection_resolution: 2.0,
+        support_margin: options.support_margin,
+        support: options.support,
+        projection_resolution: options.projection_resolution,
         settings,
     };
     let projected = model.project(&sub.disturbances, &sub.states, ranges)?;
@@ -455,6 +552,7 @@ pub fn run(config: &Quad10DConfig, progress: &mut dyn FnMut(f64, f64)) -> Result
         let mut online = OnlineSafety::new(job.system.clone(), job.fine.clone(), values, learning.on_tighter)?;
         online.compare_cold = false;
         let live = online.live();
+        let margin_needed = crate::experiment::margin_needed(&job.system, &live, config.filter.margin, dt)?;
         parts.push(Part {
             sub,
             system: job.system.clone(),
@@ -468,6 +566,7 @@ pub fn run(config: &Quad10DConfig, progress: &mut dyn FnMut(f64, f64)) -> Result
             pending: None,
             contractions: 0,
             overrides: 0,
+            margin_needed,
         });
     }
     let filter = match config.filter.rule {
@@ -491,6 +590,8 @@ pub fn run(config: &Quad10DConfig, progress: &mut dyn FnMut(f64, f64)) -> Result
             if let Some((lands_at, _, _)) = &part.pending {
                 if t >= *lands_at {
                     let (_, live, learned_from) = part.pending.take().expect("checked above");
+                    let needed = crate::experiment::margin_needed(&part.system, &live, config.filter.margin, dt)?;
+                    part.margin_needed = part.margin_needed.max(needed);
                     part.live = live;
                     let live = part.live.clone();
                     part.contraction.land(learning.release, learned_from, |xs, d| {
@@ -561,10 +662,11 @@ pub fn run(config: &Quad10DConfig, progress: &mut dyn FnMut(f64, f64)) -> Result
             let mut slowest: f64 = 0.0;
             // Every subsystem's update starts before any is waited for: they run in parallel.
             for part in parts.iter_mut() {
-                let (snapshot, settings, seed, sub, ranges) =
-                    (samples.clone(), learning.clone(), run.seed, part.sub.clone(), ranges.clone());
-                part.online
-                    .request(trigger, move |p: &Problem| learned_bound(&snapshot, &settings, seed, &sub, &ranges, p));
+                let (snapshot, settings, options, seed, sub, ranges) =
+                    (samples.clone(), learning.clone(), config.gp.clone(), run.seed, part.sub.clone(), ranges.clone());
+                part.online.request(trigger, move |p: &Problem| {
+                    learned_bound(&snapshot, &settings, &options, seed, &sub, &ranges, p)
+                });
             }
             for part in parts.iter_mut() {
                 let learned_from = part.contraction.observed();
@@ -583,10 +685,11 @@ pub fn run(config: &Quad10DConfig, progress: &mut dyn FnMut(f64, f64)) -> Result
                                 steps: r.steps,
                                 safe_fraction: r.safe_fraction,
                                 failed: false,
+                                why: String::new(),
                             });
                             part.pending = Some((lands_at, part.online.live(), learned_from));
                         }
-                        Event::Failed { trigger, .. } => {
+                        Event::Failed { trigger, error } => {
                             rows.push(UpdateRow {
                                 subsystem: part.sub.name.clone(),
                                 trigger,
@@ -597,6 +700,7 @@ pub fn run(config: &Quad10DConfig, progress: &mut dyn FnMut(f64, f64)) -> Result
                                 steps: 0,
                                 safe_fraction: f64::NAN,
                                 failed: true,
+                                why: error.to_string(),
                             });
                         }
                         Event::Cold(_) => {}
@@ -645,6 +749,11 @@ pub fn run(config: &Quad10DConfig, progress: &mut dyn FnMut(f64, f64)) -> Result
         contractions: contractions_per_subsystem.iter().sum(),
         contractions_per_subsystem,
         override_fraction: overrides.map(|o| o as f64 / log.len().max(1) as f64),
+        margin_needed: {
+            let mut out = [0.0; 3];
+            parts.iter().enumerate().take(3).for_each(|(i, p)| out[i] = p.margin_needed);
+            out
+        },
         update_seconds_mean: if round_seconds.is_empty() {
             f64::NAN
         } else {

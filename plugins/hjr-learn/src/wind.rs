@@ -84,8 +84,8 @@ impl Wind {
 /// with mean `strength · direction · f(r)` and std `noise + spread · strength · f(r)` per
 /// component, where `r` is the distance from `corner` and the profile is `f(r) = 1` within
 /// `edge` of it and `exp(−(r − edge)/decay)` beyond: the mean's norm is `strength` at the
-/// corner's edge and decays with distance. `direction` is normalized (default: into the
-/// corner, `(−1, −1, −1)/√3`).
+/// corner's edge and decays with distance. `direction` is normalized (default: a fan in the
+/// corner blowing into the room, `(1, 1, 1)/√3` for the `(−x, −y, low z)` corner).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct CornerWind {
@@ -101,7 +101,7 @@ pub struct CornerWind {
     #[serde(default = "strength")]
     pub strength: f64,
     /// The direction the wind pushes.
-    #[serde(default = "into_corner")]
+    #[serde(default = "out_of_corner")]
     pub direction: [f64; 3],
     /// The radius around `corner` where the wind blows at full strength (m).
     #[serde(default = "edge")]
@@ -120,8 +120,8 @@ fn corner() -> [f64; 3] {
 fn strength() -> f64 {
     3.9
 }
-fn into_corner() -> [f64; 3] {
-    [-1.0, -1.0, -1.0]
+fn out_of_corner() -> [f64; 3] {
+    [1.0, 1.0, 1.0]
 }
 fn edge() -> f64 {
     0.5
@@ -200,11 +200,11 @@ mod tests {
         let norm = |m: [f64; 3]| m.iter().map(|v| v * v).sum::<f64>().sqrt();
         // Calm before the start.
         assert_eq!(w.distribution([-2.5, -2.5, 0.35], 4.9), ([0.0; 3], 0.1));
-        // Full strength inside the edge and on it, into the corner.
+        // Full strength inside the edge and on it, out of the corner.
         for p in [[-2.5, -2.5, 0.35], [-2.0, -2.5, 0.35], [-2.5, -2.2, 0.75]] {
             let (m, std) = w.distribution(p, 5.0);
             assert!((norm(m) - 3.9).abs() < 1e-12, "{p:?}: {m:?}");
-            assert!(m.iter().all(|&v| v < 0.0));
+            assert!(m.iter().all(|&v| v > 0.0));
             assert!((std - (0.1 + 0.2 * 3.9)).abs() < 1e-12);
         }
         // One decay length beyond the edge: e times weaker; far away, calm.

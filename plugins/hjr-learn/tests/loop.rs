@@ -120,16 +120,21 @@ fn bad_configs_name_their_key() {
 /// The 10-D demo before its wind (the first 12 s on the demo's 17^4, 17^4, 41^2 grids): the
 /// LQR per subsystem flies the figure-eight inside the room, every subsystem's first update
 /// keeps a safe set, and a run is fixed by its seed.
-#[test]
-fn the_10d_demo_tracks_its_figure_eight_inside_the_room_before_the_wind() {
+/// The 10-D demo on its default (small) grid, with `set` overrides.
+fn quad10d(set: &[&str]) -> hjr_learn::quad10d::Outcome {
     let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
-    let set = ["run.duration=12.0".to_string(), "wind.start_time=11.5".to_string()];
     let text = std::fs::read_to_string(root.join("examples/configs/learn_quad10d.toml")).unwrap();
     let mut table = hjr::app::config::parse_table(&text).unwrap();
     table
         .insert("safety".into(), toml::Value::String(root.join("examples/configs/quad10d.toml").display().to_string()));
+    let set: Vec<String> = set.iter().map(|s| s.to_string()).collect();
     let config = hjr_learn::quad10d::Quad10DConfig::from_table(table, &set).unwrap();
-    let out = hjr_learn::quad10d::run(&config, &mut |_, _| {}).unwrap();
+    hjr_learn::quad10d::run(&config, &mut |_, _| {}).unwrap()
+}
+
+#[test]
+fn the_10d_demo_tracks_its_figure_eight_inside_the_room_before_the_wind() {
+    let out = quad10d(&["run.duration=12.0", "wind.start_time=11.5"]);
     let s = &out.summary;
     eprintln!("{s:?}");
     assert_eq!(s.violations, 0);
@@ -142,4 +147,68 @@ fn the_10d_demo_tracks_its_figure_eight_inside_the_room_before_the_wind() {
     // The figure-eight reaches its extremes: the vehicle follows it across the room.
     let reach = |k: usize| out.steps.iter().map(|st| st.x[k]).fold(f64::NEG_INFINITY, f64::max);
     assert!(reach(0) > 1.2 && reach(4) > 1.0, "px up to {:.2}, py up to {:.2}", reach(0), reach(4));
+}
+
+/// With the wind on from 10 s, the vehicle passes the corner's lobe at about 14 s: the wind
+/// is felt (contractions), learned (updates after it), and no step leaves the room.
+#[test]
+fn under_the_corner_wind_the_10d_demo_stays_in_the_room_and_a_seed_fixes_its_summary() {
+    let out = quad10d(&["run.duration=20.0", "wind.start_time=10.0"]);
+    let s = &out.summary;
+    assert_eq!(s.violations, 0, "{s:?}");
+    assert!(s.contractions > 0, "the wind must be felt: {s:?}");
+    assert!(out.updates.iter().any(|u| u.t_start > 10.0 && !u.failed), "{:?}", out.updates);
+    let mut text = format!(
+        "violations {}, contractions {:?}, overrides {:.3?}, updates {}, failed {}, rmse {:.3} -> {:.3}, steps {}",
+        s.violations,
+        s.contractions_per_subsystem,
+        s.override_fraction,
+        s.updates,
+        s.failed_updates,
+        s.rmse_before_wind,
+        s.rmse_after_wind,
+        s.steps
+    );
+    for u in &out.updates {
+        text += &format!(
+            "\n{} {} at {:.2} s: {} steps, safe fraction {:.3}{}",
+            u.subsystem,
+            u.trigger,
+            u.t_start,
+            u.steps,
+            u.safe_fraction,
+            if u.failed { ", failed" } else { "" }
+        );
+    }
+    insta::assert_snapshot!(text);
+}
+
+/// A wind along x only (no extra spread on the other components) contracts x alone: y's and
+/// z's levels stay at 0, and their filters never act on x's contracted level.
+#[test]
+fn the_contraction_of_one_subsystem_does_not_override_the_others() {
+    let margin = 0.1;
+    let out = quad10d(&[
+        "run.duration=20.0",
+        "wind.start_time=10.0",
+        "wind.direction=[1.0, 0.0, 0.0]",
+        "wind.spread=0.0",
+        &format!("filter.margin={margin}"),
+    ]);
+    let s = &out.summary;
+    assert_eq!(s.violations, 0, "{s:?}");
+    assert!(s.contractions_per_subsystem[0] > 0, "x must contract: {s:?}");
+    assert_eq!(s.contractions_per_subsystem[1..], [0, 0], "{s:?}");
+    let contracted: Vec<_> = out.steps.iter().filter(|st| st.level[0] < 0.0).collect();
+    assert!(!contracted.is_empty());
+    for st in &out.steps {
+        assert_eq!(st.level[1..], [0.0, 0.0], "t = {:.2}", st.t);
+        // The switch acts at V >= level - margin: with y's and z's own level 0, never below
+        // -margin, whatever x's level is.
+        for i in 1..3 {
+            assert!(!st.overridden[i] || st.value[i] >= -margin - 1e-12, "t = {:.2}: subsystem {i} {st:?}", st.t);
+        }
+    }
+    // x's filter does act on its contracted level.
+    assert!(contracted.iter().any(|st| st.overridden[0] && st.value[0] < -margin), "x never held to its level");
 }
