@@ -167,8 +167,9 @@ fn evaluations() -> &'static GridCache {
 }
 
 impl GaussianProcessModel {
-    /// The learned components, validated, with their component indices.
-    fn learned(&self) -> Result<Vec<(usize, Component)>> {
+    /// Checks the prior, the support, the widths, the projection and the fit settings (not
+    /// the components' data): every error names its key.
+    pub fn check(&self) -> Result<()> {
         crate::error::check::len("prior.hi", self.prior.hi.len(), self.prior.lo.len(), "as many as `prior.lo`")?;
         for (j, (l, h)) in self.prior.lo.iter().zip(&self.prior.hi).enumerate() {
             if !(l.is_finite() && h.is_finite() && l <= h) {
@@ -181,7 +182,18 @@ impl GaussianProcessModel {
         if !(self.min_width.is_finite() && self.min_width >= 0.0) {
             return Err(Error::input("min_width", "expected a finite width >= 0"));
         }
-        self.settings.validate()?;
+        if !(self.projection_resolution.is_finite() && self.projection_resolution >= 1.0) {
+            return Err(Error::input(
+                "projection_resolution",
+                format!("expected at least 1 sample per length scale, got {}", self.projection_resolution),
+            ));
+        }
+        self.settings.validate()
+    }
+
+    /// The learned components, validated, with their component indices.
+    fn learned(&self) -> Result<Vec<(usize, Component)>> {
+        self.check()?;
         let mut out: Vec<(usize, Component)> = Vec::new();
         match (&self.data, &self.inputs) {
             (Some(data), Some(inputs)) => out.push((
@@ -647,12 +659,6 @@ impl DisturbanceModel for GaussianProcessModel {
         ranges: &[(f64, f64)],
     ) -> Result<Box<dyn DisturbanceModel>> {
         let learned = self.learned()?;
-        if !(self.projection_resolution.is_finite() && self.projection_resolution >= 1.0) {
-            return Err(Error::input(
-                "projection_resolution",
-                format!("expected at least 1 sample per length scale, got {}", self.projection_resolution),
-            ));
-        }
         let mut out = GaussianProcessModel {
             prior: Prior {
                 lo: components.iter().map(|&j| self.prior.lo[j]).collect(),

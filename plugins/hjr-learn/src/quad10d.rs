@@ -256,25 +256,10 @@ impl Quad10DConfig {
         crate::config::validate_timing(r.duration, r.control_period, r.substeps, self.filter.margin)?;
         self.wind.validate(r.duration)?;
         self.reference.validate()?;
-        let g = &self.gp;
-        if !(g.support_margin.is_finite() && g.support_margin >= 0.0) {
-            return Err(Error::input(
-                "gp.support_margin",
-                format!("expected a finite number of length scales >= 0, got {}", g.support_margin),
-            ));
-        }
-        if !(g.max_signal.is_finite() && g.max_signal > 1e-3) {
-            return Err(Error::input("gp.max_signal", format!("expected a multiple > 0.001, got {}", g.max_signal)));
-        }
-        if !(g.max_length.is_finite() && g.max_length > 0.01) {
-            return Err(Error::input("gp.max_length", format!("expected a multiple > 0.01, got {}", g.max_length)));
-        }
-        if !(g.projection_resolution.is_finite() && g.projection_resolution >= 1.0) {
-            return Err(Error::input(
-                "gp.projection_resolution",
-                format!("expected at least 1 point per length scale, got {}", g.projection_resolution),
-            ));
-        }
+        // The engine's own checks, at config time rather than at the first update.
+        gp_model(&self.learning, &self.gp, 0, Vec::new())
+            .check()
+            .map_err(|e| Error { key: format!("gp.{}", e.key), ..e })?;
         let c = &self.controller;
         for (key, w) in [
             ("controller.position", c.position),
@@ -426,6 +411,28 @@ fn regulator(system: &System, op: &[f64], weights: &LqrWeights, h: f64, key: &st
     Ok((lqr(&a, &b, &q, &r, h, key)?, hover, accel))
 }
 
+/// The wind's GP model as `[learning]` and `[gp]` set it, with `components`.
+fn gp_model(learning: &Learning, options: &GpOptions, seed: u64, components: Vec<Component>) -> GaussianProcessModel {
+    GaussianProcessModel {
+        prior: Prior { lo: vec![-learning.prior; 3], hi: vec![learning.prior; 3] },
+        data: None,
+        inputs: None,
+        components,
+        min_width: learning.min_width,
+        support_margin: options.support_margin,
+        support: options.support,
+        projection_resolution: options.projection_resolution,
+        settings: Settings {
+            confidence: learning.confidence,
+            max_samples: learning.max_samples,
+            max_signal: options.max_signal,
+            max_length: options.max_length,
+            seed,
+            ..Settings::default()
+        },
+    }
+}
+
 /// The GP-learned bound of every wind component over position, projected onto `part`'s
 /// subsystem (the worst case over the positions it lacks) on its grid.
 fn learned_bound(
@@ -437,34 +444,15 @@ fn learned_bound(
     ranges: &[(f64, f64)],
     problem: &Problem,
 ) -> Result<DisturbanceBounds> {
-    let settings = Settings {
-        confidence: learning.confidence,
-        max_samples: learning.max_samples,
-        max_signal: options.max_signal,
-        max_length: options.max_length,
-        seed,
-        ..Settings::default()
-    };
-    let mut components = Vec::new();
+    let mut model = gp_model(learning, options, seed, Vec::new());
     for &j in &sub.disturbances {
         let mut s = Samples::new(3);
         for (p, d) in samples {
             s.push(p, d[j], 0.0)?;
         }
-        let gp = GaussianProcess::fit(&s, settings.clone())?;
-        components.push(Component::fitted(j, vec![0, 4, 8], Arc::new(gp)));
+        let gp = GaussianProcess::fit(&s, model.settings.clone())?;
+        model.components.push(Component::fitted(j, vec![0, 4, 8], Arc::new(gp)));
     }
-    let model = GaussianProcessModel {
-        prior: Prior { lo: vec![-learning.prior; 3], hi: vec![learning.prior; 3] },
-        data: None,
-        inputs: None,
-        components,
-        min_width: learning.min_width,
-        support_margin: options.support_margin,
-        support: options.support,
-        projection_resolution: options.projection_resolution,
-        settings,
-    };
     let projected = model.project(&sub.disturbances, &sub.states, ranges)?;
     DisturbanceBounds::of(&*projected, &problem.grid)
 }

@@ -212,3 +212,20 @@ fn the_contraction_of_one_subsystem_does_not_override_the_others() {
     // x's filter does act on its contracted level.
     assert!(contracted.iter().any(|st| st.overridden[0] && st.value[0] < -margin), "x never held to its level");
 }
+
+/// The `[gp]` table is checked by the engine's own rules when the config is read.
+#[test]
+fn bad_gp_options_of_the_10d_demo_name_their_key() {
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
+    let text = std::fs::read_to_string(root.join("examples/configs/learn_quad10d.toml")).unwrap();
+    for (set, key) in [
+        ("gp.max_signal=0.0", "gp.max_signal"),
+        ("gp.max_length=0.0", "gp.max_length"),
+        ("gp.support_margin=-1.0", "gp.support_margin"),
+        ("gp.projection_resolution=0.5", "gp.projection_resolution"),
+    ] {
+        let table = hjr::app::config::parse_table(&text).unwrap();
+        let e = hjr_learn::quad10d::Quad10DConfig::from_table(table, &[set.to_string()]).unwrap_err();
+        assert_eq!(e.key, key, "{set}: {e}");
+    }
+}
