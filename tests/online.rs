@@ -93,3 +93,42 @@ fn an_update_that_does_not_converge_is_not_swapped_in() {
     }
     assert_eq!((online.live().version, &online.live().values), (0, &values));
 }
+
+/// A refit whose bound equals the one in force at every node (a learned bound that is the
+/// prior wherever the data do not reach) has nothing to solve: the value in force is already
+/// that problem's converged fixed point, and it lands as it is, without a step. A bound that
+/// moves at a single node still marches.
+#[test]
+fn an_update_whose_bound_did_not_move_lands_without_a_step() {
+    let (system, problem) =
+        Config::from_toml(&common::example("quad2d.toml"), &["grid.shape=[41,41]".into()]).unwrap().resolve().unwrap();
+    let values = system.solve(&problem, None, &mut Silent).unwrap().values.to_f64();
+    let nodes = problem.grid.len();
+    let per_node = move |wider_at: Option<usize>| {
+        move |_: &hjr::Problem| {
+            let (mut lo, mut hi) = (vec![-0.3; nodes], vec![0.3; nodes]);
+            if let Some(n) = wider_at {
+                (lo[n], hi[n]) = (-0.4, 0.4);
+            }
+            Ok(DisturbanceBounds::PerNode(hjr::numerics::field::NodeBoxes { dim: 1, nodes, lo, hi }))
+        }
+    };
+    let mut online = OnlineSafety::new(system, problem, values.clone(), OnTighter::Cold).unwrap();
+    online.compare_cold = false;
+    assert!(online.request("schedule", per_node(None)));
+    let same = match &online.wait()[..] {
+        [Event::Swapped(r)] => r.clone(),
+        other => panic!("expected a swapped update, got {other:?}"),
+    };
+    assert_eq!((same.steps, same.solve_seconds, same.converged), (0, 0.0, true), "{same:?}");
+    assert!(same.warm_start.note.as_deref().is_some_and(|n| n.contains("did not move")), "{same:?}");
+    let safe = values.iter().filter(|v| **v <= 0.0).count() as f64 / nodes as f64;
+    assert_eq!((online.live().version, &online.live().values, same.safe_fraction), (1, &values, safe));
+    // Wider at one node near the set's edge: the march runs.
+    let edge = (0..nodes).find(|&n| values[n] <= 0.0).unwrap();
+    assert!(online.request("schedule", per_node(Some(edge))));
+    match &online.wait()[..] {
+        [Event::Swapped(r)] => assert!(r.steps > 0 && r.warm_start.continued_from.is_none(), "{r:?}"),
+        other => panic!("expected a swapped update, got {other:?}"),
+    }
+}

@@ -240,7 +240,26 @@ where
         converged: true,
         source: format!("live value function {}", live.version),
     };
-    let (start, warm_start) = prepare(&warm, &problem, policy)?;
+    let (start, mut warm_start) = prepare(&warm, &problem, policy)?;
+    // The same problem and a bound equal at every node: the value in force is this march's
+    // converged fixed point already, and marching on would only stir the scheme's noise
+    // until a convergence check passed (one to two checks: 66 to 132 steps at 49^4).
+    if warm_start.continued_from.is_some() && !warm_start.resampled {
+        let values = live.values.clone();
+        let safe_fraction = values.iter().filter(|v| **v <= 0.0).count() as f64 / values.len().max(1) as f64;
+        warm_start.note = Some("the bound did not move: the value in force is this problem's fixed point".into());
+        let report = UpdateReport {
+            trigger: trigger.to_string(),
+            bound_seconds,
+            solve_seconds: 0.0,
+            latency_seconds: clock.elapsed().as_secs_f64(),
+            steps: 0,
+            converged: true,
+            safe_fraction,
+            warm_start,
+        };
+        return Ok((Live { problem, values, version: 0 }, report));
+    }
     let solve_clock = Instant::now();
     let from = start.as_ref().map(Prepared::start);
     let outcome = system.solve_from(&problem, from, &mut Silent)?;

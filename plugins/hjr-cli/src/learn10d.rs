@@ -67,6 +67,16 @@ pub fn run(config: &Quad10DConfig, out: &Path, quiet: bool) -> Result<()> {
             );
         }
     }
+    let solved = outcome.updates.iter().filter(|r| !r.failed).count();
+    let landed: usize = s.landed_per_subsystem.iter().sum();
+    if landed < solved {
+        eprintln!(
+            "note: {} of {solved} subsystem updates were solved but would land after run.duration = {} s (updates.csv: \
+             t_end); the vehicle flew their time on the contracted levels",
+            solved - landed,
+            config.run.duration
+        );
+    }
     if s.failed_updates > 0 {
         eprintln!(
             "note: {} subsystem updates failed (e.g. did not converge by solve.horizon: their sets could be too large) \

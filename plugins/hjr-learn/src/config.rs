@@ -102,7 +102,7 @@ fn start() -> [f64; 2] {
 }
 
 /// When an update lands.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Deserialize, serde::Serialize)]
 #[serde(rename_all = "lowercase")]
 pub enum Clock {
     /// The simulation runs as fast as it can; an update lands `steps · seconds_per_step`
@@ -110,9 +110,24 @@ pub enum Clock {
     /// Bit-identical runs for a seed.
     #[default]
     Deterministic,
+    /// The simulation runs as fast as it can; an update lands its measured latency (GP work
+    /// and solve, wall clock) after its request: what this machine would give a robot, on a
+    /// grid whose step time no `seconds_per_step` was measured for. Not bit-identical.
+    Measured,
     /// Control steps are paced to the wall clock and updates land when they finish, as on a
     /// robot.
     Realtime,
+}
+
+impl Clock {
+    /// Simulated seconds from an update's request to its landing, for the clocks that do not
+    /// pace the loop (`Realtime` lands whenever the update finishes: its latency too).
+    pub fn latency(self, update: &hjr::safety::online::UpdateReport, seconds_per_step: f64) -> f64 {
+        match self {
+            Clock::Deterministic => update.steps as f64 * seconds_per_step,
+            Clock::Measured | Clock::Realtime => update.latency_seconds,
+        }
+    }
 }
 
 #[derive(Debug, Clone, Deserialize)]

@@ -349,11 +349,11 @@ pub fn run(config: &LearnConfig, progress: &mut dyn FnMut(f64, f64)) -> Result<O
             if online.request(trigger, move |p: &Problem| learned_bound(&snapshot, &settings, seed, &store, p)) {
                 ledger.requested.push((trigger.to_string(), t));
                 match run.clock {
-                    Clock::Deterministic => {
+                    Clock::Deterministic | Clock::Measured => {
                         let mut lands_at = None;
                         for event in online.wait() {
                             if let Event::Swapped(r) = &event {
-                                lands_at = Some(t + r.steps as f64 * learning.seconds_per_step);
+                                lands_at = Some(t + run.clock.latency(r, learning.seconds_per_step));
                             }
                             ledger.record(event, t);
                         }

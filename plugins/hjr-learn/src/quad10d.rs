@@ -8,9 +8,9 @@
 //! contraction: a measurement outside the x subsystem's bound contracts x's level only.
 //! Updates are requested for every subsystem at once and run in parallel; with the
 //! deterministic clock each lands `steps · seconds_per_step` simulated seconds after its
-//! request.
+//! request, with the measured one its measured latency (GP work and solve) after it.
 
-use crate::config::{Filter, FilterRule, Learning};
+use crate::config::{Clock, Filter, FilterRule, Learning};
 use crate::experiment::rk4;
 use crate::lqr::{lqr, Lqr};
 use crate::wind::CornerWind;
@@ -134,6 +134,10 @@ pub struct Run {
     pub control_period: f64,
     #[serde(default)]
     pub seed: u64,
+    /// `"deterministic"` (updates land `steps · learning.seconds_per_step` after their
+    /// request) or `"measured"` (their measured latency after it); not `"realtime"`.
+    #[serde(default)]
+    pub clock: Clock,
     #[serde(default = "four")]
     pub substeps: usize,
 }
@@ -254,6 +258,13 @@ impl Quad10DConfig {
     fn validate(&self) -> Result<()> {
         let r = &self.run;
         crate::config::validate_timing(r.duration, r.control_period, r.substeps, self.filter.margin)?;
+        if r.clock == Clock::Realtime {
+            return Err(Error::input(
+                "run.clock",
+                "the 10-D demo offers \"deterministic\" (updates land steps x learning.seconds_per_step after \
+                 their request) or \"measured\" (their measured latency after it), not \"realtime\"",
+            ));
+        }
         self.wind.validate(r.duration)?;
         self.reference.validate()?;
         // The engine's own checks, at config time rather than at the first update.
@@ -329,6 +340,14 @@ pub struct Summary {
     pub update_seconds_max: f64,
     pub updates: usize,
     pub failed_updates: usize,
+    /// Subsystem updates whose bound had not moved at any node: the value in force was
+    /// already their fixed point, so they landed without a solver step.
+    pub unmoved_updates: usize,
+    /// Per subsystem, the updates that landed before the run ended (the rest were solved and
+    /// timed, but their landing time lay past `run.duration`).
+    pub landed_per_subsystem: [usize; 3],
+    /// When updates land: `"deterministic"` or `"measured"`.
+    pub clock: Clock,
     /// Tracking RMSE (m, 3-D position) before the wind and after it started.
     pub rmse_before_wind: f64,
     pub rmse_after_wind: f64,
@@ -365,6 +384,7 @@ struct Part {
     pending: Option<(f64, Arc<Live>, usize)>,
     contractions: usize,
     overrides: usize,
+    landed: usize,
     margin_needed: f64,
 }
 
@@ -554,6 +574,7 @@ pub fn run(config: &Quad10DConfig, progress: &mut dyn FnMut(f64, f64)) -> Result
             pending: None,
             contractions: 0,
             overrides: 0,
+            landed: 0,
             margin_needed,
         });
     }
@@ -578,6 +599,7 @@ pub fn run(config: &Quad10DConfig, progress: &mut dyn FnMut(f64, f64)) -> Result
             if let Some((lands_at, _, _)) = &part.pending {
                 if t >= *lands_at {
                     let (_, live, learned_from) = part.pending.take().expect("checked above");
+                    part.landed += 1;
                     let needed = crate::experiment::margin_needed(&part.system, &live, config.filter.margin, dt)?;
                     part.margin_needed = part.margin_needed.max(needed);
                     part.live = live;
@@ -661,7 +683,7 @@ pub fn run(config: &Quad10DConfig, progress: &mut dyn FnMut(f64, f64)) -> Result
                 for event in part.online.wait() {
                     match event {
                         Event::Swapped(r) => {
-                            let lands_at = t + r.steps as f64 * learning.seconds_per_step;
+                            let lands_at = t + run.clock.latency(&r, learning.seconds_per_step);
                             slowest = slowest.max(r.bound_seconds + r.solve_seconds);
                             rows.push(UpdateRow {
                                 subsystem: part.sub.name.clone(),
@@ -750,6 +772,9 @@ pub fn run(config: &Quad10DConfig, progress: &mut dyn FnMut(f64, f64)) -> Result
         update_seconds_max: round_seconds.iter().copied().fold(f64::NAN, f64::max),
         updates: round_seconds.len(),
         failed_updates: rows.iter().filter(|r| r.failed).count(),
+        unmoved_updates: rows.iter().filter(|r| !r.failed && r.steps == 0).count(),
+        landed_per_subsystem: per(&|p| p.landed),
+        clock: run.clock,
         rmse_before_wind: rmse(&mut log.iter().filter(|s| s.t < wind.start_time)),
         rmse_after_wind: rmse(&mut log.iter().filter(|s| s.t >= wind.start_time)),
         steps: log.len(),

@@ -147,6 +147,20 @@ fn the_10d_demo_tracks_its_figure_eight_inside_the_room_before_the_wind() {
     // The figure-eight reaches its extremes: the vehicle follows it across the room.
     let reach = |k: usize| out.steps.iter().map(|st| st.x[k]).fold(f64::NEG_INFINITY, f64::max);
     assert!(reach(0) > 1.2 && reach(4) > 1.0, "px up to {:.2}, py up to {:.2}", reach(0), reach(4));
+    // Before the wind, the lateral bounds are the prior at every node (x's worst case over
+    // py and pz reaches cells no sample is near): nothing to solve, and all three land.
+    let lateral: Vec<_> = out.updates.iter().filter(|u| u.subsystem != "z").collect();
+    assert!(lateral.iter().all(|u| u.steps == 0 && u.seconds == 0.0), "{lateral:?}");
+    assert!(s.unmoved_updates >= 2 && s.landed_per_subsystem == [1, 1, 1], "{s:?}");
+    // The measured clock lands each update its own latency (GP work and solve) after its
+    // request.
+    let measured = quad10d(&["run.duration=12.0", "wind.start_time=11.5", "run.clock=\"measured\""]);
+    assert_eq!(measured.summary.clock, hjr_learn::config::Clock::Measured);
+    for u in &measured.updates {
+        let delay = u.t_end - u.t_start;
+        let work = u.bound_seconds + u.seconds;
+        assert!(delay >= work - 1e-9 && delay < work + 0.5, "{u:?}");
+    }
 }
 
 /// With the wind on from 10 s, the vehicle passes the corner's lobe at about 14 s: the wind
