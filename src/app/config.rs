@@ -139,7 +139,10 @@ fn parse_override_value(key: &str, text: &str) -> Result<toml::Value> {
         Err(_) if !text.is_empty() && text.chars().all(|c| c.is_alphanumeric() || "_-.".contains(c)) => {
             Ok(toml::Value::String(text.to_string()))
         }
-        Err(e) => Err(Error::input(key, format!("`--set` value `{text}` is not a TOML value: {}", e.message()))),
+        Err(e) => Err(Error::input(
+            key,
+            format!("`--set` value `{text}` is not a TOML value: {}", plain_message(e.message())),
+        )),
     }
 }
 
@@ -150,7 +153,7 @@ pub type TomlTable = toml::Table;
 pub fn parse_table(text: &str) -> Result<TomlTable> {
     toml::from_str(text).map_err(|e| {
         let at = e.span().map(|s| line_col(text, s.start)).unwrap_or_default();
-        Error::input("", format!("invalid TOML{at}: {}", e.message()))
+        Error::input("", format!("invalid TOML{at}: {}", plain_message(e.message())))
     })
 }
 
@@ -217,10 +220,47 @@ impl Config {
         serde_path_to_error::deserialize(value.clone()).map_err(|e| {
             let path = e.path().to_string();
             let key = if path == "." { String::new() } else { path };
-            let message = e.into_inner().message().to_string();
-            Error::input(refine_key(&value, key, &message), message)
+            let raw = e.into_inner().message().to_string();
+            Error::input(refine_key(&value, key, &raw), plain_message(&raw))
         })
     }
+}
+
+/// A deserializer's message in the user's words, on one line: Rust's type names become what
+/// a config holds (`f64` a number, `usize` a whole number, `struct SolveConfig` a table, a
+/// sequence an array), and the lines of a multi-line message are joined.
+pub fn plain_message(message: &str) -> String {
+    let one_line = message.lines().map(str::trim).filter(|l| !l.is_empty()).collect::<Vec<_>>().join(": ");
+    let mut out = String::with_capacity(one_line.len());
+    let mut rest = one_line.as_str();
+    // `struct Name` / `tuple struct Name` / `enum Name`: the name is the code's, not the config's.
+    while let Some(at) =
+        ["tuple struct ", "struct ", "enum "].iter().filter_map(|p| rest.find(p).map(|i| (i, *p))).min()
+    {
+        let (i, prefix) = at;
+        out.push_str(&rest[..i]);
+        let after = &rest[i + prefix.len()..];
+        let name_len = after.find(|c: char| !(c.is_alphanumeric() || c == '_')).unwrap_or(after.len());
+        out.push_str(if prefix == "enum " { "one of its names" } else { "a table" });
+        rest = &after[name_len..];
+    }
+    out.push_str(rest);
+    let words = [
+        ("expected f64", "expected a number"),
+        ("expected f32", "expected a number"),
+        ("expected usize", "expected a whole number >= 0"),
+        ("expected u64", "expected a whole number >= 0"),
+        ("expected u32", "expected a whole number >= 0"),
+        ("expected u8", "expected a whole number >= 0"),
+        ("expected i64", "expected a whole number"),
+        ("expected i32", "expected a whole number"),
+        ("expected a sequence", "expected an array"),
+        ("expected a map", "expected a table"),
+        ("floating point `", "number `"),
+        ("invalid type: sequence", "invalid type: array"),
+        ("invalid type: map", "invalid type: table"),
+    ];
+    words.iter().fold(out, |m, (from, to)| m.replace(from, to))
 }
 
 /// Plugin tables (`type = "..."`) are buffered by typetag, which hides the inner key from
@@ -246,6 +286,27 @@ fn refine_key(root: &toml::Value, key: String, message: &str) -> String {
     }
     if let Some(variant) = quoted("unknown variant `") {
         if let Some((field, _)) = table.iter().find(|(_, v)| v.as_str() == Some(variant.as_str())) {
+            return join(field);
+        }
+    }
+    // `invalid type: floating point `0.5`, expected a sequence`: the one field holding that
+    // value (`--set disturbance.hi=0.5` names `disturbance.hi`, not `disturbance`).
+    let shown = quoted("invalid type: floating point `")
+        .or_else(|| quoted("invalid type: integer `"))
+        .or_else(|| quoted("invalid value: floating point `"))
+        .or_else(|| quoted("invalid value: integer `"))
+        .or_else(|| {
+            message.strip_prefix("invalid type: string \"").and_then(|m| m.split('"').next()).map(str::to_string)
+        });
+    if let Some(shown) = shown {
+        let holds = |v: &toml::Value| match v {
+            toml::Value::Float(f) => f.to_string() == shown || format!("{f:?}") == shown,
+            toml::Value::Integer(i) => i.to_string() == shown,
+            toml::Value::String(s) => *s == shown,
+            _ => false,
+        };
+        let fields: Vec<&String> = table.iter().filter(|(_, v)| holds(v)).map(|(k, _)| k).collect();
+        if let [field] = fields[..] {
             return join(field);
         }
     }

@@ -109,6 +109,14 @@ pub struct ProblemReport {
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub active_threshold: Option<f64>,
     pub seconds: f64,
+    /// What `{V ≤ 0}` is in this mode: `safe set`, `capture tube`, `reach tube`, `reach set`.
+    #[serde(default)]
+    pub set: String,
+    /// The share of the grid's nodes in that set.
+    #[serde(default)]
+    pub set_fraction: f64,
+    /// The same share under its first name, which fits viability only (an avoid solve's
+    /// `{V ≤ 0}` is the capture tube): kept as an alias of `set_fraction` for this release.
     pub safe_fraction: f64,
     /// `null` when no convergence check ran.
     pub max_delta_band: Option<f64>,
@@ -209,6 +217,8 @@ impl ProblemReport {
             node_updates: outcome.node_updates,
             active_threshold: outcome.active_threshold,
             seconds: outcome.seconds,
+            set: problem.mode.set_words().to_string(),
+            set_fraction: outcome.safe_fraction,
             safe_fraction: outcome.safe_fraction,
             max_delta_band: outcome.max_delta_band.is_finite().then_some(outcome.max_delta_band),
             band_nodes: outcome.band_nodes,

@@ -252,5 +252,10 @@ pub fn solve_file(
     crate::app::output::write_atomically(&out.join("config.toml"), |w| {
         std::io::Write::write_all(w, effective.as_bytes())
     })?;
+    // A verification of the previous solve in this folder describes another solve now.
+    let stale = out.join("verify.json");
+    if stale.exists() {
+        std::fs::remove_file(&stale).map_err(|e| Error::io(&stale, e))?;
+    }
     Ok(report)
 }

@@ -11,7 +11,20 @@ use serde::{Deserialize, Serialize};
 /// The verification of a whole output directory.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Report {
+    /// Which solve was checked: the FNV-1a digest of the `report.json` beside it (`hjr solve`
+    /// also removes a `verify.json` when it writes a new solve into the folder).
+    #[serde(default)]
+    pub solve: String,
     pub problems: Vec<Verification>,
+}
+
+/// The FNV-1a 64-bit digest of `DIR/report.json`, in hex: names the solve a derived file
+/// describes.
+pub fn report_digest(dir: &std::path::Path) -> Result<String> {
+    let path = dir.join("report.json");
+    let bytes = std::fs::read(&path).map_err(|e| Error::io(&path, e))?;
+    let hash = bytes.iter().fold(0xcbf2_9ce4_8422_2325u64, |h, &b| (h ^ b as u64).wrapping_mul(0x0100_0000_01b3));
+    Ok(format!("{hash:016x}"))
 }
 
 /// Checks every viability problem of an output directory (or the one named `name`), using
@@ -60,10 +73,24 @@ pub fn verify_dir(dir: &std::path::Path, name: Option<&str>, settings: &Settings
             .map(|(_, b)| crate::numerics::field::DisturbanceBounds::PerNode(b.clone()))
     })?;
     let mut parts_data = Vec::new();
-    for job in &jobs {
+    for (n, job) in jobs.iter().enumerate() {
         let problem = job.fine();
         if name.is_some_and(|n| n != problem.name) || !report.problems.iter().any(|p| p.name == problem.name) {
             continue;
+        }
+        // A subsystem identical to one already checked (the quadrotor's y to x): the same
+        // model, grid, bound and values roll out the same, so its result is shared.
+        let twin = (0..n).find(|&i| crate::app::run::same_job(&jobs[i], job)).map(|i| jobs[i].fine().name.clone());
+        if let Some(v) = twin.and_then(|t| out.iter().find(|v: &&Verification| v.name == t).cloned()) {
+            let load = |name: &str| crate::app::output::Report::load(dir, Some(name)).map(|l| l.2.to_f64());
+            let values = load(&problem.name)?;
+            if values == load(&v.name)? {
+                out.push(Verification { name: problem.name.clone(), same_as: Some(v.name.clone()), seconds: 0.0, ..v });
+                if let Some(sub) = &job.subsystem {
+                    parts_data.push((sub.clone(), job, values));
+                }
+                continue;
+            }
         }
         let (_, grid, values) = crate::app::output::Report::load(dir, Some(&problem.name))?;
         if grid != problem.grid {
@@ -92,7 +119,7 @@ pub fn verify_dir(dir: &std::path::Path, name: Option<&str>, settings: &Settings
             .collect();
         out.push(verify_joint(&format!("{} (joint)", config.name), &full, &parts, full_shape, settings)?);
     }
-    let report = Report { problems: out };
+    let report = Report { solve: report_digest(dir)?, problems: out };
     let json = serde_json::to_string_pretty(&report).map_err(|e| Error::io(dir, e))?;
     crate::app::output::write_atomically(&dir.join("verify.json"), |w| std::io::Write::write_all(w, json.as_bytes()))?;
     Ok(report)

@@ -222,14 +222,24 @@ impl GaussianProcessModel {
                 return Err(Error::input(key, format!("component {j} is learned twice")));
             }
             if c.inputs.is_empty() {
-                return Err(Error::input(format!("{key}.inputs"), "expected at least one state coordinate"));
+                return Err(Error::input(self.field_key(i, "inputs"), "expected at least one state coordinate"));
             }
         }
         Ok(out)
     }
 
     /// The fitted GP of a component (cached by file content and settings).
-    fn fitted(&self, c: &Component, key: &str) -> Result<Arc<GaussianProcess>> {
+    /// The config key of `field` of learned component `i`: `inputs` in the single-component
+    /// form (`data` and `inputs` at the top), `components[i].inputs` otherwise.
+    fn field_key(&self, i: usize, field: &str) -> String {
+        if self.data.is_some() && i == 0 {
+            field.to_string()
+        } else {
+            format!("components[{i}].{field}")
+        }
+    }
+
+    fn fitted(&self, c: &Component, inputs_key: &str) -> Result<Arc<GaussianProcess>> {
         if let Some(Fitted(gp)) = &c.fitted {
             return Ok(gp.clone());
         }
@@ -239,7 +249,7 @@ impl GaussianProcessModel {
             return Ok(gp.clone());
         }
         let table = Table::parse(&text, &c.data.display().to_string())?;
-        let samples = table.samples(&c.inputs, &format!("{key}.inputs"))?;
+        let samples = table.samples(&c.inputs, inputs_key)?;
         let gp = Arc::new(GaussianProcess::fit(&samples, self.settings.clone())?);
         lock(fits()).insert(id, gp.clone());
         Ok(gp)
@@ -593,17 +603,17 @@ impl DisturbanceModel for GaussianProcessModel {
         let mut lo: Vec<f64> = self.prior.lo.iter().flat_map(|&l| std::iter::repeat(l).take(nodes)).collect();
         let mut hi: Vec<f64> = self.prior.hi.iter().flat_map(|&h| std::iter::repeat(h).take(nodes)).collect();
         for (i, (j, c)) in learned.iter().enumerate() {
-            let key = if self.data.is_some() && i == 0 { "data".to_string() } else { format!("components[{i}]") };
+            let inputs_key = self.field_key(i, "inputs");
             let slots: Vec<Option<usize>> =
                 c.axes.clone().unwrap_or_else(|| c.inputs.iter().map(|&k| Some(k)).collect());
             let on_grid: Vec<usize> = slots.iter().flatten().copied().collect();
             if let Some(&bad) = on_grid.iter().find(|&&k| k >= lattice.len()) {
                 return Err(Error::input(
-                    format!("{key}.inputs"),
+                    inputs_key,
                     format!("state {bad} is out of range: the grid has {} axes", lattice.len()),
                 ));
             }
-            let gp = self.fitted(c, &key)?;
+            let gp = self.fitted(c, &inputs_key)?;
             // The distinct input tuples: the product of the input axes' coordinates.
             let axes: Vec<Vec<f64>> = on_grid.iter().map(|&k| lattice[k].clone()).collect();
             // Fitted GPs live in the fit cache for the process, so the pointer names the data

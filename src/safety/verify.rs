@@ -67,6 +67,10 @@ pub struct Verification {
     pub outside_samples: usize,
     pub kept_safe_outside: f64,
     pub seconds: f64,
+    /// The subsystem this one is identical to (same model, grid, bound and values), whose
+    /// rollouts it shares instead of repeating them.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub same_as: Option<String>,
     /// The first few rollouts from the safe set (states per control period), for plots.
     #[serde(skip)]
     pub example_paths: Vec<Path>,
@@ -159,6 +163,7 @@ fn summarize(
         outside_samples: 0,
         kept_safe_outside: 0.0,
         seconds: clock.elapsed().as_secs_f64(),
+        same_as: None,
         example_paths: Vec::new(),
     }
 }

@@ -54,6 +54,28 @@ impl Mode {
             Mode::ReachSet => "reach_set",
         }
     }
+    /// The mode of a [`Mode::name`].
+    pub fn from_name(name: &str) -> Option<Mode> {
+        [Mode::Viability, Mode::Avoid, Mode::Reach, Mode::ReachSet].into_iter().find(|m| m.name() == name)
+    }
+    /// What `{V ≤ 0}` is, in words: what reports and figures call the computed set.
+    pub fn set_words(self) -> &'static str {
+        match self {
+            Mode::Viability => "safe set",
+            Mode::Avoid => "capture tube",
+            Mode::Reach => "reach tube",
+            Mode::ReachSet => "reach set",
+        }
+    }
+    /// The same, at more length (figure legends, the README's mode table).
+    pub fn set_meaning(self) -> &'static str {
+        match self {
+            Mode::Viability => "safe set: the control keeps the state in the constraint set forever",
+            Mode::Avoid => "capture tube: the disturbance can force the state into the target within the horizon",
+            Mode::Reach => "reach tube: the control can bring the state into the target within the horizon",
+            Mode::ReachSet => "reach set: the control can bring the state into the target at the horizon",
+        }
+    }
 }
 
 /// How the march chooses its time steps.

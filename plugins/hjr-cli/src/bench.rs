@@ -19,10 +19,10 @@ pub struct BenchArgs {
     #[arg(long, default_value = "global")]
     dissipation: String,
     /// Time steps per measurement.
-    #[arg(long, default_value_t = 10)]
+    #[arg(long, default_value_t = 10, allow_negative_numbers = true)]
     steps: usize,
     /// Measurements per case (the median is reported).
-    #[arg(long, default_value_t = 5)]
+    #[arg(long, default_value_t = 5, allow_negative_numbers = true)]
     repeats: usize,
 }
 
@@ -69,6 +69,29 @@ pub fn run(args: &BenchArgs) -> Result<()> {
         return Err(Error::input("--steps", "expected --steps and --repeats >= 1"));
     }
     let nodes: usize = shape.iter().product();
+    let settings = |spatial: &str, precision: &str| {
+        vec![
+            format!("grid.shape={shape:?}"),
+            format!("scheme.spatial={spatial}"),
+            format!("precision={precision}"),
+            format!("scheme.dissipation={}", args.dissipation),
+        ]
+    };
+    // Every combination is checked before the table starts, each mistake named by its flag.
+    for precision in list(&args.precision) {
+        for spatial in list(&args.spatial) {
+            Config::from_toml(SUBSYSTEM, &settings(&spatial, &precision)).map_err(|e| {
+                let flag = match e.key.as_str() {
+                    "scheme.spatial" => "--spatial",
+                    "precision" => "--precision",
+                    "scheme.dissipation" => "--dissipation",
+                    "grid.shape" => "--shape",
+                    other => return Error { key: other.to_string(), ..e },
+                };
+                Error { key: flag.to_string(), ..e }
+            })?;
+        }
+    }
     println!(
         "kernel benchmark: {shape:?} grid ({nodes} nodes), {} threads, {} steps x {} repeats",
         rayon::current_num_threads(),
@@ -79,12 +102,7 @@ pub fn run(args: &BenchArgs) -> Result<()> {
     println!("|---|---|---|---|---|---|---|");
     for precision in list(&args.precision) {
         for spatial in list(&args.spatial) {
-            let base = vec![
-                format!("grid.shape={shape:?}"),
-                format!("scheme.spatial={spatial}"),
-                format!("precision={precision}"),
-                format!("scheme.dissipation={}", args.dissipation),
-            ];
+            let base = settings(&spatial, &precision);
             let config = |horizon: f64| {
                 let mut set = base.clone();
                 set.push(format!("solve.horizon={horizon:e}"));

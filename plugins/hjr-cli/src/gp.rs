@@ -25,7 +25,7 @@ pub struct FitArgs {
     #[arg(long)]
     inputs: String,
     /// The bound is mean ± confidence·std.
-    #[arg(long, default_value_t = 3.0)]
+    #[arg(long, default_value_t = 3.0, allow_negative_numbers = true)]
     confidence: f64,
     /// Query points (a header and the state columns, like the data; `d` columns are ignored).
     #[arg(long)]
@@ -38,12 +38,12 @@ pub struct FitArgs {
     /// zero or constant (fitted).
     #[arg(long, default_value = "zero")]
     mean: String,
-    #[arg(long, default_value_t = 4)]
+    #[arg(long, default_value_t = 4, allow_negative_numbers = true)]
     restarts: usize,
-    #[arg(long, default_value_t = 0)]
+    #[arg(long, default_value_t = 0, allow_negative_numbers = true)]
     seed: u64,
     /// The posterior conditions on at most this many of the newest samples.
-    #[arg(long, default_value_t = 2000)]
+    #[arg(long, default_value_t = 2000, allow_negative_numbers = true)]
     max_samples: usize,
 }
 

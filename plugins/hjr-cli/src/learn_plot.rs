@@ -64,6 +64,7 @@ pub(crate) fn draw_atomically(
     paint: impl FnOnce(&DrawingArea<BitMapBackend, plotters::coord::Shift>) -> Drawn,
 ) -> Result<()> {
     register_font();
+    crate::plot::png_target(out, "--out")?;
     let file = out.file_name().ok_or_else(|| Error::input("--out", "expected a file path"))?.to_string_lossy();
     let tmp = out.with_file_name(format!(".{file}.{}.tmp.png", std::process::id()));
     let result = (|| -> Drawn {

@@ -30,8 +30,9 @@ enum Command {
     /// Solve a config; writes DIR/report.json and DIR/<name>.npy.
     Solve {
         config: PathBuf,
+        /// Output folder (default: out/<the config file's name without .toml>).
         #[arg(long)]
-        out: PathBuf,
+        out: Option<PathBuf>,
         /// Override a config key: --set disturbance.hi=[0.5] (TOML values; repeatable).
         #[arg(long = "set", value_name = "KEY=VALUE")]
         set: Vec<String>,
@@ -63,8 +64,9 @@ enum Command {
     /// The paper's computation table: prior / warm / new x initial / update per subsystem.
     Table {
         config: PathBuf,
+        /// Output folder (default: out/<the config file's name without .toml>).
         #[arg(long)]
-        out: PathBuf,
+        out: Option<PathBuf>,
         /// Override a config key for every solve (repeatable).
         #[arg(long = "set", value_name = "KEY=VALUE")]
         set: Vec<String>,
@@ -94,22 +96,22 @@ enum Command {
         dir: PathBuf,
         #[arg(long)]
         name: Option<String>,
-        #[arg(long, default_value_t = 1000)]
+        #[arg(long, default_value_t = 1000, allow_negative_numbers = true)]
         samples: usize,
         /// Seconds per rollout.
-        #[arg(long, default_value_t = 10.0)]
+        #[arg(long, default_value_t = 10.0, allow_negative_numbers = true)]
         horizon: f64,
         /// worst (argmax_d of the Hamiltonian), random (uniform in the bound), gaussian
         /// (centred, std a third of the half-width, truncated to the bound) or zero.
         #[arg(long, default_value = "worst")]
         disturbance: String,
         /// Sample from {V <= -margin}.
-        #[arg(long, default_value_t = 0.0)]
+        #[arg(long, default_value_t = 0.0, allow_negative_numbers = true)]
         margin: f64,
         #[arg(long, default_value_t = 0)]
         seed: u64,
         /// Seconds the controller holds each input.
-        #[arg(long, default_value_t = 0.01)]
+        #[arg(long, default_value_t = 0.01, allow_negative_numbers = true)]
         control_period: f64,
         /// Also draw a few rollouts over the value slice (axes 0,1; the problem of --name or
         /// the first) into this PNG.
@@ -119,10 +121,11 @@ enum Command {
     /// The safe-learning loop: fly, learn the disturbance, update the safe set while flying.
     Learn {
         config: PathBuf,
+        /// Output folder (default: out/<the config file's name without .toml>).
         #[arg(long)]
-        out: PathBuf,
+        out: Option<PathBuf>,
         /// Seeds the run (the config's run.seed otherwise).
-        #[arg(long)]
+        #[arg(long, allow_negative_numbers = true)]
         seed: Option<u64>,
         /// Override a config key (TOML values; repeatable).
         #[arg(long = "set", value_name = "KEY=VALUE")]
@@ -139,6 +142,7 @@ enum Command {
 fn run(cli: Cli) -> hjr::Result<()> {
     match cli.command {
         Command::Solve { config, out, set, quiet, log, warm_start } => {
+            let out = out_dir(out, &config);
             let mut observer = progress::Bar::new(!quiet, log);
             let report = hjr::app::run::solve_file(&config, &set, &out, warm_start.as_deref(), &mut observer)?;
             observer.finish();
@@ -177,13 +181,14 @@ fn run(cli: Cli) -> hjr::Result<()> {
                     }
                     let delta = p.max_delta_band.map_or("-".to_string(), |d| format!("{d:.2e}"));
                     println!(
-                        "{}: {} {}, horizon {:.3} s, {} steps, safe fraction {:.4}, max |dV| in band {delta}, {:.2} s -> {}",
+                        "{}: {} {}, horizon {:.3} s, {} steps, {} {:.4} of the nodes, max |dV| in band {delta}, {:.2} s -> {}",
                         p.name,
                         p.mode,
                         if p.converged { "converged" } else { "not converged" },
                         p.horizon,
                         p.steps,
-                        p.safe_fraction,
+                        p.set,
+                        p.set_fraction,
                         p.seconds,
                         out.join(&p.value_file).display()
                     );
@@ -193,6 +198,7 @@ fn run(cli: Cli) -> hjr::Result<()> {
         }
         Command::Plot { dir, name, axes, at, out } => plot::plot(&dir, name.as_deref(), &axes, at.as_deref(), &out),
         Command::Table { config, out, set, update_set, local_update_set, subsystem, quiet, log } => {
+            let out = out_dir(out, &config);
             let text = std::fs::read_to_string(&config).map_err(|e| hjr::Error::io(&config, e))?;
             let mut table: hjr::app::config::TomlTable = toml_table(&text, &config)?;
             hjr::app::config::apply_overrides(&mut table, &set)?;
@@ -231,7 +237,10 @@ fn run(cli: Cli) -> hjr::Result<()> {
             Ok(())
         }
         Command::Bench(args) => bench::run(&args),
-        Command::Learn { config, out, seed, set, quiet } => learn::run(&config, &out, seed, &set, quiet),
+        Command::Learn { config, out, seed, set, quiet } => {
+            let out = out_dir(out, &config);
+            learn::run(&config, &out, seed, &set, quiet)
+        }
         Command::Gp(command) => gp::run(&command),
         Command::Verify { dir, name, samples, horizon, disturbance, margin, seed, control_period, plot } => {
             let policy = match disturbance.as_str() {
@@ -246,8 +255,11 @@ fn run(cli: Cli) -> hjr::Result<()> {
                     ))
                 }
             };
-            if !(horizon.is_finite() && horizon >= 0.0) {
-                return Err(hjr::Error::input("--horizon", format!("expected seconds >= 0, got {horizon}")));
+            if samples == 0 {
+                return Err(hjr::Error::input("--samples", "expected at least 1 rollout, got 0"));
+            }
+            if !(horizon.is_finite() && horizon > 0.0) {
+                return Err(hjr::Error::input("--horizon", format!("expected seconds > 0, got {horizon}")));
             }
             if !(margin.is_finite() && margin >= 0.0) {
                 return Err(hjr::Error::input("--margin", format!("expected a value >= 0, got {margin}")));
@@ -256,6 +268,15 @@ fn run(cli: Cli) -> hjr::Result<()> {
                 return Err(hjr::Error::input(
                     "--control-period",
                     format!("expected seconds > 0, got {control_period}"),
+                ));
+            }
+            if control_period > horizon {
+                return Err(hjr::Error::input(
+                    "--control-period",
+                    format!(
+                        "expected at most the rollout's --horizon ({horizon} s), got {control_period} s: a rollout \
+                         would end before the controller's first decision is over"
+                    ),
                 ));
             }
             let settings = hjr::safety::verify::Settings {
@@ -269,18 +290,26 @@ fn run(cli: Cli) -> hjr::Result<()> {
             };
             let report = hjr::app::verify_dir::verify_dir(&dir, name.as_deref(), &settings)?;
             for p in &report.problems {
+                if let Some(twin) = &p.same_as {
+                    println!(
+                        "{}: identical to {twin} (model, grid, bound and values): its rollouts are {twin}'s",
+                        p.name
+                    );
+                    continue;
+                }
+                let from = if p.margin > 0.0 { format!("{{V <= -{}}}", p.margin) } else { "{V <= 0}".to_string() };
+                let outside = if p.outside_samples == 0 {
+                    "no unsafe-labelled state inside it was sampled".to_string()
+                } else {
+                    format!(
+                        "{:.1}% of {} unsafe-labelled states inside it were kept safe",
+                        100.0 * p.kept_safe_outside,
+                        p.outside_samples
+                    )
+                };
                 println!(
-                    "{}: {} of {} rollouts from {{V <= -{}}} left the constraint set ({} disturbance, {} s); \
-                     {:.1}% of {} unsafe-labelled states inside it were kept safe; {:.2} s",
-                    p.name,
-                    p.violations,
-                    p.samples,
-                    p.margin,
-                    p.policy,
-                    p.horizon,
-                    100.0 * p.kept_safe_outside,
-                    p.outside_samples,
-                    p.seconds
+                    "{}: {} of {} rollouts from {from} left the constraint set ({} disturbance, {} s); {outside}; {:.2} s",
+                    p.name, p.violations, p.samples, p.policy, p.horizon, p.seconds
                 );
             }
             println!("-> {}", dir.join("verify.json").display());
@@ -293,6 +322,14 @@ fn run(cli: Cli) -> hjr::Result<()> {
             Ok(())
         }
     }
+}
+
+/// `--out`, or `out/<config stem>` (`out/quad2d` for `examples/configs/quad2d.toml`).
+fn out_dir(out: Option<PathBuf>, config: &std::path::Path) -> PathBuf {
+    out.unwrap_or_else(|| {
+        let stem = config.file_stem().map_or_else(|| "run".into(), |s| s.to_string_lossy().into_owned());
+        PathBuf::from("out").join(stem)
+    })
 }
 
 fn toml_table(text: &str, path: &std::path::Path) -> hjr::Result<hjr::app::config::TomlTable> {
@@ -314,7 +351,10 @@ fn main() -> ExitCode {
     match run(cli) {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
-            eprintln!("error: {e}");
+            // One line, whatever a library's message held.
+            let text = e.to_string();
+            let line: Vec<&str> = text.lines().map(str::trim).filter(|l| !l.is_empty()).collect();
+            eprintln!("error: {}", line.join(": "));
             ExitCode::from(e.exit_code() as u8)
         }
     }

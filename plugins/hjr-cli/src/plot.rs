@@ -13,6 +13,19 @@ pub(crate) fn register_font() {
     let _ = plotters::style::register_font("sans-serif", FontStyle::Normal, FONT);
 }
 
+/// Readies `out` for a PNG: the name must end in `.png` (the bytes written are PNG, whatever
+/// the name says) and its folder is created if missing.
+pub(crate) fn png_target(out: &Path, key: &str) -> Result<()> {
+    let png = out.extension().is_some_and(|e| e.eq_ignore_ascii_case("png"));
+    if !png {
+        return Err(Error::input(key, format!("expected a .png file (the figures are PNG), got {}", out.display())));
+    }
+    match out.parent().filter(|p| !p.as_os_str().is_empty()) {
+        Some(dir) if !dir.is_dir() => std::fs::create_dir_all(dir).map_err(|e| Error::io(dir, e)),
+        _ => Ok(()),
+    }
+}
+
 /// Resolves an axis given by state name, `x<k>` or `k`.
 fn axis_index(token: &str, names: &[String], ndim: usize, key: &str) -> Result<usize> {
     let token = token.trim();
@@ -44,7 +57,7 @@ fn parse_axes(text: &str, names: &[String], ndim: usize) -> Result<[usize; 2]> {
 }
 
 /// The slice position of every axis: `--at` values, else the node nearest 0 (or the middle).
-fn slice_point(grid: &Grid, names: &[String], at: Option<&str>) -> Result<Vec<f64>> {
+fn slice_point(grid: &Grid, names: &[String], at: Option<&str>, plotted: [usize; 2]) -> Result<Vec<f64>> {
     let d = grid.ndim();
     let mut x: Vec<f64> = (0..d)
         .map(|k| {
@@ -61,17 +74,30 @@ fn slice_point(grid: &Grid, names: &[String], at: Option<&str>) -> Result<Vec<f6
         let (name, value) =
             item.split_once('=').ok_or_else(|| Error::input("--at", format!("expected NAME=VALUE, got `{item}`")))?;
         let k = axis_index(name, names, d, "--at")?;
+        if plotted.contains(&k) {
+            return Err(Error::input(
+                "--at",
+                format!("`{}` is a plotted axis (--axes): --at fixes only the others", names[k]),
+            ));
+        }
         let v: f64 = value
             .trim()
             .parse()
             .ok()
             .filter(|v: &f64| v.is_finite())
             .ok_or_else(|| Error::input("--at", format!("expected a number for `{name}`, got `{value}`")))?;
-        if !grid.is_periodic(k) && (v < grid.lo()[k] || v > grid.hi()[k]) {
+        let (lo, hi) = (grid.lo()[k], grid.hi()[k]);
+        if grid.is_periodic(k) && !(lo..hi).contains(&v) {
+            let same = lo + (v - lo).rem_euclid(hi - lo);
             return Err(Error::input(
                 "--at",
-                format!("`{name}` = {v} is outside the grid [{}, {}]", grid.lo()[k], grid.hi()[k]),
+                format!(
+                    "`{name}` = {v} is outside the periodic axis's range [{lo}, {hi}): the same point is {same:.6}"
+                ),
             ));
+        }
+        if !grid.is_periodic(k) && (v < lo || v > hi) {
+            return Err(Error::input("--at", format!("`{name}` = {v} is outside the grid [{lo}, {hi}]")));
         }
         x[k] = v;
     }
@@ -121,6 +147,38 @@ fn color(v: f64, (neg, pos): (f64, f64)) -> RGBColor {
     }
 }
 
+/// The value scale beside the slice: `V` from `−neg` (deepest blue) through 0 to `+pos`
+/// (deepest red; larger values are drawn as it), each side on its own scale, as the map.
+fn colour_bar(
+    area: &DrawingArea<BitMapBackend, plotters::coord::Shift>,
+    (neg, pos): (f64, f64),
+) -> std::result::Result<(), Box<dyn std::error::Error>> {
+    // Bar coordinate y in [-1, 1]: V = y·neg below 0, y·pos above.
+    let value = move |y: f64| if y <= 0.0 { y * neg } else { y * pos };
+    let mut chart = ChartBuilder::on(area)
+        .margin_top(60)
+        .margin_bottom(65)
+        .margin_right(10)
+        .y_label_area_size(70)
+        .caption("V", ("sans-serif", 18))
+        .build_cartesian_2d(0.0..1.0, -1.0..1.0)?;
+    chart
+        .configure_mesh()
+        .disable_mesh()
+        .disable_x_axis()
+        .y_labels(9)
+        .y_label_formatter(&|y| format!("{:.2e}", value(*y)))
+        .label_style(("sans-serif", 13))
+        .draw()?;
+    let n = 200;
+    chart.draw_series((0..n).map(|i| {
+        let (y0, y1) = (-1.0 + 2.0 * i as f64 / n as f64, -1.0 + 2.0 * (i + 1) as f64 / n as f64);
+        Rectangle::new([(0.0, y0), (1.0, y1)], color(value(0.5 * (y0 + y1)), (neg, pos)).filled())
+    }))?;
+    chart.draw_series(std::iter::once(PathElement::new(vec![(0.0, 0.0), (1.0, 0.0)], BLACK.stroke_width(2))))?;
+    Ok(())
+}
+
 pub fn plot(dir: &Path, name: Option<&str>, axes: &str, at: Option<&str>, out: &Path) -> Result<()> {
     plot_with_paths(dir, name, axes, at, out, &[])
 }
@@ -144,7 +202,8 @@ pub fn plot_with_paths(
         (0..grid.ndim()).map(|k| format!("x{k}")).collect()
     };
     let [a, b] = parse_axes(axes, &names, grid.ndim())?;
-    let base = slice_point(&grid, &names, at)?;
+    let base = slice_point(&grid, &names, at, [a, b])?;
+    png_target(out, "--out")?;
     let values = values.to_f64();
     let xs = grid.axis_coordinates(a);
     let ys = grid.axis_coordinates(b);
@@ -168,19 +227,33 @@ pub fn plot_with_paths(
     let scale = (neg, pos);
     let sliced: Vec<String> =
         (0..grid.ndim()).filter(|k| *k != a && *k != b).map(|k| format!("{} = {:.3}", names[k], base[k])).collect();
-    let title = if sliced.is_empty() { entry.name.clone() } else { format!("{} at {}", entry.name, sliced.join(", ")) };
+    let set_meaning = hjr::solve::problem::Mode::from_name(&entry.mode).map_or("the computed set", |m| m.set_meaning());
+    let title = match (sliced.is_empty(), paths.is_empty()) {
+        (true, _) => entry.name.clone(),
+        (false, true) => format!("{}: slice at {} (fixed)", entry.name, sliced.join(", ")),
+        (false, false) => format!(
+            "{}: slice at {} (fixed); rollouts projected onto ({}, {})",
+            entry.name,
+            sliced.join(", "),
+            names[a],
+            names[b]
+        ),
+    };
 
     register_font();
     let file = out.file_name().ok_or_else(|| Error::input("--out", "expected a file path"))?.to_string_lossy();
     let tmp = out.with_file_name(format!(".{file}.{}.tmp.png", std::process::id()));
     let draw = || -> std::result::Result<(), Box<dyn std::error::Error>> {
-        let root = BitMapBackend::new(&tmp, (900, 720)).into_drawing_area();
-        root.fill(&WHITE)?;
+        let whole = BitMapBackend::new(&tmp, (1000, 720)).into_drawing_area();
+        whole.fill(&WHITE)?;
+        let (root, bar) = whole.split_horizontally(880);
+        colour_bar(&bar, scale)?;
         let (x_step, y_step) = (grid.spacing()[a], grid.spacing()[b]);
-        let x_range = xs[0] - 0.5 * x_step..xs[xs.len() - 1] + 0.5 * x_step;
-        let y_range = ys[0] - 0.5 * y_step..ys[ys.len() - 1] + 0.5 * y_step;
+        let (x_range_lo, y_range_lo) = (xs[0] - 0.5 * x_step, ys[0] - 0.5 * y_step);
+        let x_range = x_range_lo..xs[xs.len() - 1] + 0.5 * x_step;
+        let y_range = y_range_lo..ys[ys.len() - 1] + 0.5 * y_step;
         let mut chart = ChartBuilder::on(&root)
-            .caption(format!("{title}   (blue: V <= 0, black: V = 0)"), ("sans-serif", 22))
+            .caption(title.as_str(), ("sans-serif", 20))
             .margin(15)
             .x_label_area_size(50)
             .y_label_area_size(65)
@@ -202,18 +275,42 @@ pub fn plot_with_paths(
                 )
             })
         }))?;
-        chart.draw_series(
-            zero_segments(&xs, &ys, &field).into_iter().map(|s| PathElement::new(s.to_vec(), BLACK.stroke_width(2))),
-        )?;
+        let safe = color(-0.6 * scale.0, scale);
+        chart
+            .draw_series(std::iter::once(Rectangle::new(
+                [(x_range_lo, y_range_lo), (x_range_lo, y_range_lo)],
+                safe.filled(),
+            )))?
+            .label(format!("V <= 0: {}", set_meaning))
+            .legend(move |(x, y)| Rectangle::new([(x, y - 6), (x + 16, y + 6)], safe.filled()));
+        chart
+            .draw_series(
+                zero_segments(&xs, &ys, &field)
+                    .into_iter()
+                    .map(|s| PathElement::new(s.to_vec(), BLACK.stroke_width(2))),
+            )?
+            .label("V = 0")
+            .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 16, y)], BLACK.stroke_width(2)));
         let trace = RGBColor(230, 140, 0);
-        for path in paths {
+        for (i, path) in paths.iter().enumerate() {
             let points: Vec<(f64, f64)> = path.iter().map(|x| (x[a], x[b])).collect();
-            chart.draw_series(std::iter::once(PathElement::new(points.clone(), trace.stroke_width(2))))?;
+            let line = chart.draw_series(std::iter::once(PathElement::new(points.clone(), trace.stroke_width(2))))?;
+            if i == 0 {
+                line.label("rollout under the safety controller (dot: its start)")
+                    .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 16, y)], trace.stroke_width(2)));
+            }
             if let Some(&start) = points.first() {
                 chart.draw_series(std::iter::once(Circle::new(start, 4, trace.filled())))?;
             }
         }
-        root.present()?;
+        chart
+            .configure_series_labels()
+            .background_style(WHITE.mix(0.85))
+            .border_style(BLACK)
+            .label_font(("sans-serif", 15))
+            .position(SeriesLabelPosition::UpperRight)
+            .draw()?;
+        whole.present()?;
         Ok(())
     };
     let result = draw().map_err(|e| Error::io(out, e.to_string()));

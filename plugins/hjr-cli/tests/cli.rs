@@ -152,7 +152,7 @@ fn plot_draws_a_png_and_rejects_bad_slices() {
     let o = hjr(&["plot", out.to_str().unwrap(), "--at", "theta=1", "--out", png.to_str().unwrap()]);
     assert_eq!(o.status.code(), Some(2));
     assert!(stderr(&o).contains("`--at`") && stderr(&o).contains("psi"), "{}", stderr(&o));
-    let o = hjr(&["plot", out.to_str().unwrap(), "--at", "x=100", "--out", png.to_str().unwrap()]);
+    let o = hjr(&["plot", out.to_str().unwrap(), "--axes", "x,psi", "--at", "y=100", "--out", png.to_str().unwrap()]);
     assert_eq!(o.status.code(), Some(2));
     assert!(stderr(&o).contains("outside the grid"), "{}", stderr(&o));
 }
@@ -392,6 +392,45 @@ fn verify_checks_a_solve_and_writes_verify_json() {
         assert_eq!(o.status.code(), Some(2), "{a:?}");
         assert!(stderr(&o).contains(words), "{a:?}: {}", stderr(&o));
     }
+}
+
+/// `verify.json` names the solve it checked, and a new solve into the folder removes it;
+/// a subsystem identical to another (the quadrotor's y and x) shares its rollouts.
+#[test]
+fn a_verification_belongs_to_one_solve_and_identical_subsystems_share_it() {
+    let out = scratch("verify_twins");
+    let dir = out.to_str().unwrap();
+    let solve = || {
+        let o = hjr(&[
+            "solve",
+            &example("quad10d.toml"),
+            "--out",
+            dir,
+            "--quiet",
+            "--set",
+            "grid.shape=[9,9,9,9,9,9,9,9,21,21]",
+        ]);
+        assert!(o.status.success(), "{}", stderr(&o));
+    };
+    solve();
+    let o = hjr(&["verify", dir, "--samples", "20", "--horizon", "1"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let stdout = String::from_utf8_lossy(&o.stdout).into_owned();
+    assert!(stdout.contains("quad10d_y: identical to quad10d_x"), "{stdout}");
+    let v = json(&out.join("verify.json"));
+    let names: Vec<&str> = v["problems"].as_array().unwrap().iter().map(|p| p["name"].as_str().unwrap()).collect();
+    assert_eq!(names, ["quad10d_x", "quad10d_y", "quad10d_z", "quad10d (joint)"], "{v}");
+    let (x, y) = (&v["problems"][0], &v["problems"][1]);
+    assert_eq!((y["same_as"].as_str(), x["same_as"].is_null()), (Some("quad10d_x"), true), "{v}");
+    assert_eq!((&x["violations"], &x["worst_state"]), (&y["violations"], &y["worst_state"]));
+    // The digest names report.json's bytes.
+    let digest = v["solve"].as_str().unwrap().to_string();
+    assert_eq!(digest.len(), 16, "{v}");
+    let report = std::fs::read(out.join("report.json")).unwrap();
+    let fnv = report.iter().fold(0xcbf2_9ce4_8422_2325u64, |h, &b| (h ^ b as u64).wrapping_mul(0x0100_0000_01b3));
+    assert_eq!(digest, format!("{fnv:016x}"));
+    solve();
+    assert!(!out.join("verify.json").exists(), "a new solve leaves no verification of the old one");
 }
 
 #[test]

@@ -251,7 +251,7 @@ pub(crate) fn deserialize<T: serde::de::DeserializeOwned>(mut table: toml::Table
     serde_path_to_error::deserialize(toml::Value::Table(table)).map_err(|e| {
         let key = e.path().to_string();
         let key = if key == "." { String::new() } else { key };
-        Error::input(key, e.into_inner().message().to_string())
+        Error::input(key, hjr::app::config::plain_message(e.into_inner().message()))
     })
 }
 
