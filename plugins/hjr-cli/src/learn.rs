@@ -128,12 +128,19 @@ fn write_log(w: &mut dyn Write, steps: &[Step]) -> std::io::Result<()> {
 }
 
 fn write_updates(w: &mut dyn Write, updates: &[UpdateRow]) -> std::io::Result<()> {
-    writeln!(w, "t_start,t_end,seconds,method,steps,safe_fraction,trigger")?;
+    writeln!(w, "t_start,t_end,seconds,method,steps,safe_fraction,trigger,why")?;
     for u in updates {
         writeln!(
             w,
-            "{:.2},{:.3},{:.4},{},{},{:.5},{}",
-            u.t_start, u.t_end, u.seconds, u.method, u.steps, u.safe_fraction, u.trigger
+            "{:.2},{:.3},{:.4},{},{},{:.5},{},\"{}\"",
+            u.t_start,
+            u.t_end,
+            u.seconds,
+            u.method,
+            u.steps,
+            u.safe_fraction,
+            u.trigger,
+            u.why.replace('"', "\"\"")
         )?;
     }
     Ok(())

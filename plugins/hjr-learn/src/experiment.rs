@@ -57,6 +57,8 @@ pub struct UpdateRow {
     pub steps: usize,
     pub safe_fraction: f64,
     pub trigger: String,
+    /// Why a failed update failed (empty otherwise).
+    pub why: String,
 }
 
 /// The run's figures (`summary.json`).
@@ -427,23 +429,23 @@ struct Ledger {
 impl Ledger {
     /// Logs what `event` reports, as of simulated time `t`.
     fn record(&mut self, event: Event, t: f64) {
-        let (trigger, seconds, method, steps, safe_fraction) = match event {
+        let (trigger, seconds, method, steps, safe_fraction, why) = match event {
             Event::Swapped(r) => {
                 self.latencies.push(r.latency_seconds);
                 self.warm.push(r.solve_seconds);
-                (r.trigger, r.latency_seconds, "warm", r.steps, r.safe_fraction)
+                (r.trigger, r.latency_seconds, "warm", r.steps, r.safe_fraction, String::new())
             }
             Event::Cold(c) => {
                 self.cold.push(c.seconds);
-                (c.trigger, c.seconds, "cold", c.steps, c.safe_fraction)
+                (c.trigger, c.seconds, "cold", c.steps, c.safe_fraction, String::new())
             }
-            Event::Failed { trigger, .. } => {
+            Event::Failed { trigger, error } => {
                 self.failed += 1;
-                (trigger, 0.0, "failed", 0, f64::NAN)
+                (trigger, 0.0, "failed", 0, f64::NAN, error.to_string())
             }
         };
         let t_start = self.requested.iter().rev().find(|(name, _)| *name == trigger).map_or(t, |(_, at)| *at);
-        self.rows.push(UpdateRow { t_start, t_end: t, seconds, method, steps, safe_fraction, trigger });
+        self.rows.push(UpdateRow { t_start, t_end: t, seconds, method, steps, safe_fraction, trigger, why });
     }
 }
 
