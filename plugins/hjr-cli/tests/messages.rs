@@ -126,6 +126,13 @@ fn verify_and_plot_refuse_nonsense_and_leave_what_is_there() {
         refused(&all, key, words);
     }
     assert_eq!(std::fs::read_to_string(out.join("verify.json")).unwrap(), "an earlier verification");
+    // Margin 0 samples {V <= 0}, not {V <= -0}; a viability report calls its set the safe set.
+    let o = hjr(&["verify", dir, "--samples", "20", "--horizon", "1"]);
+    let said = String::from_utf8_lossy(&o.stdout);
+    assert!(o.status.success() && said.contains("from {V <= 0}") && !said.contains("-0}"), "{said}");
+    assert!(!said.contains("% of 0 "), "{said}");
+    let report = std::fs::read_to_string(out.join("report.json")).unwrap();
+    assert!(report.contains("\"set\": \"safe set\""), "{report}");
 
     let png = out.join("v.png");
     let png = png.to_str().unwrap();
@@ -157,6 +164,26 @@ fn a_periodic_slice_outside_its_range_is_refused_with_the_same_point() {
         "solve.horizon=0.2",
     ]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    // An avoid solve's {V <= 0} is the capture tube, in the report and in what it prints.
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    assert!(stdout.is_empty(), "--quiet: {stdout}");
+    let report: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).unwrap()).unwrap();
+    let p = &report["problems"][0];
+    assert_eq!((p["mode"].as_str(), p["set"].as_str()), (Some("avoid"), Some("capture tube")), "{p}");
+    assert_eq!(p["set_fraction"], p["safe_fraction"], "the old name is an alias");
+    let loud = hjr(&[
+        "solve",
+        &example("air3d.toml"),
+        "--out",
+        dir,
+        "--set",
+        "grid.shape=[21,21,12]",
+        "--set",
+        "solve.horizon=0.2",
+    ]);
+    let said = String::from_utf8_lossy(&loud.stdout);
+    assert!(said.contains("capture tube") && !said.contains("safe"), "{said}");
     let png = out.join("p.png");
     let err = refused(&["plot", dir, "--at", "psi=99", "--out", png.to_str().unwrap()], "`--at`", "periodic");
     // 99 − 15·2π = 4.7522...
