@@ -1,22 +1,10 @@
 //! The `hjr` binary as a user drives it: outputs, exit statuses, messages, and files that
 //! a failed run must leave alone.
 
-use std::path::{Path, PathBuf};
+mod common;
+use common::{example, hjr, scratch};
+use std::path::Path;
 use std::process::{Command, Output};
-
-fn hjr(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_hjr")).args(args).output().expect("hjr runs")
-}
-
-fn example(name: &str) -> String {
-    format!("{}/../../examples/configs/{name}", env!("CARGO_MANIFEST_DIR"))
-}
-
-fn scratch(name: &str) -> PathBuf {
-    let dir = Path::new(env!("CARGO_TARGET_TMPDIR")).join(name);
-    let _ = std::fs::remove_dir_all(&dir);
-    dir
-}
 
 fn stderr(o: &Output) -> String {
     String::from_utf8_lossy(&o.stderr).into_owned()

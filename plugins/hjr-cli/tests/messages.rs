@@ -2,22 +2,8 @@
 //! gives exit status 2 and one line on stderr, in the user's words, naming the key or flag
 //! they would fix — and nonsense is refused before anything runs or is overwritten.
 
-use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
-
-fn hjr(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_hjr")).args(args).output().expect("hjr runs")
-}
-
-fn example(name: &str) -> String {
-    format!("{}/../../examples/configs/{name}", env!("CARGO_MANIFEST_DIR"))
-}
-
-fn scratch(name: &str) -> PathBuf {
-    let dir = Path::new(env!("CARGO_TARGET_TMPDIR")).join(name);
-    let _ = std::fs::remove_dir_all(&dir);
-    dir
-}
+mod common;
+use common::{example, hjr, scratch};
 
 /// Words of the code, not of the config: a message holding one leaked from a library.
 const CODE_WORDS: [&str; 11] = [
