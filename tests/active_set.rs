@@ -182,6 +182,8 @@ fn a_value_floor_near_the_zero_level_is_refused_and_a_deep_one_changes_no_label(
     let err = Config::from_toml(&text, &["solve.value_floor=0.1".to_string()]).unwrap().resolve().unwrap_err();
     let msg = err.to_string();
     assert!(msg.contains("solve.value_floor") && msg.contains("0.2400"), "{msg}");
+    // The limit it names is accepted as written.
+    Config::from_toml(&text, &["solve.value_floor=0.24".to_string()]).unwrap().resolve().unwrap();
     let (_, _, floored) = solve(&text, &["solve.value_floor=0.25"]);
     let (_, problem, plain) = solve(&text, &[]);
     let (a, b) = (floored.values.to_f64(), plain.values.to_f64());

@@ -297,7 +297,9 @@ impl Config {
             (Mode::Viability, Some(beta)) => {
                 let step = largest_cell_step(&grid, &set_values);
                 let least = FLOOR_CELLS * step;
-                if !(beta.is_finite() && beta >= least && beta > 0.0) {
+                // The limit as printed is accepted: `step` carries rounding (0.015 computes as
+                // 0.01500000000000001), and 16 cells is a measured margin, not an exact edge.
+                if !(beta.is_finite() && beta >= least * (1.0 - 1e-9) && beta > 0.0) {
                     return Err(Error::input(
                         "solve.value_floor",
                         format!(

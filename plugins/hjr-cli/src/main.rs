@@ -52,7 +52,7 @@ enum Command {
         dir: PathBuf,
         #[arg(long)]
         name: Option<String>,
-        /// The two axes to plot (indices), default 0,1.
+        /// The two axes to plot: state names, x<k> or indices (default 0,1).
         #[arg(long, default_value = "0,1")]
         axes: String,
         /// Where to slice the other axes: NAME=VALUE[,NAME=VALUE] (state name, x<k> or k).
