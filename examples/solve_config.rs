@@ -17,13 +17,14 @@ pub fn summarize(path: &Path, overrides: &[String]) -> hjr::Result<String> {
         let v = o.values.to_f64();
         let (lo, hi) = v.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &x| (a.min(x), b.max(x)));
         lines.push(format!(
-            "{}: mode {}, grid {:?}, converged {}, horizon {:.2} s, {} steps, safe fraction {:.4}, V in [{:.3}, {:.3}]",
+            "{}: mode {}, grid {:?}, converged {}, horizon {:.2} s, {} steps, {} {:.4} of the nodes, V in [{:.3}, {:.3}]",
             solved.problem.name,
             solved.problem.mode.name(),
             solved.problem.grid.shape(),
             o.converged,
             o.horizon,
             o.steps,
+            solved.problem.mode.set_words(),
             o.safe_fraction,
             lo,
             hi
