@@ -19,7 +19,8 @@ fn an_update_lands_in_the_background_and_equals_the_warm_solve() {
     let (system, problem) = Config::from_toml(&common::example("quad2d.toml"), &[]).unwrap().resolve().unwrap();
     let initial = system.solve(&problem, None, &mut Silent).unwrap();
     let mut online =
-        OnlineSafety::new(system.clone(), problem.clone(), initial.values.to_f64(), OnTighter::Cold).unwrap();
+        OnlineSafety::new(system.clone(), problem.clone(), initial.values.to_f64(), initial.converged, OnTighter::Cold)
+            .unwrap();
     assert!(online.request("schedule", widened));
     assert!(!online.request("again", widened), "one update at a time");
     // The control thread keeps reading the live value function meanwhile.
@@ -63,7 +64,7 @@ fn a_failed_update_keeps_the_live_value_function() {
     let (system, problem) =
         Config::from_toml(&common::example("quad2d.toml"), &["grid.shape=[41,41]".into()]).unwrap().resolve().unwrap();
     let values = system.solve(&problem, None, &mut Silent).unwrap().values.to_f64();
-    let mut online = OnlineSafety::new(system, problem, values.clone(), OnTighter::Cold).unwrap();
+    let mut online = OnlineSafety::new(system, problem, values.clone(), true, OnTighter::Cold).unwrap();
     assert!(online.request("contraction", |_| Err(Error::numerical("the GP fit failed from every start"))));
     let events = online.wait();
     assert!(matches!(&events[..], [Event::Failed { trigger, .. }] if trigger == "contraction"), "{events:?}");
@@ -83,7 +84,7 @@ fn an_update_that_does_not_converge_is_not_swapped_in() {
     let values = system.solve(&problem, None, &mut Silent).unwrap().values.to_f64();
     let mut short = problem.clone();
     short.stop.horizon = 0.05;
-    let mut online = OnlineSafety::new(system, short, values.clone(), OnTighter::Cold).unwrap();
+    let mut online = OnlineSafety::new(system, short, values.clone(), true, OnTighter::Cold).unwrap();
     online.compare_cold = false;
     assert!(online.request("schedule", widened));
     let events = online.wait();
@@ -102,7 +103,9 @@ fn an_update_that_does_not_converge_is_not_swapped_in() {
 fn an_update_whose_bound_did_not_move_lands_without_a_step() {
     let (system, problem) =
         Config::from_toml(&common::example("quad2d.toml"), &["grid.shape=[41,41]".into()]).unwrap().resolve().unwrap();
-    let values = system.solve(&problem, None, &mut Silent).unwrap().values.to_f64();
+    let initial = system.solve(&problem, None, &mut Silent).unwrap();
+    assert!(initial.converged);
+    let values = initial.values.to_f64();
     let nodes = problem.grid.len();
     let per_node = move |wider_at: Option<usize>| {
         move |_: &hjr::Problem| {
@@ -113,7 +116,16 @@ fn an_update_whose_bound_did_not_move_lands_without_a_step() {
             Ok(DisturbanceBounds::PerNode(hjr::numerics::field::NodeBoxes { dim: 1, nodes, lo, hi }))
         }
     };
-    let mut online = OnlineSafety::new(system, problem, values.clone(), OnTighter::Cold).unwrap();
+    // A start not known to have converged is marched on, even for the same bound.
+    let mut unknown =
+        OnlineSafety::new(system.clone(), problem.clone(), values.clone(), false, OnTighter::Cold).unwrap();
+    unknown.compare_cold = false;
+    assert!(unknown.request("schedule", per_node(None)));
+    match &unknown.wait()[..] {
+        [Event::Swapped(r)] => assert!(r.steps > 0, "{r:?}"),
+        other => panic!("expected a swapped update, got {other:?}"),
+    }
+    let mut online = OnlineSafety::new(system, problem, values.clone(), true, OnTighter::Cold).unwrap();
     online.compare_cold = false;
     assert!(online.request("schedule", per_node(None)));
     let same = match &online.wait()[..] {

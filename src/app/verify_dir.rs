@@ -65,34 +65,36 @@ pub fn verify_dir(dir: &std::path::Path, name: Option<&str>, settings: &Settings
     }
     let full_shape =
         config.constraint.as_deref().ok_or_else(|| Error::input("constraint", "the saved config has no constraint"))?;
-    let mut out = Vec::new();
+    let mut out: Vec<Verification> = Vec::new();
     let jobs = config.jobs_with_bounds(&|name, grid| {
         recorded
             .get(name)
             .filter(|(g, _)| g == grid)
             .map(|(_, b)| crate::numerics::field::DisturbanceBounds::PerNode(b.clone()))
     })?;
-    let mut parts_data = Vec::new();
+    let mut parts_data: Vec<(crate::model::dynamics::Subsystem, &crate::app::resolve::Job, Vec<f64>)> = Vec::new();
     for (n, job) in jobs.iter().enumerate() {
         let problem = job.fine();
         if name.is_some_and(|n| n != problem.name) || !report.problems.iter().any(|p| p.name == problem.name) {
             continue;
         }
-        // A subsystem identical to one already checked (the quadrotor's y to x): the same
-        // model, grid, bound and values roll out the same, so its result is shared.
-        let twin = (0..n).find(|&i| crate::app::run::same_job(&jobs[i], job)).map(|i| jobs[i].fine().name.clone());
-        if let Some(v) = twin.and_then(|t| out.iter().find(|v: &&Verification| v.name == t).cloned()) {
-            let load = |name: &str| crate::app::output::Report::load(dir, Some(name)).map(|l| l.2.to_f64());
-            let values = load(&problem.name)?;
-            if values == load(&v.name)? {
-                out.push(Verification { name: problem.name.clone(), same_as: Some(v.name.clone()), seconds: 0.0, ..v });
-                if let Some(sub) = &job.subsystem {
+        let (_, grid, values) = crate::app::output::Report::load(dir, Some(&problem.name))?;
+        let values = values.to_f64();
+        // A subsystem identical to one already checked (the quadrotor's y to x): the same job
+        // (`same_job`, what `solve` shares) with the same values rolls out the same, so its
+        // result is shared.
+        let twin = (0..n).find(|&i| crate::app::run::same_job(&jobs[i], job));
+        let checked = twin.and_then(|i| parts_data.iter().find(|(_, j, _)| std::ptr::eq(*j, &jobs[i])));
+        if let (Some((_, twin_job, twin_values)), Some(sub)) = (checked, &job.subsystem) {
+            let twin_name = twin_job.fine().name.clone();
+            if *twin_values == values {
+                if let Some(v) = out.iter().find(|v| v.name == twin_name).cloned() {
+                    out.push(Verification { name: problem.name.clone(), same_as: Some(twin_name), seconds: 0.0, ..v });
                     parts_data.push((sub.clone(), job, values));
+                    continue;
                 }
-                continue;
             }
         }
-        let (_, grid, values) = crate::app::output::Report::load(dir, Some(&problem.name))?;
         if grid != problem.grid {
             return Err(Error::input(problem.name.clone(), "the value file's grid differs from the saved config's"));
         }
@@ -104,7 +106,6 @@ pub fn verify_dir(dir: &std::path::Path, name: Option<&str>, settings: &Settings
             }
             None => full_shape,
         };
-        let values = values.to_f64();
         out.push(verify(&job.system, problem, shape, &values, settings)?);
         if let Some(sub) = &job.subsystem {
             parts_data.push((sub.clone(), job, values));

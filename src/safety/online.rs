@@ -26,6 +26,10 @@ pub struct Live {
     pub values: Vec<f64>,
     /// Counts the updates swapped in (0: the initial solve).
     pub version: usize,
+    /// Whether `values` is its problem's converged fixed point: then an update whose bound
+    /// equals this one at every node has nothing to solve. A start not known to have
+    /// converged is marched on, as any other.
+    pub converged: bool,
 }
 
 /// How one update went.
@@ -83,8 +87,9 @@ pub struct OnlineSafety {
 }
 
 impl OnlineSafety {
-    /// Starts from a solved problem (a viability value function on `problem.grid`).
-    pub fn new(system: System, problem: Problem, values: Vec<f64>, policy: OnTighter) -> Result<Self> {
+    /// Starts from a solved problem (a viability value function on `problem.grid`);
+    /// `converged` says whether its march converged (`Outcome::converged`).
+    pub fn new(system: System, problem: Problem, values: Vec<f64>, converged: bool, policy: OnTighter) -> Result<Self> {
         if values.len() != problem.grid.len() {
             return Err(Error::input(
                 "values",
@@ -105,7 +110,7 @@ impl OnlineSafety {
         }
         Ok(OnlineSafety {
             system,
-            live: Arc::new(Live { problem, values, version: 0 }),
+            live: Arc::new(Live { problem, values, version: 0, converged }),
             policy,
             compare_cold: true,
             inbox: None,
@@ -237,14 +242,14 @@ where
         fingerprint: Some(old.fingerprint.clone()),
         // A new bound is a fresh march from the old fixed point (its clock starts at 0).
         horizon: 0.0,
-        converged: true,
+        converged: live.converged,
         source: format!("live value function {}", live.version),
     };
     let (start, mut warm_start) = prepare(&warm, &problem, policy)?;
     // The same problem and a bound equal at every node: the value in force is this march's
     // converged fixed point already, and marching on would only stir the scheme's noise
     // until a convergence check passed (one to two checks: 66 to 132 steps at 49^4).
-    if warm_start.continued_from.is_some() && !warm_start.resampled {
+    if live.converged && warm_start.continued_from.is_some() && !warm_start.resampled {
         let values = live.values.clone();
         let safe_fraction = values.iter().filter(|v| **v <= 0.0).count() as f64 / values.len().max(1) as f64;
         warm_start.note = Some("the bound did not move: the value in force is this problem's fixed point".into());
@@ -258,7 +263,7 @@ where
             safe_fraction,
             warm_start,
         };
-        return Ok((Live { problem, values, version: 0 }, report));
+        return Ok((Live { problem, values, version: 0, converged: true }, report));
     }
     let solve_clock = Instant::now();
     let from = start.as_ref().map(Prepared::start);
@@ -284,5 +289,5 @@ where
         safe_fraction: outcome.safe_fraction,
         warm_start,
     };
-    Ok((Live { problem, values: outcome.values.to_f64(), version: 0 }, report))
+    Ok((Live { problem, values: outcome.values.to_f64(), version: 0, converged: outcome.converged }, report))
 }

@@ -67,8 +67,8 @@ pub struct Verification {
     pub outside_samples: usize,
     pub kept_safe_outside: f64,
     pub seconds: f64,
-    /// The subsystem this one is identical to (same model, grid, bound and values), whose
-    /// rollouts it shares instead of repeating them.
+    /// The subsystem this one is identical to (the job `solve` shares: models agreeing at
+    /// every grid node, same grid and bound; and the same values), whose rollouts it shares.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub same_as: Option<String>,
     /// The first few rollouts from the safe set (states per control period), for plots.

@@ -291,10 +291,7 @@ fn run(cli: Cli) -> hjr::Result<()> {
             let report = hjr::app::verify_dir::verify_dir(&dir, name.as_deref(), &settings)?;
             for p in &report.problems {
                 if let Some(twin) = &p.same_as {
-                    println!(
-                        "{}: identical to {twin} (model, grid, bound and values): its rollouts are {twin}'s",
-                        p.name
-                    );
+                    println!("{}: identical to {twin} (solved as one; same values): its rollouts are {twin}'s", p.name);
                     continue;
                 }
                 let from = if p.margin > 0.0 { format!("{{V <= -{}}}", p.margin) } else { "{V <= 0}".to_string() };

@@ -248,7 +248,7 @@ pub fn run(config: &LearnConfig, progress: &mut dyn FnMut(f64, f64)) -> Result<O
         ));
     }
     let values = solve_initial(&system, &problem)?;
-    let mut online = OnlineSafety::new(system.clone(), problem.clone(), values, config.learning.on_tighter)?;
+    let mut online = OnlineSafety::new(system.clone(), problem.clone(), values, true, config.learning.on_tighter)?;
     let mut live = online.live();
     let mut needed = margin_needed(&system, &live, config.filter.margin, config.run.control_period)?;
     let filter = match config.filter.rule {

@@ -557,7 +557,7 @@ pub fn run(config: &Quad10DConfig, progress: &mut dyn FnMut(f64, f64)) -> Result
             SetShape::Box { lo, hi } => (lo[0], hi[0]),
             _ => (f64::NEG_INFINITY, f64::INFINITY),
         };
-        let mut online = OnlineSafety::new(job.system.clone(), job.fine.clone(), values, learning.on_tighter)?;
+        let mut online = OnlineSafety::new(job.system.clone(), job.fine.clone(), values, true, learning.on_tighter)?;
         online.compare_cold = false;
         let live = online.live();
         let margin_needed = crate::experiment::margin_needed(&job.system, &live, config.filter.margin, dt)?;
