@@ -96,3 +96,95 @@ fn invalid_toml_points_at_the_line() {
     let e = error(&di(), &["grid.lo=[1,"]);
     assert_eq!(e.key, "grid.lo");
 }
+
+/// The error for a shipped example with `overrides`.
+fn example_error(name: &str, overrides: &[&str], key: &str, words: &[&str]) {
+    let e = error(&example(name), overrides);
+    assert_eq!(e.key, key, "{e}");
+    for w in words {
+        assert!(e.message.contains(w), "`{}` should mention `{w}`", e.message);
+    }
+}
+
+#[test]
+fn reach_avoid_needs_its_obstacle_and_only_it_has_one() {
+    let without = example("reach_avoid.toml").replace("[obstacle]", "[unused_obstacle]");
+    let text = without.split("[unused_obstacle]").next().unwrap().to_string()
+        + &without.split("[grid]").nth(1).map(|rest| format!("[grid]{rest}")).unwrap();
+    let e = error(&text, &[]);
+    assert_eq!(e.key, "obstacle", "{e}");
+    assert!(e.message.contains("missing"), "{e}");
+    example_error("reach_avoid.toml", &["solve.mode=\"reach\""], "obstacle", &["only mode `reach_avoid`"]);
+    example_error("reach_avoid.toml", &["obstacle.lo=[1.0]"], "obstacle.lo", &["one per state"]);
+}
+
+#[test]
+fn forward_modes_start_from_an_initial_set_that_stays_put() {
+    example_error("forward.toml", &["solve.mode=\"reach\""], "initial", &["uses `[target]`"]);
+    example_error("reach_avoid.toml", &["solve.mode=\"forward_set\""], "target", &["uses `[initial]`"]);
+    example_error(
+        "forward.toml",
+        &["initial={ type = \"Moving\", shape = { type = \"Ball\", center = [0.0, 0.0], radius = 0.5 }, velocity = [1.0, 0.0] }"],
+        "initial",
+        &["cannot move"],
+    );
+}
+
+#[test]
+fn moving_shapes_name_what_is_wrong() {
+    let moving = |motion: &str| {
+        format!(
+            "target={{ type = \"Moving\", shape = {{ type = \"Ball\", center = [0.0, 0.0], radius = 0.5 }}{motion} }}"
+        )
+    };
+    example_error("moving_target.toml", &[&moving("")], "target.velocity", &["missing"]);
+    example_error("moving_target.toml", &[&moving(", velocity = [1.0]")], "target.velocity", &["one per state"]);
+    example_error(
+        "moving_target.toml",
+        &[&moving(", times = [0.0, 0.0], offsets = [[0.0, 0.0], [1.0, 0.0]]")],
+        "target.times[1]",
+        &["increasing"],
+    );
+    example_error(
+        "moving_target.toml",
+        &[&moving(", times = [0.0, 1.0], offsets = [[0.0, 0.0]]")],
+        "target.offsets",
+        &["one per time"],
+    );
+    example_error(
+        "moving_target.toml",
+        &[&moving(", velocity = [1.0, 0.0], times = [0.0], offsets = [[0.0, 0.0]]")],
+        "target.velocity",
+        &["not both"],
+    );
+}
+
+#[test]
+fn time_varying_problems_refuse_what_needs_a_fixed_point() {
+    example_error(
+        "time_varying.toml",
+        &["solve.time_steps=\"local\"", "scheme.dissipation=\"local\"", "solve.tolerance=1e-3"],
+        "solve.time_steps",
+        &["fixed point"],
+    );
+    example_error("time_varying.toml", &["solve.decompose=true"], "solve.decompose", &["solved whole"]);
+    example_error(
+        "time_varying.toml",
+        &["dynamics.forcing={ times = [0.0, 0.0], values = [[0.0, 0.0], [0.0, 1.0]] }"],
+        "dynamics.forcing.times[1]",
+        &["increasing"],
+    );
+    example_error(
+        "time_varying.toml",
+        &["dynamics.forcing={ times = [0.0], values = [[0.0]] }"],
+        "dynamics.forcing.values[0]",
+        &["entries"],
+    );
+    // A moving constraint in viability mode refuses a value floor.
+    let text = di().replace(
+        "[constraint]                          # K = {x : c(x) <= 0}\ntype = \"Box\"\nlo = [-1.0, -inf]\nhi = [1.0, inf]",
+        "[constraint]\ntype = \"Moving\"\nshape = { type = \"Box\", lo = [-1.0, -inf], hi = [1.0, inf] }\nvelocity = [0.1, 0.0]",
+    );
+    let e = error(&text, &["solve.value_floor=1.0"]);
+    assert_eq!(e.key, "solve.value_floor", "{e}");
+}

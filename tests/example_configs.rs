@@ -47,3 +47,24 @@ fn air3d_example_summary() {
     let map = sign_map(&problem.grid, &v, [0, 1], &[0, 0, 25], 2);
     insta::assert_snapshot!(format!("{}\n\nset at psi = pi (x →, y ↑):\n{map}", summary(&outcome)));
 }
+
+#[test]
+fn reach_avoid_example_summary() {
+    let (problem, outcome) = solve(&example("reach_avoid.toml"), &[]);
+    let map = sign_map(&problem.grid, &outcome.values.to_f64(), [0, 1], &[0, 0], 5);
+    insta::assert_snapshot!(format!("{}\n\nset (position →, velocity ↑):\n{map}", summary(&outcome)));
+}
+
+#[test]
+fn time_varying_example_summary() {
+    let (problem, outcome) = solve(&example("time_varying.toml"), &[]);
+    let map = sign_map(&problem.grid, &outcome.values.to_f64(), [0, 1], &[0, 0], 5);
+    insta::assert_snapshot!(format!("{}\n\nset (position →, velocity ↑):\n{map}", summary(&outcome)));
+}
+
+#[test]
+fn forward_example_summary() {
+    let (problem, outcome) = solve(&example("forward.toml"), &[]);
+    let map = sign_map(&problem.grid, &outcome.values.to_f64(), [0, 1], &[0, 0], 5);
+    insta::assert_snapshot!(format!("{}\n\nset (x →, y ↑):\n{map}", summary(&outcome)));
+}

@@ -24,6 +24,12 @@ pub struct Config {
     pub constraint: Option<Box<dyn Shape>>,
     #[serde(default)]
     pub target: Option<Box<dyn Shape>>,
+    /// Reach-avoid: the set to stay out of (`o ≤ 0` inside it).
+    #[serde(default)]
+    pub obstacle: Option<Box<dyn Shape>>,
+    /// Forward modes: where the state starts.
+    #[serde(default)]
+    pub initial: Option<Box<dyn Shape>>,
     pub grid: GridConfig,
     #[serde(default = "default_scheme")]
     pub scheme: Box<dyn Scheme>,

@@ -115,6 +115,10 @@ pub struct ProblemReport {
     /// The share of the grid's nodes in that set.
     #[serde(default)]
     pub set_fraction: f64,
+    /// What changes with time (`dynamics`, the set's table, `obstacle`); empty: nothing. A
+    /// time-varying set is the set at `t = 0` for exactly this horizon, never converged.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub time_varying: Vec<String>,
     /// The same share under its first name, which fits viability only (an avoid solve's
     /// `{V ≤ 0}` is the capture tube): kept as an alias of `set_fraction` for this release.
     pub safe_fraction: f64,
@@ -219,6 +223,17 @@ impl ProblemReport {
             seconds: outcome.seconds,
             set: problem.mode.set_words().to_string(),
             set_fraction: outcome.safe_fraction,
+            time_varying: problem.time_varying.as_ref().map_or_else(Vec::new, |tv| {
+                [
+                    (tv.dynamics, "dynamics"),
+                    (tv.set.is_some(), problem.mode.set_key()),
+                    (tv.obstacle.is_some(), "obstacle"),
+                ]
+                .into_iter()
+                .filter(|&(moves, _)| moves)
+                .map(|(_, what)| what.to_string())
+                .collect()
+            }),
             safe_fraction: outcome.safe_fraction,
             max_delta_band: outcome.max_delta_band.is_finite().then_some(outcome.max_delta_band),
             band_nodes: outcome.band_nodes,

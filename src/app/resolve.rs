@@ -9,8 +9,9 @@ use crate::model::shape::Shape;
 use crate::numerics::field::DisturbanceBounds;
 use crate::numerics::grid::Grid;
 use crate::numerics::scalar::Precision;
-use crate::solve::problem::{ActiveSet, Mode, Problem, StopRule, TimeSteps};
+use crate::solve::problem::{ActiveSet, Mode, Problem, StopRule, TimeSteps, TimeVarying};
 use crate::solve::system::System;
+use std::sync::Arc;
 
 impl Config {
     /// Validates the config and resolves it into a model and the problem on the config's
@@ -63,21 +64,37 @@ impl Config {
         }
         self.scheme.settings().map_err(|e| e.under("scheme"))?;
         let mode = self.solve.mode;
-        let (used, unused) = match mode {
-            Mode::Viability => ((&self.constraint, "constraint"), (&self.target, "target")),
-            _ => ((&self.target, "target"), (&self.constraint, "constraint")),
-        };
-        if unused.0.is_some() {
-            return Err(Error::input(
-                unused.1,
-                format!("mode `{}` uses `[{}]`, not `[{}]`", mode.name(), used.1, unused.1),
-            ));
+        let tables = [("constraint", &self.constraint), ("target", &self.target), ("initial", &self.initial)];
+        let set_key = mode.set_key();
+        if let Some((unused, _)) = tables.iter().find(|(key, shape)| *key != set_key && shape.is_some()) {
+            return Err(Error::input(*unused, format!("mode `{}` uses `[{set_key}]`, not `[{unused}]`", mode.name())));
         }
-        let (set, set_key) = (
-            used.0.as_ref().ok_or_else(|| Error::input(used.1, format!("missing: mode `{}` needs it", mode.name())))?,
-            used.1,
-        );
+        let set = tables
+            .iter()
+            .find(|(key, _)| *key == set_key)
+            .and_then(|(_, shape)| shape.as_ref())
+            .ok_or_else(|| Error::input(set_key, format!("missing: mode `{}` needs it", mode.name())))?;
         set.validate(dims.state).map_err(|e| e.under(set_key))?;
+        let obstacle = match (mode, &self.obstacle) {
+            (Mode::ReachAvoid, None) => {
+                return Err(Error::input(
+                    "obstacle",
+                    "missing: mode `reach_avoid` needs the set to stay out of (mode `reach` has none)",
+                ))
+            }
+            (Mode::ReachAvoid, Some(o)) => {
+                o.validate(dims.state).map_err(|e| e.under("obstacle"))?;
+                Some(o)
+            }
+            (_, Some(_)) => {
+                return Err(Error::input(
+                    "obstacle",
+                    format!("only mode `reach_avoid` has an obstacle, not `{}`", mode.name()),
+                ))
+            }
+            (_, None) => None,
+        };
+        let time_varying = self.time_varying(&system, &**set, obstacle.map(|o| &**o))?;
         match (&self.disturbance, dims.disturbance) {
             (None, 0) => {}
             (None, q) => {
@@ -125,6 +142,14 @@ impl Config {
         }
         shapes.push(("grid.shape".to_string(), g.shape.clone()));
         let decompose = match (self.solve.decompose, mode) {
+            (Some(true), _) if time_varying.is_some() => {
+                return Err(Error::input(
+                    "solve.decompose",
+                    "a time-varying problem is solved whole (its subsystem models would not read the time): set \
+                     solve.decompose = false",
+                ))
+            }
+            (None, _) if time_varying.is_some() => false,
             (Some(true), Mode::Viability) | (None, Mode::Viability) => true,
             (Some(true), _) => {
                 return Err(Error::input(
@@ -142,7 +167,7 @@ impl Config {
         let subsystems = if decompose { system.subsystems().map_err(|e| e.under("dynamics"))? } else { vec![] };
         let fingerprint = |states: &[usize]| {
             fingerprint(&format!(
-                "{:?}|{states:?}|{:?}|{:?}|{:?}|{}|{:?}{}",
+                "{:?}|{states:?}|{:?}|{:?}|{:?}|{}|{:?}{}{}",
                 self.dynamics,
                 set,
                 self.scheme,
@@ -150,7 +175,8 @@ impl Config {
                 mode.name(),
                 self.solve.value_cap,
                 // Only a floor changes the march's fixed point (older fingerprints stay valid).
-                self.solve.value_floor.map_or(String::new(), |b| format!("|floor {b:?}"))
+                self.solve.value_floor.map_or(String::new(), |b| format!("|floor {b:?}")),
+                obstacle.map_or(String::new(), |o| format!("|obstacle {o:?}"))
             ))
         };
         if subsystems.is_empty() {
@@ -161,7 +187,24 @@ impl Config {
                 .map(|(key, shape)| {
                     let grid = self.sub_grid(&all, shape, key)?;
                     let bounds = recorded(&self.name, &grid);
-                    self.problem_on(&self.name, grid, &**set, set_key, self.disturbance.as_deref(), bounds, &print)
+                    let mut problem = self.problem_on(
+                        &self.name,
+                        grid,
+                        &**set,
+                        set_key,
+                        self.disturbance.as_deref(),
+                        bounds,
+                        &print,
+                    )?;
+                    if let Some(o) = obstacle {
+                        let values = problem.grid.map_nodes(|x| o.value(x));
+                        if values.iter().any(|v| v.is_nan()) {
+                            return Err(Error::input("obstacle", "the shape evaluates to NaN on the grid"));
+                        }
+                        problem.obstacle_values = Some(values);
+                    }
+                    problem.time_varying = time_varying.clone();
+                    Ok(problem)
                 })
                 .collect::<Result<Vec<_>>>()?;
             return Ok(vec![Job::new(system, None, levels)?]);
@@ -340,8 +383,65 @@ impl Config {
             set_values,
             value_cap,
             value_floor,
+            obstacle_values: None,
+            time_varying: None,
             fingerprint: fingerprint.to_string(),
         })
+    }
+
+    /// What of the problem changes with time, with the settings a time-varying problem
+    /// refuses (each of them rests on a time-invariant fixed point).
+    fn time_varying(
+        &self,
+        system: &System,
+        set: &dyn Shape,
+        obstacle: Option<&dyn Shape>,
+    ) -> Result<Option<TimeVarying>> {
+        let mode = self.solve.mode;
+        let moving = |shape: &dyn Shape, key: &str| -> Result<Option<Arc<dyn Shape>>> {
+            if shape.time_rate() == 0.0 {
+                return Ok(None);
+            }
+            if !shape.time_rate().is_finite() {
+                return Err(Error::input(key, "how fast this shape moves cannot be bounded"));
+            }
+            if mode.forward() && key == mode.set_key() {
+                return Err(Error::input(
+                    key,
+                    "a forward set starts from its initial set at t = 0: the initial set cannot move",
+                ));
+            }
+            // The march keeps its own copy: a round trip through the shape's config form (TOML,
+            // which keeps infinite bounds; JSON would turn them into nulls).
+            let text = toml::Value::try_from(shape).map_err(|e| Error::input(key, e.to_string()))?;
+            let copy: Box<dyn Shape> =
+                text.try_into().map_err(|e: toml::de::Error| Error::input(key, e.to_string()))?;
+            Ok(Some(Arc::from(copy)))
+        };
+        let tv = TimeVarying {
+            dynamics: system.time_varying(),
+            set: moving(set, mode.set_key())?,
+            obstacle: match obstacle {
+                Some(o) => moving(o, "obstacle")?,
+                None => None,
+            },
+        };
+        if !tv.dynamics && tv.set.is_none() && tv.obstacle.is_none() {
+            return Ok(None);
+        }
+        let s = &self.solve;
+        let why = "a time-varying problem has no fixed point to converge to";
+        let refuse = |key: &str, what: &str| Err(Error::input(key, format!("{what}: {why}")));
+        if !s.refine.is_empty() {
+            return refuse("solve.refine", "coarse-to-fine levels hand on a converged coarse value");
+        }
+        if s.time_steps == TimeSteps::Local {
+            return refuse("solve.time_steps", "\"local\" steps march pseudo-time to a fixed point");
+        }
+        if s.value_floor.is_some() {
+            return refuse("solve.value_floor", "a floor is exact only for a time-invariant viability kernel");
+        }
+        Ok(Some(tv))
     }
 }
 

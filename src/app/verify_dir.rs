@@ -57,10 +57,18 @@ pub fn verify_dir(dir: &std::path::Path, name: Option<&str>, settings: &Settings
             ));
         }
     }
-    if config.solve.mode != crate::solve::problem::Mode::Viability {
+    use crate::solve::problem::Mode;
+    if matches!(config.solve.mode, Mode::Reach | Mode::ReachAvoid) {
+        return verify_reach_dir(dir, &config, name, settings);
+    }
+    if config.solve.mode != Mode::Viability {
         return Err(Error::input(
             "solve.mode",
-            format!("only viability problems have a safe set to check, not {}", config.solve.mode.name()),
+            format!(
+                "a {} has no simulation check: `hjr verify` checks viability (rollouts stay in the constraint \
+                 set), reach and reach_avoid (rollouts reach the target, never entering the obstacle)",
+                config.solve.mode.set_words()
+            ),
         ));
     }
     let full_shape =
@@ -121,6 +129,43 @@ pub fn verify_dir(dir: &std::path::Path, name: Option<&str>, settings: &Settings
         out.push(verify_joint(&format!("{} (joint)", config.name), &full, &parts, full_shape, settings)?);
     }
     let report = Report { solve: report_digest(dir)?, problems: out };
+    let json = serde_json::to_string_pretty(&report).map_err(|e| Error::io(dir, e))?;
+    crate::app::output::write_atomically(&dir.join("verify.json"), |w| std::io::Write::write_all(w, json.as_bytes()))?;
+    Ok(report)
+}
+
+/// `hjr verify` for a reach or reach-avoid solve (one problem: these modes are not decomposed).
+fn verify_reach_dir(
+    dir: &std::path::Path,
+    config: &crate::app::config::Config,
+    name: Option<&str>,
+    settings: &Settings,
+) -> Result<Report> {
+    let (system, problem) = config.resolve()?;
+    if problem.time_varying.is_some() {
+        return Err(Error::input(
+            "solve",
+            "a time-varying set is not checked by simulation: its controller needs the value at every time, and \
+             `hjr solve` keeps the value at t = 0 only",
+        ));
+    }
+    if name.is_some_and(|n| n != problem.name) {
+        return Err(Error::input("--name", format!("no problem `{}` in {}", name.unwrap_or(""), dir.display())));
+    }
+    let (_, grid, values) = crate::app::output::Report::load(dir, Some(&problem.name))?;
+    if grid != problem.grid {
+        return Err(Error::input(problem.name.clone(), "the value file's grid differs from the saved config's"));
+    }
+    let target = config.target.as_deref().ok_or_else(|| Error::input("target", "the saved config has no target"))?;
+    let checked = crate::safety::verify::verify_reach(
+        &system,
+        &problem,
+        target,
+        config.obstacle.as_deref(),
+        &values.to_f64(),
+        settings,
+    )?;
+    let report = Report { solve: report_digest(dir)?, problems: vec![checked] };
     let json = serde_json::to_string_pretty(&report).map_err(|e| Error::io(dir, e))?;
     crate::app::output::write_atomically(&dir.join("verify.json"), |w| std::io::Write::write_all(w, json.as_bytes()))?;
     Ok(report)

@@ -187,6 +187,25 @@ pub trait Dynamics: Send + Sync + 'static {
     fn affine_row_tabled(&self, x: &mut [f64], last: &[f64], _table: LastAxisTable, rows: &mut RowTerms) -> bool {
         self.affine_row(x, last, rows)
     }
+    /// Whether the model reads the time (it overrides [`Dynamics::affine_at`] and
+    /// [`Dynamics::affine_row_at`]). Default: time-invariant.
+    fn time_varying(&self) -> bool {
+        false
+    }
+    /// The terms at time `t` (seconds from the instant the computed set refers to, see the
+    /// README's time conventions). The default ignores `t`: a time-invariant model. A
+    /// time-varying model overrides this and [`Dynamics::affine_row_at`], returns `true` from
+    /// [`Dynamics::time_varying`], and gives its terms at `t = 0` from [`Dynamics::affine`].
+    fn affine_at(&self, t: f64, x: &[f64], terms: &mut AffineTerms) -> bool {
+        let _ = t;
+        self.affine(x, terms)
+    }
+    /// [`Dynamics::affine_row_tabled`] at time `t`: what the grid solver calls. The default
+    /// ignores `t`.
+    fn affine_row_at(&self, t: f64, x: &mut [f64], last: &[f64], table: LastAxisTable, rows: &mut RowTerms) -> bool {
+        let _ = t;
+        self.affine_row_tabled(x, last, table, rows)
+    }
     /// Self-contained subsystems this model splits into (decomposition): each one's rates
     /// depend only on its own states, controls and disturbances. Empty: not decomposable.
     fn subsystems(&self) -> Vec<Subsystem> {

@@ -4,6 +4,7 @@
 //! `"Intersection"`) and evaluated once per node when a solve starts.
 
 use crate::error::{check, Error, Result};
+use crate::model::dynamics::MAX_STATE;
 use serde::{Deserialize, Serialize};
 use std::fmt::Debug;
 
@@ -25,6 +26,24 @@ pub trait Shape: Debug + Send + Sync {
     /// The state coordinates `c` reads; `None` (the default): unknown, so a decomposition
     /// treats the shape as reading every state.
     fn axes(&self) -> Option<Vec<usize>> {
+        None
+    }
+    /// `c(x, t)` at time `t` (seconds from the instant the computed set refers to). The
+    /// default ignores `t`: a shape that stays put.
+    fn value_at(&self, x: &[f64], t: f64) -> f64 {
+        let _ = t;
+        self.value(x)
+    }
+    /// A bound on `|c(x, t) − c(x, s)| / |t − s|`: how fast the shape's value can change in
+    /// time anywhere (0: it stays put; the default). The march checks a moving obstacle at
+    /// each step's middle and widens it by this rate times half the step, so it covers where
+    /// the obstacle was during the whole step.
+    fn time_rate(&self) -> f64 {
+        0.0
+    }
+    /// A Lipschitz constant of `c` in `x` (Euclidean norm), if known; `None` (the default):
+    /// unknown, which a moving shape refuses (it could not bound [`Shape::time_rate`]).
+    fn lipschitz(&self) -> Option<f64> {
         None
     }
 }
@@ -73,6 +92,10 @@ impl Shape for BoxShape {
     }
     fn axes(&self) -> Option<Vec<usize>> {
         Some((0..self.lo.len()).filter(|&k| self.lo[k].is_finite() || self.hi[k].is_finite()).collect())
+    }
+    /// The max of coordinate differences: 1 in the max norm, so 1 in the Euclidean.
+    fn lipschitz(&self) -> Option<f64> {
+        Some(1.0)
     }
     fn value(&self, x: &[f64]) -> f64 {
         let mut c = f64::NEG_INFINITY;
@@ -126,6 +149,9 @@ impl Shape for BallShape {
     fn axes(&self) -> Option<Vec<usize>> {
         Some(BallShape::axes(self))
     }
+    fn lipschitz(&self) -> Option<f64> {
+        Some(1.0)
+    }
     fn value(&self, x: &[f64]) -> f64 {
         let r2: f64 = self.axes().iter().zip(&self.center).map(|(&a, c)| (x[a] - c).powi(2)).sum();
         r2.sqrt() - self.radius
@@ -161,6 +187,9 @@ impl Shape for HalfSpace {
     }
     fn axes(&self) -> Option<Vec<usize>> {
         Some((0..self.normal.len()).filter(|&k| self.normal[k] != 0.0).collect())
+    }
+    fn lipschitz(&self) -> Option<f64> {
+        Some(1.0)
     }
     fn value(&self, x: &[f64]) -> f64 {
         let norm = self.normal.iter().map(|v| v * v).sum::<f64>().sqrt();
@@ -220,6 +249,15 @@ impl Shape for Union {
     fn value(&self, x: &[f64]) -> f64 {
         self.shapes.iter().map(|s| s.value(x)).fold(f64::INFINITY, f64::min)
     }
+    fn value_at(&self, x: &[f64], t: f64) -> f64 {
+        self.shapes.iter().map(|s| s.value_at(x, t)).fold(f64::INFINITY, f64::min)
+    }
+    fn time_rate(&self) -> f64 {
+        self.shapes.iter().map(|s| s.time_rate()).fold(0.0, f64::max)
+    }
+    fn lipschitz(&self) -> Option<f64> {
+        lipschitz_of(&self.shapes)
+    }
 }
 
 #[typetag::serde(name = "Intersection")]
@@ -249,6 +287,137 @@ impl Shape for Intersection {
     }
     fn value(&self, x: &[f64]) -> f64 {
         self.shapes.iter().map(|s| s.value(x)).fold(f64::NEG_INFINITY, f64::max)
+    }
+    fn value_at(&self, x: &[f64], t: f64) -> f64 {
+        self.shapes.iter().map(|s| s.value_at(x, t)).fold(f64::NEG_INFINITY, f64::max)
+    }
+    fn time_rate(&self) -> f64 {
+        self.shapes.iter().map(|s| s.time_rate()).fold(0.0, f64::max)
+    }
+    fn lipschitz(&self) -> Option<f64> {
+        lipschitz_of(&self.shapes)
+    }
+}
+
+/// The min or max of functions is Lipschitz with the largest of their constants.
+fn lipschitz_of(shapes: &[Box<dyn Shape>]) -> Option<f64> {
+    shapes.iter().map(|s| s.lipschitz()).try_fold(0.0, |m: f64, l| l.map(|l| m.max(l)))
+}
+
+/// A shape that moves by translation: `c(x, t) = c₀(x − p(t))`, with the offset `p(t)`
+/// either `velocity · t` or interpolated linearly between `offsets` given at `times` (held
+/// at the first and last offsets outside them). `value` is the shape at `t = 0`.
+#[derive(Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Moving {
+    pub shape: Box<dyn Shape>,
+    #[serde(default)]
+    pub velocity: Option<Vec<f64>>,
+    #[serde(default)]
+    pub times: Vec<f64>,
+    #[serde(default)]
+    pub offsets: Vec<Vec<f64>>,
+}
+
+impl Moving {
+    /// The translation at time `t`, written into `p`.
+    fn offset(&self, t: f64, p: &mut [f64]) {
+        if let Some(v) = &self.velocity {
+            p.iter_mut().zip(v).for_each(|(p, v)| *p = v * t);
+            return;
+        }
+        let (times, offsets) = (&self.times, &self.offsets);
+        let last = times.len() - 1;
+        let (i, s) = if t <= times[0] {
+            (0, 0.0)
+        } else if t >= times[last] {
+            (last.max(1) - 1, if last == 0 { 0.0 } else { 1.0 })
+        } else {
+            let i = times.partition_point(|&ti| ti <= t) - 1;
+            (i, (t - times[i]) / (times[i + 1] - times[i]))
+        };
+        let j = (i + 1).min(last);
+        for (k, p) in p.iter_mut().enumerate() {
+            *p = offsets[i][k] + s * (offsets[j][k] - offsets[i][k]);
+        }
+    }
+    /// The largest speed of the translation (Euclidean).
+    fn speed(&self) -> f64 {
+        let norm = |v: &[f64]| v.iter().map(|a| a * a).sum::<f64>().sqrt();
+        match &self.velocity {
+            Some(v) => norm(v),
+            None => (1..self.times.len())
+                .map(|i| {
+                    let d: Vec<f64> = self.offsets[i].iter().zip(&self.offsets[i - 1]).map(|(a, b)| a - b).collect();
+                    norm(&d) / (self.times[i] - self.times[i - 1])
+                })
+                .fold(0.0, f64::max),
+        }
+    }
+}
+
+#[typetag::serde(name = "Moving")]
+impl Shape for Moving {
+    fn validate(&self, n: usize) -> Result<()> {
+        self.shape.validate(n).map_err(|e| e.under("shape"))?;
+        if self.shape.time_rate() != 0.0 {
+            return Err(Error::input("shape", "expected a shape that stays put (it is moved by this one)"));
+        }
+        if self.shape.lipschitz().is_none() {
+            return Err(Error::input(
+                "shape",
+                "this shape declares no Lipschitz constant, so how fast a moving copy changes cannot be bounded \
+                 (the march widens a moving obstacle by that rate); use Box, Ball, HalfSpace, Union or Intersection",
+            ));
+        }
+        match (&self.velocity, self.times.is_empty() && self.offsets.is_empty()) {
+            (Some(v), true) => {
+                check::len("velocity", v.len(), n, "one per state")?;
+                check::finite("velocity", v)
+            }
+            (Some(_), false) => Err(Error::input("velocity", "give either velocity or times with offsets, not both")),
+            (None, true) => Err(Error::input("velocity", "missing: give velocity, or times with offsets")),
+            (None, false) => {
+                if self.times.is_empty() {
+                    return Err(Error::input("times", "expected at least one time"));
+                }
+                check::len("offsets", self.offsets.len(), self.times.len(), "one per time")?;
+                check::finite("times", &self.times)?;
+                if let Some(i) = (1..self.times.len()).find(|&i| self.times[i] <= self.times[i - 1]) {
+                    return Err(Error::input(
+                        format!("times[{i}]"),
+                        format!("expected increasing times, got {} after {}", self.times[i], self.times[i - 1]),
+                    ));
+                }
+                for (i, o) in self.offsets.iter().enumerate() {
+                    check::len(&format!("offsets[{i}]"), o.len(), n, "one per state")?;
+                    check::finite(&format!("offsets[{i}]"), o)?;
+                }
+                Ok(())
+            }
+        }
+    }
+    fn axes(&self) -> Option<Vec<usize>> {
+        None
+    }
+    fn value(&self, x: &[f64]) -> f64 {
+        self.value_at(x, 0.0)
+    }
+    fn value_at(&self, x: &[f64], t: f64) -> f64 {
+        // Fixed-size scratch: this runs at every node of every step of a moving solve.
+        let n = x.len().min(MAX_STATE);
+        let (mut p, mut shifted) = ([0.0; MAX_STATE], [0.0; MAX_STATE]);
+        self.offset(t, &mut p[..n]);
+        for k in 0..n {
+            shifted[k] = x[k] - p[k];
+        }
+        self.shape.value(&shifted[..n])
+    }
+    fn time_rate(&self) -> f64 {
+        self.shape.lipschitz().unwrap_or(f64::INFINITY) * self.speed()
+    }
+    fn lipschitz(&self) -> Option<f64> {
+        self.shape.lipschitz()
     }
 }
 

@@ -47,18 +47,25 @@ pub(crate) struct Operator<'a, D: Dynamics> {
     pub last_axis: Vec<f64>,
     /// The model's [`Dynamics::last_axis_table`] along it.
     pub last_table: Vec<Vec<f64>>,
+    /// March the time-reversed model `−f` (forward reachability).
+    pub reverse: bool,
 }
 
 /// One Runge–Kutta stage in Shu–Osher form:
-/// `out = keep·base + (1 − keep)·(src + dt·L(src))`, then `out = min(max(out, floor), cap)`.
+/// `out = keep·base + (1 − keep)·(src + dt·L(src))`, then
+/// `out = min(max(out, floor), ceiling, cap)`.
 pub(crate) struct Stage<'b, T> {
     pub src: &'b [T],
     pub base: &'b [T],
     pub keep: T,
     pub dt: T,
+    /// The model's time for `L(src)` (see [`Dynamics::affine_row_at`]).
+    pub time: f64,
     /// Local time steps: node i's step is `dt·ratios[i]`.
     pub ratios: Option<&'b [T]>,
     pub floor: Option<&'b [T]>,
+    /// Per-node upper clip (tubes with a moving target, reach-avoid).
+    pub ceiling: Option<&'b [T]>,
     /// Upper clip applied with the floor (viability only; see `Problem::value_cap`).
     pub cap: T,
 }
@@ -347,7 +354,14 @@ impl<D: Dynamics> Operator<'_, D> {
         s.rows.len = n;
         s.rows.clear();
         let table = LastAxisTable::new(&self.last_table, a, n);
-        self.model.affine_row_tabled(&mut s.x, &self.last_axis[a..a + n], table, &mut s.rows);
+        self.model.affine_row_at(stage.time, &mut s.x, &self.last_axis[a..a + n], table, &mut s.rows);
+        if self.reverse {
+            let rows = &mut s.rows;
+            let used = rows.dims.state * rows.len;
+            rows.f0[..used].iter_mut().for_each(|v| *v = -*v);
+            rows.g[..used * rows.dims.control].iter_mut().for_each(|v| *v = -*v);
+            rows.h[..used * rows.dims.disturbance].iter_mut().for_each(|v| *v = -*v);
+        }
         // One pass per axis: p̄_k, the half jump, the drift term p̄_k·f0_k and (global LF) the
         // dissipation α_k·(p⁺_k − p⁻_k)/2, accumulated straight into the rate.
         let rate = &mut s.rate[..n];
@@ -403,13 +417,31 @@ impl<D: Dynamics> Operator<'_, D> {
                 }
             }
         }
-        match stage.floor {
-            None => {
+        match (stage.floor, stage.ceiling) {
+            (None, None) => {
                 for i in 0..n {
                     out[i] = stage.keep * base[i] + one_minus_keep * (src[i] + step[i]);
                 }
             }
-            Some(floor) => {
+            (floor, Some(ceiling)) => {
+                let ceiling = &ceiling[start..start + n];
+                for i in 0..n {
+                    let mut v = stage.keep * base[i] + one_minus_keep * (src[i] + step[i]);
+                    if let Some(floor) = floor {
+                        if v < floor[start + i] {
+                            v = floor[start + i];
+                        }
+                    }
+                    if v > ceiling[i] {
+                        v = ceiling[i];
+                    }
+                    if v > stage.cap {
+                        v = stage.cap;
+                    }
+                    out[i] = v;
+                }
+            }
+            (Some(floor), None) => {
                 let floor = &floor[start..start + n];
                 for i in 0..n {
                     let mut v = stage.keep * base[i] + one_minus_keep * (src[i] + step[i]);

@@ -20,6 +20,17 @@ impl Integrator {
         }
     }
 
+    /// When each stage evaluates `L`, as a share of the step: `L(src)` of stage `s` is taken
+    /// at `t + dt·stage_times()[s]` (TVD-RK3: the Euler stage at `t`, the second at `t + dt`,
+    /// the third at `t + dt/2`). Only a time-varying model reads them.
+    pub fn stage_times(self) -> &'static [f64] {
+        match self {
+            Integrator::Rk1 => &[0.0],
+            Integrator::Rk2 => &[0.0, 1.0],
+            Integrator::Rk3 => &[0.0, 1.0, 0.5],
+        }
+    }
+
     pub fn stages(self) -> usize {
         self.keeps().len()
     }

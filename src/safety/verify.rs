@@ -71,6 +71,11 @@ pub struct Verification {
     /// every grid node, same grid and bound; and the same values), whose rollouts it shares.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub same_as: Option<String>,
+    /// Reach and reach-avoid sets: of the `violations`, the rollouts that never reached the
+    /// target within the horizon (the others entered the obstacle first; their entry times
+    /// are `first_violation_times`). `None` for a safe set.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub missed_target: Option<usize>,
     /// The first few rollouts from the safe set (states per control period), for plots.
     #[serde(skip)]
     pub example_paths: Vec<Path>,
@@ -164,6 +169,7 @@ fn summarize(
         kept_safe_outside: 0.0,
         seconds: clock.elapsed().as_secs_f64(),
         same_as: None,
+        missed_target: None,
         example_paths: Vec::new(),
     }
 }
@@ -249,6 +255,103 @@ pub fn verify(
         example_paths: paths.into_iter().flatten().collect(),
         ..summarize(&problem.name, &inside, &results, settings, clock)
     })
+}
+
+/// How a reach rollout went: when it entered the obstacle (if it did before reaching the
+/// target), whether it reached the target, and its score `max(min_t l, max_t −o)` over the
+/// path up to the first arrival (`≤ 0`: reached without entering the obstacle).
+struct Arrival {
+    entered: Option<f64>,
+    reached: bool,
+    score: f64,
+}
+
+fn arrive(path: &[Vec<f64>], target: &dyn Shape, obstacle: Option<&dyn Shape>, period: f64) -> Result<Arrival> {
+    let (mut least_l, mut most_g, mut entered) = (f64::INFINITY, f64::NEG_INFINITY, None);
+    for (i, x) in path.iter().enumerate() {
+        let (l, g) = (target.value(x), obstacle.map_or(f64::NEG_INFINITY, |o| -o.value(x)));
+        if !l.is_finite() || g.is_nan() {
+            return Err(Error::numerical("a rollout left the representable range (NaN or inf state)"));
+        }
+        most_g = most_g.max(g);
+        least_l = least_l.min(l);
+        if g > 0.0 && entered.is_none() {
+            entered = Some(i as f64 * period);
+        }
+        if l <= 0.0 {
+            break;
+        }
+    }
+    Ok(Arrival { entered, reached: least_l <= 0.0, score: least_l.max(most_g) })
+}
+
+/// Checks a reach or reach-avoid set by simulation: states sampled from `{V ≤ −margin}` are
+/// rolled out under the value's controller (the control minimizes `∇V·f`) against the
+/// disturbance policy, and must reach the target (`l ≤ 0`) within `settings.horizon`
+/// without entering the obstacle (`o < 0`) first. The controller reads the value at `t = 0`
+/// only, not the value at every remaining time, so it is not time-optimal: a horizon a little
+/// longer than the solve's shows whether the set's states reach the target at all. Of
+/// `outside_samples` states outside the set, the target and the obstacle, `kept_safe_outside`
+/// is the share that reached it anyway.
+pub fn verify_reach(
+    system: &System,
+    problem: &Problem,
+    target: &dyn Shape,
+    obstacle: Option<&dyn Shape>,
+    values: &[f64],
+    settings: &Settings,
+) -> Result<Verification> {
+    use crate::solve::problem::Mode;
+    let clock = Instant::now();
+    if !(settings.horizon >= 0.0 && settings.control_period > 0.0 && settings.margin >= 0.0) {
+        return Err(Error::input("verify", "expected --horizon >= 0, a control period > 0 and --margin >= 0"));
+    }
+    if !matches!(problem.mode, Mode::Reach | Mode::ReachAvoid) || problem.time_varying.is_some() {
+        return Err(Error::input(
+            "verify",
+            format!("{}: only a time-invariant reach or reach-avoid set is checked here", problem.name),
+        ));
+    }
+    let controller = SafetyController::new(system, problem, values);
+    let grid = &problem.grid;
+    let inside = draw(grid, settings.samples, settings.seed, &|x| grid.interpolate(values, x) <= -settings.margin);
+    if inside.is_empty() && settings.samples > 0 {
+        return Err(Error::input(
+            "--margin",
+            format!("{}: the set {{V <= -{}}} is empty", problem.name, settings.margin),
+        ));
+    }
+    let outside = draw(grid, settings.samples, settings.seed ^ 0xA5A5, &|x| {
+        grid.interpolate(values, x) > 0.0 && target.value(x) > 0.0 && obstacle.map_or(true, |o| o.value(x) >= 0.0)
+    });
+    let roll = |x: &Vec<f64>, seed: u64| -> Result<(Arrival, Path)> {
+        let policy = settings.policy.reseeded(seed);
+        let path = controller.rollout(x, settings.horizon, settings.control_period, settings.substeps, policy)?;
+        Ok((arrive(&path, target, obstacle, settings.control_period)?, path))
+    };
+    let rolled: Vec<(Arrival, Path)> = inside
+        .par_iter()
+        .enumerate()
+        .map(|(i, x)| roll(x, settings.seed.wrapping_add(i as u64)))
+        .collect::<Result<_>>()?;
+    let reached_outside = outside
+        .par_iter()
+        .enumerate()
+        .map(|(i, x)| roll(x, settings.seed.wrapping_add(1 << 32).wrapping_add(i as u64)))
+        .collect::<Result<Vec<_>>>()?
+        .iter()
+        .filter(|(a, _)| a.reached && a.entered.is_none())
+        .count();
+    let failed = |a: &Arrival| !a.reached || a.entered.is_some();
+    let results: Vec<Outcome> =
+        rolled.iter().map(|(a, _)| (failed(a).then_some(a.entered.unwrap_or(f64::NAN)), a.score)).collect();
+    let mut report = summarize(&problem.name, &inside, &results, settings, clock);
+    report.first_violation_times = rolled.iter().filter_map(|(a, _)| a.entered).collect();
+    report.missed_target = Some(rolled.iter().filter(|(a, _)| !a.reached).count());
+    report.outside_samples = outside.len();
+    report.kept_safe_outside = if outside.is_empty() { 0.0 } else { reached_outside as f64 / outside.len() as f64 };
+    report.example_paths = rolled.into_iter().take(EXAMPLE_PATHS).map(|(_, p)| p).collect();
+    Ok(report)
 }
 
 /// A decomposed problem checked whole: each sample's subsystem states are drawn from that

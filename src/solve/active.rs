@@ -23,7 +23,9 @@ use rayon::prelude::*;
 /// the uniform CFL step (the auto threshold spreads a tenth of the tolerance over a check).
 pub(crate) fn threshold(problem: &Problem, time_step: f64) -> Option<f64> {
     let stop = &problem.stop;
-    if problem.mode != Mode::Viability || stop.tolerance <= 0.0 {
+    // Active sets freeze what stopped moving toward a fixed point: a time-varying problem
+    // has none, and marches every node.
+    if problem.mode != Mode::Viability || stop.tolerance <= 0.0 || problem.time_varying.is_some() {
         return None;
     }
     match stop.active_set {

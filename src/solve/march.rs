@@ -39,6 +39,7 @@ fn probe_model<D: Dynamics>(
     disturbance: &SetShape,
     node_boxes: Option<&NodeBoxes>,
     per_node: bool,
+    time: f64,
 ) -> Probe {
     let d = grid.ndim();
     let dims = model.dims();
@@ -54,7 +55,7 @@ fn probe_model<D: Dynamics>(
         for (i, n) in (c * chunk..((c + 1) * chunk).min(grid.len())).enumerate() {
             grid.node(n, &mut x);
             terms.clear();
-            model.affine(&x, &mut terms);
+            model.affine_at(time, &x, &mut terms);
             sparsity.record(&terms);
             let mut a = [0.0; MAX_DIM];
             match node_boxes {
@@ -118,7 +119,23 @@ pub(crate) fn solve<D: Dynamics, T: Real>(
             format!("expected {} axes (the model's states), got {}", dims.state, grid.ndim()),
         ));
     }
-    check_rows(grid, model)?;
+    let moving_model = model.time_varying();
+    if moving_model && !problem.time_varying.as_ref().is_some_and(|t| t.dynamics) {
+        return Err(Error::input(
+            "dynamics",
+            "the model reads the time, so its problem must say so (`Problem::time_varying` with `dynamics: true`)",
+        ));
+    }
+    if problem.time_varying.is_some() && start.is_some() {
+        return Err(Error::input(
+            "warm_start",
+            "a time-varying problem starts from its set at the horizon: it has no warm start",
+        ));
+    }
+    check_rows(grid, model, problem.time_at(0.0))?;
+    if moving_model {
+        check_rows(grid, model, problem.time_at(problem.stop.horizon))?;
+    }
     let bounds = &problem.disturbance;
     if bounds.dim() != dims.disturbance {
         return Err(Error::input(
@@ -140,19 +157,16 @@ pub(crate) fn solve<D: Dynamics, T: Real>(
     let disturbance = &hull;
     let scheme = problem.scheme;
     let local_steps = problem.stop.time_steps == TimeSteps::Local;
-    let Probe { alpha, max_rate, sparsity, rates } =
-        probe_model(grid, model, control, disturbance, node_boxes, local_steps);
-    let time_step = match scheme.dissipation {
-        DissipationKind::Global => {
-            let rate: f64 = alpha.iter().zip(grid.spacing()).map(|(a, h)| a / h).sum();
-            scheme.cfl / rate
-        }
-        DissipationKind::Local => scheme.cfl / max_rate,
-    };
+    let prober = Prober { grid, model, control, disturbance, node_boxes, problem };
+    let (Probe { alpha, max_rate, sparsity, rates }, time_step) = prober.over_step(0.0, local_steps);
     // Local steps: node i advances by dt·ratio_i, its own CFL step (the config check makes
     // sure the dissipation is local, so each node's bound covers its own coefficients).
     let ratios: Option<Vec<T>> = rates.map(|r| local_step_ratios(&r, max_rate));
     let ratios = ratios.as_deref();
+    let moving_sets = problem.time_varying.as_ref().is_some_and(|t| t.set.is_some() || t.obstacle.is_some());
+    // A tube takes `min(0, H)` only when its target stays put and its value is the running
+    // minimum of one march; otherwise the recursion's clips say it after each step.
+    let running_min = problem.mode == Mode::ForwardTube && moving_model;
     let op = Operator {
         grid,
         model,
@@ -166,22 +180,18 @@ pub(crate) fn solve<D: Dynamics, T: Real>(
             DissipationKind::Global => Dissipation::Global(alpha),
             DissipationKind::Local => Dissipation::Local,
         },
-        clip_nonpositive: problem.mode.clips(),
+        clip_nonpositive: problem.mode.clips() && !moving_sets && !running_min,
         sparsity,
         last_axis: grid.axis_coordinates(grid.ndim() - 1),
         last_table: model.last_axis_table(&grid.axis_coordinates(grid.ndim() - 1)),
+        reverse: problem.mode.forward(),
     };
-    // The viability floor `max(c, −β)`: clipping at −β after the max with c is the same as
-    // flooring at the larger of the two (see `Problem::value_floor`).
-    let beta = match problem.mode {
-        Mode::Viability => problem.value_floor.map_or(f64::NEG_INFINITY, |b| -b),
-        _ => f64::NEG_INFINITY,
-    };
-    let floor: Vec<T> = problem.set_values.iter().map(|&c| T::from_f64(c.max(beta))).collect();
+    let limits = Limits::<T>::at(problem, 0.0, 0.0, !op.clip_nonpositive && !running_min)?;
     let elapsed = start.map_or(0.0, |s| s.elapsed);
     if !(elapsed.is_finite() && elapsed >= 0.0) {
         return Err(Error::input("warm_start", format!("expected an elapsed horizon >= 0, got {elapsed}")));
     }
+    let c0: Vec<T> = limits.set.iter().map(|&c| T::from_f64(c)).collect();
     let initial = || -> Result<Vec<T>> {
         Ok(match start.map(|s| s.values) {
             Some(w) if w.len() != grid.len() => {
@@ -191,14 +201,20 @@ pub(crate) fn solve<D: Dynamics, T: Real>(
             // is in its own tube): a start that breaks the rule is moved onto it before the
             // first step.
             Some(w) => {
-                let w = to_storage::<T>(w).into_iter().zip(&floor);
+                let mut w = to_storage::<T>(w);
                 match problem.mode {
-                    Mode::Viability => w.map(|(a, &c)| a.max(c)).collect(),
-                    Mode::Avoid | Mode::Reach => w.map(|(a, &c)| a.min(c)).collect(),
-                    Mode::ReachSet => w.map(|(a, _)| a).collect(),
+                    Mode::Avoid | Mode::Reach | Mode::ForwardTube => {
+                        w.iter_mut().zip(&c0).for_each(|(a, &c)| *a = a.min(c))
+                    }
+                    _ => limits.clamp(&mut w),
                 }
+                w
             }
-            None => floor.clone(),
+            None => {
+                let mut v = c0.clone();
+                limits.clamp(&mut v);
+                v
+            }
         })
     };
     let mut v = initial()?;
@@ -211,15 +227,17 @@ pub(crate) fn solve<D: Dynamics, T: Real>(
         Dissipation::Global(_) => None,
     };
     let mut march = March {
-        op: &op,
+        op,
+        prober: moving_model.then_some(prober),
         problem,
         ratios,
-        viability_floor: (problem.mode == Mode::Viability).then_some(floor.as_slice()),
+        limits,
         time_step,
         pool: ScratchPool::new(),
         s1: vec![T::zero(); v.len()],
         s2: vec![T::zero(); v.len()],
         snapshot: v.clone(),
+        tube: running_min.then(|| v.clone()),
         active: threshold.map(|t| ActiveTiles::new(&tiles, grid, t, changed)),
         tiles,
     };
@@ -229,6 +247,9 @@ pub(crate) fn solve<D: Dynamics, T: Real>(
     // overflowing and leaking into the safe set through the stencils. Discretely it moves the
     // front when M is small: the config keeps M at or above the largest c on the grid.
     let end = march.run(&mut v, elapsed, problem.value_cap, observer)?;
+    if let Some(tube) = march.tube.take() {
+        v = tube;
+    }
     // Local steps march pseudo-time: short of convergence a tube's values are no tube at any
     // horizon (a reach tube runs ahead of the clock, too large), so that result is refused.
     if local_steps && problem.mode.clips() && !end.converged {
@@ -264,17 +285,142 @@ pub(crate) fn solve<D: Dynamics, T: Real>(
     })
 }
 
+/// Probes the model over the grid for a step's CFL bound and dissipation.
+struct Prober<'a, D> {
+    grid: &'a Grid,
+    model: &'a D,
+    control: &'a SetShape,
+    disturbance: &'a SetShape,
+    node_boxes: Option<&'a NodeBoxes>,
+    problem: &'a Problem,
+}
+
+impl<D: Dynamics> Prober<'_, D> {
+    /// The probe for a step from backward time `tau` and its CFL step. A time-varying model
+    /// is probed at the step's start and again at its end (the largest bounds of the two):
+    /// the stages read it at both ends and in the middle.
+    fn over_step(&self, tau: f64, per_node: bool) -> (Probe, f64) {
+        let probe_at = |tau: f64| {
+            let t = self.problem.time_at(tau);
+            probe_model(self.grid, self.model, self.control, self.disturbance, self.node_boxes, per_node, t)
+        };
+        let step_of = |p: &Probe| match self.problem.scheme.dissipation {
+            DissipationKind::Global => {
+                let rate: f64 = p.alpha.iter().zip(self.grid.spacing()).map(|(a, h)| a / h).sum();
+                self.problem.scheme.cfl / rate
+            }
+            DissipationKind::Local => self.problem.scheme.cfl / p.max_rate,
+        };
+        let first = probe_at(tau);
+        let dt = step_of(&first);
+        if !self.model.time_varying() {
+            return (first, dt);
+        }
+        let end = probe_at(tau + dt);
+        let merged = Probe {
+            alpha: first.alpha.iter().zip(&end.alpha).map(|(a, b)| a.max(*b)).collect(),
+            max_rate: first.max_rate.max(end.max_rate),
+            sparsity: first.sparsity.union(&end.sparsity),
+            rates: None,
+        };
+        let dt = step_of(&merged);
+        (merged, dt)
+    }
+}
+
+/// The per-node clips after each step that make a mode's recursion, with `c` (constraint,
+/// target or initial set) at the step's time.
+///
+/// A moving set is checked where it is at the step's end, and where soundness needs the
+/// whole step it is widened by its [`crate::model::shape::Shape::time_rate`] times half the
+/// step around the step's middle (which covers every instant of the step): a viability
+/// constraint and an avoid target grow into where they were during the step, a reach-avoid
+/// obstacle too; a reach target is taken at the step's end only (reaching it at those
+/// instants alone is a subset of the answer).
+struct Limits<T> {
+    /// `c` at every node at the step's end.
+    set: Vec<f64>,
+    floor: Option<Vec<T>>,
+    ceiling: Option<Vec<T>>,
+    /// Recomputed every step.
+    moving: bool,
+}
+
+impl<T: Real> Limits<T> {
+    /// The clips after a step from backward time `tau` of length `dt` (0: the start);
+    /// `clip_tube`: tubes take `min(V, c)` here (no `min(0, H)` in the kernel).
+    fn at(problem: &Problem, tau: f64, dt: f64, clip_tube: bool) -> Result<Limits<T>> {
+        let tv = problem.time_varying.as_ref();
+        let (end, mid, half) = (problem.time_at(tau + dt), problem.time_at(tau + 0.5 * dt), 0.5 * dt);
+        let grid = &problem.grid;
+        let evaluate = |shape: &dyn crate::model::shape::Shape, t: f64, widen: f64| -> Result<Vec<f64>> {
+            let shift = widen * shape.time_rate() * half;
+            let values = grid.map_nodes(|x| shape.value_at(x, t) + shift);
+            match values.iter().any(|v| v.is_nan()) {
+                true => Err(Error::input(problem.mode.set_key(), format!("the shape evaluates to NaN at t = {t}"))),
+                false => Ok(values),
+            }
+        };
+        let set_shape = tv.and_then(|t| t.set.as_deref());
+        let set_at = |t: f64, widen: f64| -> Result<Vec<f64>> {
+            match set_shape {
+                Some(shape) => evaluate(shape, t, widen),
+                None => Ok(problem.set_values.clone()),
+            }
+        };
+        let to_t = |v: &[f64]| -> Vec<T> { v.iter().map(|&x| T::from_f64(x)).collect() };
+        let set = set_at(end, 0.0)?;
+        let (floor, ceiling) = match problem.mode {
+            Mode::Viability => {
+                let beta = problem.value_floor.map_or(f64::NEG_INFINITY, |b| -b);
+                let c = if set_shape.is_some() { set_at(mid, 1.0)? } else { set.clone() };
+                (Some(c.iter().map(|&c| T::from_f64(c.max(beta))).collect()), None)
+            }
+            Mode::Reach | Mode::ForwardTube if clip_tube => (None, Some(to_t(&set))),
+            Mode::Avoid if clip_tube => {
+                (None, Some(to_t(&if set_shape.is_some() { set_at(mid, -1.0)? } else { set.clone() })))
+            }
+            Mode::ReachAvoid => {
+                let obstacle = match (tv.and_then(|t| t.obstacle.as_deref()), &problem.obstacle_values) {
+                    (Some(shape), _) => evaluate(shape, mid, -1.0)?,
+                    (None, Some(o)) => o.clone(),
+                    (None, None) => return Err(Error::input("obstacle", "missing: reach_avoid needs an obstacle")),
+                };
+                let g: Vec<f64> = obstacle.iter().map(|o| -o).collect();
+                let ceiling = set.iter().zip(&g).map(|(&l, &g)| T::from_f64(l.max(g))).collect();
+                (Some(to_t(&g)), Some(ceiling))
+            }
+            _ => (None, None),
+        };
+        Ok(Limits { set, floor, ceiling, moving: tv.is_some_and(|t| t.set.is_some() || t.obstacle.is_some()) })
+    }
+
+    /// `v ← min(max(v, floor), ceiling)`.
+    fn clamp(&self, v: &mut [T]) {
+        if let Some(f) = &self.floor {
+            v.iter_mut().zip(f).for_each(|(a, &f)| *a = a.max(f));
+        }
+        if let Some(c) = &self.ceiling {
+            v.iter_mut().zip(c).for_each(|(a, &c)| *a = a.min(c));
+        }
+    }
+}
+
 /// The march's fixed parts and buffers.
 struct March<'a, D: Dynamics, T: Real> {
-    op: &'a Operator<'a, D>,
+    op: Operator<'a, D>,
+    /// Re-probes a time-varying model every step (`None`: the first probe holds).
+    prober: Option<Prober<'a, D>>,
     problem: &'a Problem,
     ratios: Option<&'a [T]>,
-    viability_floor: Option<&'a [T]>,
+    limits: Limits<T>,
     time_step: f64,
     pool: ScratchPool<T>,
     s1: Vec<T>,
     s2: Vec<T>,
     snapshot: Vec<T>,
+    /// The running minimum of a forward tube of a time-varying model.
+    tube: Option<Vec<T>>,
     tiles: Tiles,
     active: Option<ActiveTiles>,
 }
@@ -296,7 +442,9 @@ impl<D: Dynamics, T: Real> March<'_, D, T> {
         let (problem, grid) = (self.problem, &self.problem.grid);
         let cap = T::from_f64(cap.unwrap_or(f64::INFINITY));
         let (stop, keeps) = (problem.stop, problem.scheme.time.keeps());
-        let (ratios, floor_last) = (self.ratios, self.viability_floor);
+        let stage_times = problem.scheme.time.stage_times();
+        let ratios = self.ratios;
+        let clip_tube = !self.op.clip_nonpositive && self.tube.is_none();
         self.snapshot.copy_from_slice(v);
         // The clock starts where the start left off: a continued march (a finer level, a warm
         // start from the same problem) covers the rest of the horizon, not the horizon again.
@@ -307,9 +455,20 @@ impl<D: Dynamics, T: Real> March<'_, D, T> {
         let mut node_updates = 0u64;
         let tiles = &self.tiles;
         while tau < stop.horizon * (1.0 - 1e-12) {
+            if let Some(prober) = &self.prober {
+                let (probe, dt) = prober.over_step(tau, false);
+                if let Dissipation::Global(alpha) = &mut self.op.dissipation {
+                    *alpha = probe.alpha;
+                }
+                self.op.sparsity = probe.sparsity;
+                self.time_step = dt;
+            }
             let next_check = (elapsed + checks as f64 * stop.check_every).min(stop.horizon);
             let dt = self.time_step.min(next_check - tau);
             let dt_t = T::from_f64(dt);
+            if self.limits.moving {
+                self.limits = Limits::at(problem, tau, dt, clip_tube)?;
+            }
             // The step that reaches a check computes every node: it wakes the frozen nodes that
             // still move, and certifies the others before convergence is declared.
             let sweep = dt == next_check - tau;
@@ -326,20 +485,19 @@ impl<D: Dynamics, T: Real> March<'_, D, T> {
             node_updates += (computed * keeps.len()) as u64;
             for (s, &keep) in keeps.iter().enumerate() {
                 let last_stage = s + 1 == keeps.len();
-                let floor = if last_stage { floor_last } else { None };
+                let (floor, ceiling) = match last_stage {
+                    true => (self.limits.floor.as_deref(), self.limits.ceiling.as_deref()),
+                    false => (None, None),
+                };
                 let keep = T::from_f64(keep);
+                let time = problem.time_at(tau + stage_times[s] * dt);
                 let active = Active { tiles, on, change: if last_stage { change.as_deref_mut() } else { None } };
+                let stage = |src, base| Stage { src, base, keep, dt: dt_t, time, ratios, floor, ceiling, cap };
                 // Stage sources and targets alternate between the two scratch buffers.
                 match s {
-                    0 => {
-                        self.op.stage(&Stage { src: v, base: v, keep, dt: dt_t, ratios, floor, cap }, s1, pool, active)
-                    }
-                    1 => {
-                        self.op.stage(&Stage { src: s1, base: v, keep, dt: dt_t, ratios, floor, cap }, s2, pool, active)
-                    }
-                    _ => {
-                        self.op.stage(&Stage { src: s2, base: v, keep, dt: dt_t, ratios, floor, cap }, s1, pool, active)
-                    }
+                    0 => self.op.stage(&stage(v, v), s1, pool, active),
+                    1 => self.op.stage(&stage(s1, v), s2, pool, active),
+                    _ => self.op.stage(&stage(s2, v), s1, pool, active),
                 }
             }
             stage_seconds += stage_clock.elapsed().as_secs_f64();
@@ -347,6 +505,9 @@ impl<D: Dynamics, T: Real> March<'_, D, T> {
                 std::mem::swap(v, s2);
             } else {
                 std::mem::swap(v, s1);
+            }
+            if let Some(tube) = self.tube.as_mut() {
+                tube.iter_mut().zip(v.iter()).for_each(|(m, &x)| *m = m.min(x));
             }
             if let Some(a) = self.active.as_mut() {
                 a.end(tiles, sweep, stop.check_every / self.time_step);
@@ -367,7 +528,7 @@ impl<D: Dynamics, T: Real> March<'_, D, T> {
                     membership_changes: last.membership_changes,
                     entered: last.entered,
                 });
-                if problem.mode.converges() && stop.settled(&last, grid.len()) {
+                if problem.converges() && stop.settled(&last, grid.len()) {
                     return Ok(End { tau, steps, converged: true, last, stage_seconds, node_updates });
                 }
             }
@@ -379,7 +540,7 @@ impl<D: Dynamics, T: Real> March<'_, D, T> {
 /// The model's row terms (`affine_row_tabled`, what the kernel reads) must equal its pointwise
 /// terms (`affine`, what the CFL bound, the sparsity and the controller read) at every
 /// node: a fast path with a bug would otherwise solve another problem, silently.
-fn check_rows<D: Dynamics>(grid: &Grid, model: &D) -> Result<()> {
+fn check_rows<D: Dynamics>(grid: &Grid, model: &D, time: f64) -> Result<()> {
     let d = grid.ndim();
     let dims = model.dims();
     let n = grid.shape()[d - 1];
@@ -393,11 +554,11 @@ fn check_rows<D: Dynamics>(grid: &Grid, model: &D) -> Result<()> {
         let mut row = RowTerms::new(dims, n);
         let mut point = AffineTerms::new(dims);
         let mut xr = x.clone();
-        let row_ok = model.affine_row_tabled(&mut xr, &last, LastAxisTable::new(&table, 0, n), &mut row);
+        let row_ok = model.affine_row_at(time, &mut xr, &last, LastAxisTable::new(&table, 0, n), &mut row);
         for i in 0..n {
             x[d - 1] = last[i];
             point.clear();
-            if !model.affine(&x, &mut point) {
+            if !model.affine_at(time, &x, &mut point) {
                 return Some(format!(
                     "the grid solver needs the control-affine form, and `affine` returned false at x = {x:?}"
                 ));

@@ -22,27 +22,49 @@ pub enum Mode {
     Reach,
     /// Backward reachable set at exactly the horizon (no clipping, no convergence test).
     ReachSet,
+    /// Reach-avoid tube: the states from which the control brings the state into the target
+    /// (`l ≤ 0`) within the horizon despite the disturbance, never entering the obstacle
+    /// (`o ≤ 0`). After each step `V ← max(min(V, l), −o)`; control minimizes, disturbance
+    /// maximizes. Converges (an infinite-horizon reach-avoid set) when the set stops growing.
+    ReachAvoid,
+    /// Forward reachable set: where the state can be at exactly the horizon, starting in the
+    /// initial set, under *some* control and *some* disturbance (both players help: an outer
+    /// bound of where the system can be). Solved as the reach set of the time-reversed model.
+    ForwardSet,
+    /// Forward reachable tube: where the state can be at some time within the horizon (the
+    /// union of the forward sets). Converges when it stops growing.
+    ForwardTube,
 }
 
 impl Mode {
     pub fn players(self) -> Players {
         match self {
             Mode::Avoid => Players { control: Goal::Maximize, disturbance: Goal::Minimize },
+            // The reversed model's reach set with both inputs on the same side: the union over
+            // every control and disturbance signal.
+            Mode::ForwardSet | Mode::ForwardTube => Players { control: Goal::Minimize, disturbance: Goal::Minimize },
             _ => Players { control: Goal::Minimize, disturbance: Goal::Maximize },
         }
     }
-    /// Tubes never let the set shrink.
+    /// Tubes never let the set shrink: `min(0, H)` (a tube whose target moves, or a forward
+    /// tube of a time-varying model, takes `min(V, l)` after each step instead; reach-avoid
+    /// always does).
     pub fn clips(self) -> bool {
-        matches!(self, Mode::Avoid | Mode::Reach)
+        matches!(self, Mode::Avoid | Mode::Reach | Mode::ForwardTube)
     }
-    /// Infinite-horizon modes stop early once converged.
+    /// Infinite-horizon modes stop early once converged (a time-invariant problem only).
     pub fn converges(self) -> bool {
-        !matches!(self, Mode::ReachSet)
+        !matches!(self, Mode::ReachSet | Mode::ForwardSet)
+    }
+    /// Forward modes march the time-reversed model from the initial set.
+    pub fn forward(self) -> bool {
+        matches!(self, Mode::ForwardSet | Mode::ForwardTube)
     }
     /// The config table that defines `c`.
     pub fn set_key(self) -> &'static str {
         match self {
             Mode::Viability => "constraint",
+            Mode::ForwardSet | Mode::ForwardTube => "initial",
             _ => "target",
         }
     }
@@ -52,11 +74,24 @@ impl Mode {
             Mode::Avoid => "avoid",
             Mode::Reach => "reach",
             Mode::ReachSet => "reach_set",
+            Mode::ReachAvoid => "reach_avoid",
+            Mode::ForwardSet => "forward_set",
+            Mode::ForwardTube => "forward_tube",
         }
     }
+    /// Every mode, in the README's order.
+    pub const ALL: [Mode; 7] = [
+        Mode::Viability,
+        Mode::Avoid,
+        Mode::Reach,
+        Mode::ReachSet,
+        Mode::ReachAvoid,
+        Mode::ForwardSet,
+        Mode::ForwardTube,
+    ];
     /// The mode of a [`Mode::name`].
     pub fn from_name(name: &str) -> Option<Mode> {
-        [Mode::Viability, Mode::Avoid, Mode::Reach, Mode::ReachSet].into_iter().find(|m| m.name() == name)
+        Mode::ALL.into_iter().find(|m| m.name() == name)
     }
     /// What `{V ≤ 0}` is, in words: what reports and figures call the computed set.
     pub fn set_words(self) -> &'static str {
@@ -65,6 +100,9 @@ impl Mode {
             Mode::Avoid => "capture tube",
             Mode::Reach => "reach tube",
             Mode::ReachSet => "reach set",
+            Mode::ReachAvoid => "reach-avoid set",
+            Mode::ForwardSet => "forward set",
+            Mode::ForwardTube => "forward tube",
         }
     }
     /// The same, at more length (figure legends, the README's mode table).
@@ -74,6 +112,11 @@ impl Mode {
             Mode::Avoid => "capture tube: the disturbance can force the state into the target within the horizon",
             Mode::Reach => "reach tube: the control can bring the state into the target within the horizon",
             Mode::ReachSet => "reach set: the control can bring the state into the target at the horizon",
+            Mode::ReachAvoid => {
+                "reach-avoid set: the control reaches the target within the horizon, never entering the obstacle"
+            }
+            Mode::ForwardSet => "forward set: where the state can be at the horizon, starting in the initial set",
+            Mode::ForwardTube => "forward tube: where the state can be within the horizon, starting in the initial set",
         }
     }
 }
@@ -173,11 +216,44 @@ pub struct Problem {
     /// Viability values are clipped from below at `−value_floor` (see `solve.value_floor`):
     /// a flat interior stops moving, so active sets freeze it. `None`: no floor.
     pub value_floor: Option<f64>,
+    /// Reach-avoid: the obstacle's `o` at every node (`o ≤ 0` inside it), C order.
+    pub obstacle_values: Option<Vec<f64>>,
+    /// What changes with time; `None`: a time-invariant problem.
+    pub time_varying: Option<TimeVarying>,
     /// Names everything the march reads besides the grid, the disturbance bound and the stop
     /// rule (dynamics, subsystem, `c`'s shape, scheme, precision, mode, cap): two problems
     /// with equal fingerprints and bounds are one march, so a start from one continues the
     /// other, and a warm start's exactness can be judged from the bounds alone.
     pub fingerprint: String,
+}
+
+/// The parts of a problem that change with time. Time `t` runs from 0, the instant the
+/// computed set refers to, to the horizon: a backward mode's march at backward time `τ` is
+/// at `t = horizon − τ`, a forward mode's at `t = τ`. A time-varying problem's result is the
+/// set at `t = 0` for this horizon; it never claims convergence.
+#[derive(Debug, Clone)]
+pub struct TimeVarying {
+    /// The model reads the time ([`crate::model::dynamics::Dynamics::time_varying`]).
+    pub dynamics: bool,
+    /// The constraint or target, when it moves.
+    pub set: Option<std::sync::Arc<dyn crate::model::shape::Shape>>,
+    /// The reach-avoid obstacle, when it moves.
+    pub obstacle: Option<std::sync::Arc<dyn crate::model::shape::Shape>>,
+}
+
+impl Problem {
+    /// The time `t` of backward time `tau` on this problem's march.
+    pub fn time_at(&self, tau: f64) -> f64 {
+        if self.mode.forward() {
+            tau
+        } else {
+            self.stop.horizon - tau
+        }
+    }
+    /// Whether the march may stop early at a fixed point.
+    pub fn converges(&self) -> bool {
+        self.mode.converges() && self.time_varying.is_none()
+    }
 }
 
 /// How a solve went.

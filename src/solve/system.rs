@@ -90,6 +90,10 @@ impl System {
     pub fn control_conic(&self) -> &ConicForm {
         self.inner.control_conic()
     }
+    /// Whether the model reads the time.
+    pub fn time_varying(&self) -> bool {
+        self.inner.time_varying()
+    }
     /// Writes the control-affine terms at `x`; `false` if the model has none.
     pub fn affine(&self, x: &[f64], terms: &mut AffineTerms) -> bool {
         self.inner.affine(x, terms)
@@ -128,6 +132,7 @@ trait ErasedModel: Send + Sync {
     fn control(&self) -> &SetShape;
     fn control_conic(&self) -> &ConicForm;
     fn affine(&self, x: &[f64], terms: &mut AffineTerms) -> bool;
+    fn time_varying(&self) -> bool;
     fn rate(&self, x: &[f64], u: &[f64], d: &[f64], out: &mut [f64]);
     fn solve(&self, problem: &Problem, start: Option<Start>, observer: &mut dyn Observer) -> Result<Outcome>;
     fn declared_subsystems(&self) -> Vec<Subsystem>;
@@ -158,6 +163,9 @@ impl<D: Dynamics> ErasedModel for Model<D> {
     }
     fn rate(&self, x: &[f64], u: &[f64], d: &[f64], out: &mut [f64]) {
         self.model.rate(x, u, d, out)
+    }
+    fn time_varying(&self) -> bool {
+        self.model.time_varying()
     }
     fn solve(&self, problem: &Problem, start: Option<Start>, observer: &mut dyn Observer) -> Result<Outcome> {
         match problem.precision {

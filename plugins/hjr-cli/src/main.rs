@@ -184,7 +184,11 @@ fn run(cli: Cli) -> hjr::Result<()> {
                         "{}: {} {}, horizon {:.3} s, {} steps, {} {:.4} of the nodes, max |dV| in band {delta}, {:.2} s -> {}",
                         p.name,
                         p.mode,
-                        if p.converged { "converged" } else { "not converged" },
+                        match (p.converged, p.time_varying.is_empty()) {
+                            (true, _) => "converged".to_string(),
+                            (false, true) => "not converged".to_string(),
+                            (false, false) => format!("time-varying ({}; set at t = 0)", p.time_varying.join(", ")),
+                        },
                         p.horizon,
                         p.steps,
                         p.set,
@@ -304,6 +308,29 @@ fn run(cli: Cli) -> hjr::Result<()> {
                         p.outside_samples
                     )
                 };
+                if let Some(missed) = p.missed_target {
+                    let reached = if p.outside_samples == 0 {
+                        "no state outside it was sampled".to_string()
+                    } else {
+                        format!(
+                            "{:.1}% of {} states outside it reached the target anyway",
+                            100.0 * p.kept_safe_outside,
+                            p.outside_samples
+                        )
+                    };
+                    println!(
+                        "{}: {} of {} rollouts from {from} failed ({missed} missed the target within {} s, {} entered \
+                         the obstacle; {} disturbance); {reached}; {:.2} s",
+                        p.name,
+                        p.violations,
+                        p.samples,
+                        p.horizon,
+                        p.first_violation_times.len(),
+                        p.policy,
+                        p.seconds
+                    );
+                    continue;
+                }
                 println!(
                     "{}: {} of {} rollouts from {from} left the constraint set ({} disturbance, {} s); {outside}; {:.2} s",
                     p.name, p.violations, p.samples, p.policy, p.horizon, p.seconds

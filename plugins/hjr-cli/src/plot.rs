@@ -227,7 +227,14 @@ pub fn plot_with_paths(
     let scale = (neg, pos);
     let sliced: Vec<String> =
         (0..grid.ndim()).filter(|k| *k != a && *k != b).map(|k| format!("{} = {:.3}", names[k], base[k])).collect();
-    let set_meaning = hjr::solve::problem::Mode::from_name(&entry.mode).map_or("the computed set", |m| m.set_meaning());
+    let mode = hjr::solve::problem::Mode::from_name(&entry.mode);
+    let set_meaning = mode.map_or("the computed set", |m| m.set_meaning());
+    // Outside viability the target (or initial set) and the obstacle are drawn as outlines,
+    // from the config `hjr solve` saved beside the values (at t = 0 where they move).
+    let outlines = match mode {
+        Some(m) if m != hjr::solve::problem::Mode::Viability => set_outlines(dir, m, &xs, &ys, &base, [a, b]),
+        _ => Vec::new(),
+    };
     let title = match (sliced.is_empty(), paths.is_empty()) {
         (true, _) => entry.name.clone(),
         (false, true) => format!("{}: slice at {} (fixed)", entry.name, sliced.join(", ")),
@@ -291,6 +298,13 @@ pub fn plot_with_paths(
             )?
             .label("V = 0")
             .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 16, y)], BLACK.stroke_width(2)));
+        for (label, colour, segments) in &outlines {
+            let colour = *colour;
+            chart
+                .draw_series(segments.iter().map(|s| PathElement::new(s.to_vec(), colour.stroke_width(2))))?
+                .label(label.as_str())
+                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 16, y)], colour.stroke_width(2)));
+        }
         let trace = RGBColor(230, 140, 0);
         for (i, path) in paths.iter().enumerate() {
             let points: Vec<(f64, f64)> = path.iter().map(|x| (x[a], x[b])).collect();
@@ -319,6 +333,48 @@ pub fn plot_with_paths(
         return Err(e);
     }
     std::fs::rename(&tmp, out).map_err(|e| Error::io(out, e))
+}
+
+/// The zero contours of the saved config's target (or initial set) and obstacle on the
+/// slice, with their legend labels; none when the config is missing or its shapes do not
+/// read the slice's dimension.
+type Outline = (String, RGBColor, Vec<[(f64, f64); 2]>);
+fn set_outlines(
+    dir: &Path,
+    mode: hjr::solve::problem::Mode,
+    xs: &[f64],
+    ys: &[f64],
+    base: &[f64],
+    [a, b]: [usize; 2],
+) -> Vec<Outline> {
+    let Ok(config) = hjr::app::config::Config::from_file(&dir.join("config.toml"), &[]) else {
+        return Vec::new();
+    };
+    let key = mode.set_key();
+    let set = if key == "initial" { config.initial } else { config.target };
+    let shapes = [(set, key, RGBColor(20, 150, 60)), (config.obstacle, "obstacle", RGBColor(90, 90, 90))];
+    shapes
+        .into_iter()
+        .filter_map(|(shape, key, colour)| {
+            let shape = shape?;
+            shape.validate(base.len()).ok()?;
+            let field: Vec<Vec<f64>> = xs
+                .iter()
+                .map(|&xa| {
+                    ys.iter()
+                        .map(|&yb| {
+                            let mut x = base.to_vec();
+                            x[a] = xa;
+                            x[b] = yb;
+                            shape.value_at(&x, 0.0)
+                        })
+                        .collect()
+                })
+                .collect();
+            let moves = if shape.time_rate() > 0.0 { " at t = 0" } else { "" };
+            Some((format!("{key}{moves}"), colour, zero_segments(xs, ys, &field)))
+        })
+        .collect()
 }
 
 #[cfg(test)]
