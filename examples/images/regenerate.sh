@@ -15,6 +15,12 @@ $hjr verify $out/quad2d --horizon 3 --plot $img/verify_quad2d.png
 $hjr solve examples/configs/quad2d_gp.toml --out $out/quad2d_gp --quiet
 $hjr plot $out/quad2d_gp --out $img/quad2d_gp.png
 
+for c in reach_avoid moving_target time_varying forward; do
+  $hjr solve examples/configs/$c.toml --out $out/$c --quiet
+  $hjr plot $out/$c --out $img/$c.png
+done
+$hjr verify $out/reach_avoid --horizon 3 --plot $img/verify_reach_avoid.png
+
 $hjr learn examples/configs/learn_quad2d.toml --out $out/learn2d --quiet
 for f in training training_closeup wind_shift; do cp $out/learn2d/$f.png $img/learn2d_$f.png; done
 

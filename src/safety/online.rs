@@ -96,6 +96,20 @@ impl OnlineSafety {
                 format!("expected {} values, got {}", problem.grid.len(), values.len()),
             ));
         }
+        // The loop filters toward a set the state may stay in forever: a viability kernel of
+        // a time-invariant problem, not a tube, a forward set or a set at one instant.
+        if problem.mode != crate::solve::problem::Mode::Viability || problem.time_varying.is_some() {
+            return Err(Error::input(
+                "solve.mode",
+                format!(
+                    "the safe-learning loop keeps the state in a safe set forever: it needs a time-invariant \
+                     viability problem, not {} `{}`{}",
+                    if problem.time_varying.is_some() { "the time-varying" } else { "mode" },
+                    problem.mode.name(),
+                    if problem.time_varying.is_some() { " problem" } else { "" }
+                ),
+            ));
+        }
         // Contraction holds the state to `{V ≤ V(x)}` at whatever level the state is at, and
         // the filter steers by `∇V` there; a floor makes every level below `−β` one flat set
         // with `∇V = 0`. The loop's solves run without one.

@@ -310,7 +310,8 @@ pub fn plot_with_paths(
             let points: Vec<(f64, f64)> = path.iter().map(|x| (x[a], x[b])).collect();
             let line = chart.draw_series(std::iter::once(PathElement::new(points.clone(), trace.stroke_width(2))))?;
             if i == 0 {
-                line.label("rollout under the safety controller (dot: its start)")
+                let who = if mode == Some(hjr::solve::problem::Mode::Viability) { "the safety" } else { "the value's" };
+                line.label(format!("rollout under {who} controller (dot: its start)"))
                     .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 16, y)], trace.stroke_width(2)));
             }
             if let Some(&start) = points.first() {

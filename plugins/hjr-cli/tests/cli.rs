@@ -500,3 +500,42 @@ fn learn_refuses_a_bad_config_naming_the_key() {
         assert!(!out.exists(), "{set}: nothing written");
     }
 }
+
+#[test]
+fn verify_checks_a_reach_avoid_set_and_refuses_sets_without_a_simulation_check() {
+    let out = scratch("verify_reach_avoid");
+    let dir = out.to_str().unwrap();
+    let o = hjr(&["solve", &example("reach_avoid.toml"), "--out", dir, "--quiet"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let o = hjr(&["verify", dir, "--samples", "100", "--horizon", "3", "--plot", &format!("{dir}/rollouts.png")]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let p = &json(&out.join("verify.json"))["problems"][0];
+    // No rollout from the set entered the obstacle; the misses are counted, not hidden.
+    assert_eq!(p["first_violation_times"].as_array().unwrap().len(), 0, "{p}");
+    let missed = p["missed_target"].as_u64().expect("a reach-avoid check counts the misses");
+    assert_eq!(p["violations"].as_u64().unwrap(), missed);
+    assert!(missed < 10, "{missed} of 100 missed the target within 3 s");
+    assert!(out.join("rollouts.png").is_file());
+    // A time-varying set and a forward tube have no simulation check here: exit 2.
+    for (config, words) in [("time_varying.toml", "time-varying"), ("forward.toml", "forward tube")] {
+        let out = scratch(&format!("verify_refused_{config}"));
+        let dir = out.to_str().unwrap();
+        let o = hjr(&["solve", &example(config), "--out", dir, "--quiet"]);
+        assert!(o.status.success(), "{}", stderr(&o));
+        let o = hjr(&["verify", dir, "--samples", "10"]);
+        assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+        assert!(stderr(&o).contains(words), "{}", stderr(&o));
+    }
+}
+
+#[test]
+fn a_time_varying_solve_says_so_in_its_report() {
+    let out = scratch("time_varying_report");
+    let o = hjr(&["solve", &example("moving_target.toml"), "--out", out.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(String::from_utf8_lossy(&o.stdout).contains("time-varying (target; set at t = 0)"));
+    let p = &json(&out.join("report.json"))["problems"][0];
+    assert_eq!(p["time_varying"], serde_json::json!(["target"]));
+    assert_eq!(p["converged"], false);
+    assert_eq!(p["set"], "reach tube");
+}
