@@ -148,12 +148,16 @@ fn an_update_whose_bound_did_not_move_lands_without_a_step() {
 #[test]
 fn the_loop_refuses_sets_the_state_cannot_stay_in() {
     // A reach-avoid set and a time-varying safe set are no places to stay forever.
-    for (config, word) in [("reach_avoid.toml", "mode `reach_avoid`"), ("time_varying.toml", "time-varying `reach`")] {
+    let cases = [
+        ("reach_avoid.toml", "solve.mode", "mode `reach_avoid`"),
+        ("time_varying.toml", "dynamics", "time-varying `reach`"),
+    ];
+    for (config, key, word) in cases {
         let config = Config::from_toml(&common::example(config), &[]).unwrap();
         let (system, problem) = config.resolve().unwrap();
         let values = vec![0.0; problem.grid.len()];
         let e = OnlineSafety::new(system, problem, values, false, OnTighter::Cold).err().expect("refused");
-        assert_eq!(e.key, "solve.mode", "{e}");
+        assert_eq!(e.key, key, "{e}");
         assert!(e.message.contains(word), "{e}");
     }
 }

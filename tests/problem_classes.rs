@@ -252,3 +252,21 @@ velocity = [1.5]
     let m = misfit(&text, &within(0.0, 1.0), &to_ends(&[0.0, 1.0]));
     assert!(m.farthest <= 1.01 * CELL_1D && m.share() < 0.01, "share {}", m.share());
 }
+
+#[test]
+fn a_reach_tube_of_a_time_varying_model_cannot_wait_for_better_dynamics() {
+    // x' = w(t) + u, |u| ≤ 0.1, w = +1 until t = 1 then −2: the target x ≤ 0 is reached
+    // within 2 s from x ≤ 1.2 (at t = 2: x + 1 − 2 − 0.2). A tube update `min(0, H)` would
+    // let the state hold still through the push to the right and answer x ≤ 2.1: too large.
+    let text = line(
+        "reach",
+        2.0,
+        "forcing = { times = [0.0, 1.0, 1.0001, 2.0], values = [[1.0], [1.0], [-2.0], [-2.0]] }",
+        "[target]\ntype = \"Box\"\nlo = [-inf]\nhi = [0.0]",
+        (-2.0, 4.0, 301),
+    )
+    .replace("lo = [-1.0], hi = [1.0] }", "lo = [-0.1], hi = [0.1] }");
+    // The ramp between 1 and 1.0001 s moves the exact end by less than 1e-4.
+    let m = misfit(&text, &|x: &[f64]| x[0] <= 1.2, &to_ends(&[1.2]));
+    assert!(m.farthest <= 1.01 * CELL_1D && m.share() < 0.01, "share {}, farthest {}", m.share(), m.farthest);
+}

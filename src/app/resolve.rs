@@ -121,7 +121,7 @@ impl Config {
             shapes.push((key, level.clone()));
         }
         if !self.solve.refine.is_empty() && mode != Mode::Viability {
-            let why = if mode == Mode::ReachSet {
+            let why = if matches!(mode, Mode::ReachSet | Mode::ForwardSet) {
                 "a fixed-horizon set has no converged coarse level to hand on"
             } else {
                 "a tube's values only decrease, so a start from a coarse grid keeps the coarse tube whichever way it errs"
@@ -204,6 +204,26 @@ impl Config {
                         problem.obstacle_values = Some(values);
                     }
                     problem.time_varying = time_varying.clone();
+                    // A moving constraint's c can grow by its time rate over the horizon: the cap
+                    // must stay above the largest c at every time, not only at t = 0.
+                    if let (Some(cap), Some(moving)) =
+                        (problem.value_cap, time_varying.as_ref().and_then(|t| t.set.as_ref()))
+                    {
+                        let max_c = problem.set_values.iter().cloned().fold(f64::NEG_INFINITY, f64::max);
+                        let least = max_c + moving.time_rate() * self.solve.horizon;
+                        match self.solve.value_cap {
+                            Some(given) if given < least => {
+                                return Err(Error::input(
+                                    "solve.value_cap",
+                                    format!(
+                                        "expected a cap of at least {least} for this moving constraint (the largest c \
+                                         at t = 0 plus its time rate times the horizon); got {given}"
+                                    ),
+                                ))
+                            }
+                            _ => problem.value_cap = Some(cap.max(least)),
+                        }
+                    }
                     Ok(problem)
                 })
                 .collect::<Result<Vec<_>>>()?;
@@ -305,7 +325,8 @@ impl Config {
             if !mode.converges() || s.tolerance == 0.0 {
                 return Err(Error::input(
                     "solve.time_steps",
-                    "\"local\" steps only reach a converged result: it needs a converging mode (not reach_set) and solve.tolerance > 0",
+                    "\"local\" steps only reach a converged result: it needs a converging mode (not reach_set or \
+                     forward_set) and solve.tolerance > 0",
                 ));
             }
             if scheme.dissipation != crate::numerics::scheme::DissipationKind::Local {

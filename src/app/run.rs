@@ -163,6 +163,10 @@ pub fn same_job(a: &Job, b: &Job) -> bool {
                 && p.disturbance == q.disturbance
                 && p.set_values == q.set_values
                 && p.value_cap == q.value_cap
+                && p.obstacle_values == q.obstacle_values
+                // A time-varying problem is never shared: its shapes have no equality.
+                && p.time_varying.is_none()
+                && q.time_varying.is_none()
         });
     if !same_levels || a.system.dims() != b.system.dims() || a.system.control() != b.system.control() {
         return false;

@@ -59,7 +59,7 @@ pub fn verify_dir(dir: &std::path::Path, name: Option<&str>, settings: &Settings
     }
     use crate::solve::problem::Mode;
     if matches!(config.solve.mode, Mode::Reach | Mode::ReachAvoid) {
-        return verify_reach_dir(dir, &config, name, settings);
+        return verify_reach_dir(dir, &config, &recorded, name, settings);
     }
     if config.solve.mode != Mode::Viability {
         return Err(Error::input(
@@ -138,13 +138,32 @@ pub fn verify_dir(dir: &std::path::Path, name: Option<&str>, settings: &Settings
 fn verify_reach_dir(
     dir: &std::path::Path,
     config: &crate::app::config::Config,
+    recorded: &std::collections::HashMap<String, (crate::numerics::grid::Grid, crate::numerics::field::NodeBoxes)>,
     name: Option<&str>,
     settings: &Settings,
 ) -> Result<Report> {
-    let (system, problem) = config.resolve()?;
-    if problem.time_varying.is_some() {
+    // Checked against the bounds that were solved, as for safe sets.
+    let mut jobs = config.jobs_with_bounds(&|name, grid| {
+        recorded
+            .get(name)
+            .filter(|(g, _)| g == grid)
+            .map(|(_, b)| crate::numerics::field::DisturbanceBounds::PerNode(b.clone()))
+    })?;
+    if jobs.len() != 1 {
+        return Err(Error::input("solve.decompose", "a reach or reach-avoid solve is one problem, not decomposed"));
+    }
+    let job = jobs.remove(0);
+    let (system, problem) = (job.system, job.fine);
+    if let Some(tv) = &problem.time_varying {
+        let key = if tv.dynamics {
+            "dynamics"
+        } else if tv.set.is_some() {
+            "target"
+        } else {
+            "obstacle"
+        };
         return Err(Error::input(
-            "solve",
+            key,
             "a time-varying set is not checked by simulation: its controller needs the value at every time, and \
              `hjr solve` keeps the value at t = 0 only",
         ));

@@ -200,6 +200,11 @@ pub trait Dynamics: Send + Sync + 'static {
         let _ = t;
         self.affine(x, terms)
     }
+    /// The times where the model's dependence on time has kinks (the knots of a schedule):
+    /// the solver bounds its CFL step there too, not only at the stages' times. Default none.
+    fn time_knots(&self) -> Vec<f64> {
+        Vec::new()
+    }
     /// [`Dynamics::affine_row_tabled`] at time `t`: what the grid solver calls. The default
     /// ignores `t`.
     fn affine_row_at(&self, t: f64, x: &mut [f64], last: &[f64], table: LastAxisTable, rows: &mut RowTerms) -> bool {

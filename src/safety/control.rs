@@ -64,6 +64,10 @@ pub struct SafetyController<'a> {
     pub values: &'a [f64],
     pub disturbance: &'a crate::numerics::field::DisturbanceBounds,
     pub players: Players,
+    /// The problem's mode, and whether it changes with time (a safety filter needs a
+    /// time-invariant viability value).
+    pub mode: crate::solve::problem::Mode,
+    pub time_varying: bool,
 }
 
 impl<'a> SafetyController<'a> {
@@ -75,6 +79,8 @@ impl<'a> SafetyController<'a> {
             values,
             disturbance: &problem.disturbance,
             players: problem.mode.players(),
+            mode: problem.mode,
+            time_varying: problem.time_varying.is_some(),
         }
     }
 

@@ -13,7 +13,6 @@
 
 use crate::error::{Error, Result};
 use crate::model::sets::ConicForm;
-use crate::numerics::hamiltonian::Goal;
 use crate::safety::control::SafetyController;
 
 /// Which rule a filter applies.
@@ -56,10 +55,15 @@ impl SafetyFilter {
         if u_perf.len() != m {
             return Err(Error::input("u_perf", format!("expected {m} components, got {}", u_perf.len())));
         }
-        if safety.players.control != Goal::Minimize {
+        if safety.mode != crate::solve::problem::Mode::Viability || safety.time_varying {
             return Err(Error::input(
                 "mode",
-                "a safety filter needs a viability value function (the control minimizes)",
+                format!(
+                    "a safety filter keeps the state in a safe set: it needs a time-invariant viability value \
+                     function, not {}{}",
+                    safety.mode.set_words(),
+                    if safety.time_varying { " that changes with time" } else { "" }
+                ),
             ));
         }
         let value = safety.value(x);

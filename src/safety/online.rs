@@ -99,8 +99,14 @@ impl OnlineSafety {
         // The loop filters toward a set the state may stay in forever: a viability kernel of
         // a time-invariant problem, not a tube, a forward set or a set at one instant.
         if problem.mode != crate::solve::problem::Mode::Viability || problem.time_varying.is_some() {
+            let key = match &problem.time_varying {
+                Some(tv) if tv.dynamics => "dynamics",
+                Some(tv) if tv.set.is_some() => problem.mode.set_key(),
+                Some(_) => "obstacle",
+                None => "solve.mode",
+            };
             return Err(Error::input(
-                "solve.mode",
+                key,
                 format!(
                     "the safe-learning loop keeps the state in a safe set forever: it needs a time-invariant \
                      viability problem, not {} `{}`{}",

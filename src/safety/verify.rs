@@ -76,6 +76,10 @@ pub struct Verification {
     /// are `first_violation_times`). `None` for a safe set.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub missed_target: Option<usize>,
+    /// Reach and reach-avoid sets: the solve's horizon, the time the set claims to reach the
+    /// target within (a rollout `horizon` beyond it checks less than the claim).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub solve_horizon: Option<f64>,
     /// The first few rollouts from the safe set (states per control period), for plots.
     #[serde(skip)]
     pub example_paths: Vec<Path>,
@@ -170,6 +174,7 @@ fn summarize(
         seconds: clock.elapsed().as_secs_f64(),
         same_as: None,
         missed_target: None,
+        solve_horizon: None,
         example_paths: Vec::new(),
     }
 }
@@ -202,6 +207,19 @@ impl Watch {
     }
 }
 
+/// `settings.samples` draws from `{V ≤ −margin}` (an error when the set is empty).
+fn inside_samples(problem: &Problem, values: &[f64], settings: &Settings) -> Result<Vec<Vec<f64>>> {
+    let grid = &problem.grid;
+    let inside = draw(grid, settings.samples, settings.seed, &|x| grid.interpolate(values, x) <= -settings.margin);
+    if inside.is_empty() && settings.samples > 0 {
+        return Err(Error::input(
+            "--margin",
+            format!("{}: the set {{V <= -{}}} is empty", problem.name, settings.margin),
+        ));
+    }
+    Ok(inside)
+}
+
 /// Checks one solved problem: `values` on `problem.grid`, `shape` its constraint `c`.
 pub fn verify(
     system: &System,
@@ -222,13 +240,7 @@ pub fn verify(
     }
     let controller = SafetyController::new(system, problem, values);
     let grid = &problem.grid;
-    let inside = draw(grid, settings.samples, settings.seed, &|x| grid.interpolate(values, x) <= -settings.margin);
-    if inside.is_empty() && settings.samples > 0 {
-        return Err(Error::input(
-            "--margin",
-            format!("{}: the set {{V <= -{}}} is empty", problem.name, settings.margin),
-        ));
-    }
+    let inside = inside_samples(problem, values, settings)?;
     let outside = draw(grid, settings.samples, settings.seed ^ 0xA5A5, &|x| {
         grid.interpolate(values, x) > 0.0 && shape.value(x) <= 0.0
     });
@@ -275,7 +287,8 @@ fn arrive(path: &[Vec<f64>], target: &dyn Shape, obstacle: Option<&dyn Shape>, p
         }
         most_g = most_g.max(g);
         least_l = least_l.min(l);
-        if g > 0.0 && entered.is_none() {
+        // The obstacle is `o ≤ 0`: touching its boundary counts as entering.
+        if g >= 0.0 && entered.is_none() {
             entered = Some(i as f64 * period);
         }
         if l <= 0.0 {
@@ -288,7 +301,7 @@ fn arrive(path: &[Vec<f64>], target: &dyn Shape, obstacle: Option<&dyn Shape>, p
 /// Checks a reach or reach-avoid set by simulation: states sampled from `{V ≤ −margin}` are
 /// rolled out under the value's controller (the control minimizes `∇V·f`) against the
 /// disturbance policy, and must reach the target (`l ≤ 0`) within `settings.horizon`
-/// without entering the obstacle (`o < 0`) first. The controller reads the value at `t = 0`
+/// without entering the obstacle (`o ≤ 0`) first, checked once per control period. The controller reads the value at `t = 0`
 /// only, not the value at every remaining time, so it is not time-optimal: a horizon a little
 /// longer than the solve's shows whether the set's states reach the target at all. Of
 /// `outside_samples` states outside the set, the target and the obstacle, `kept_safe_outside`
@@ -314,15 +327,9 @@ pub fn verify_reach(
     }
     let controller = SafetyController::new(system, problem, values);
     let grid = &problem.grid;
-    let inside = draw(grid, settings.samples, settings.seed, &|x| grid.interpolate(values, x) <= -settings.margin);
-    if inside.is_empty() && settings.samples > 0 {
-        return Err(Error::input(
-            "--margin",
-            format!("{}: the set {{V <= -{}}} is empty", problem.name, settings.margin),
-        ));
-    }
+    let inside = inside_samples(problem, values, settings)?;
     let outside = draw(grid, settings.samples, settings.seed ^ 0xA5A5, &|x| {
-        grid.interpolate(values, x) > 0.0 && target.value(x) > 0.0 && obstacle.map_or(true, |o| o.value(x) >= 0.0)
+        grid.interpolate(values, x) > 0.0 && target.value(x) > 0.0 && obstacle.map_or(true, |o| o.value(x) > 0.0)
     });
     let roll = |x: &Vec<f64>, seed: u64| -> Result<(Arrival, Path)> {
         let policy = settings.policy.reseeded(seed);
@@ -348,6 +355,7 @@ pub fn verify_reach(
     let mut report = summarize(&problem.name, &inside, &results, settings, clock);
     report.first_violation_times = rolled.iter().filter_map(|(a, _)| a.entered).collect();
     report.missed_target = Some(rolled.iter().filter(|(a, _)| !a.reached).count());
+    report.solve_horizon = Some(problem.stop.horizon);
     report.outside_samples = outside.len();
     report.kept_safe_outside = if outside.is_empty() { 0.0 } else { reached_outside as f64 / outside.len() as f64 };
     report.example_paths = rolled.into_iter().take(EXAMPLE_PATHS).map(|(_, p)| p).collect();

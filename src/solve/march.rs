@@ -126,9 +126,15 @@ pub(crate) fn solve<D: Dynamics, T: Real>(
             "the model reads the time, so its problem must say so (`Problem::time_varying` with `dynamics: true`)",
         ));
     }
+    if problem.time_varying.is_some() && problem.stop.time_steps == TimeSteps::Local {
+        return Err(Error::input(
+            "solve.time_steps",
+            "\"local\" steps march pseudo-time to a fixed point, and a time-varying problem has none",
+        ));
+    }
     if problem.time_varying.is_some() && start.is_some() {
         return Err(Error::input(
-            "warm_start",
+            "--warm-start",
             "a time-varying problem starts from its set at the horizon: it has no warm start",
         ));
     }
@@ -163,9 +169,11 @@ pub(crate) fn solve<D: Dynamics, T: Real>(
     // sure the dissipation is local, so each node's bound covers its own coefficients).
     let ratios: Option<Vec<T>> = rates.map(|r| local_step_ratios(&r, max_rate));
     let ratios = ratios.as_deref();
-    let moving_sets = problem.time_varying.as_ref().is_some_and(|t| t.set.is_some() || t.obstacle.is_some());
-    // A tube takes `min(0, H)` only when its target stays put and its value is the running
-    // minimum of one march; otherwise the recursion's clips say it after each step.
+    // `min(0, H)` lets the winning player hold the value while the clock runs: for a
+    // time-invariant problem that is the tube, but when the model or the target changes with
+    // time the held state would wait for better dynamics (a reach tube too large). Then a
+    // backward tube takes `min(V, l(t))` after each step, and a forward tube is the running
+    // minimum of its forward sets.
     let running_min = problem.mode == Mode::ForwardTube && moving_model;
     let op = Operator {
         grid,
@@ -180,7 +188,7 @@ pub(crate) fn solve<D: Dynamics, T: Real>(
             DissipationKind::Global => Dissipation::Global(alpha),
             DissipationKind::Local => Dissipation::Local,
         },
-        clip_nonpositive: problem.mode.clips() && !moving_sets && !running_min,
+        clip_nonpositive: problem.mode.clips() && problem.time_varying.is_none(),
         sparsity,
         last_axis: grid.axis_coordinates(grid.ndim() - 1),
         last_table: model.last_axis_table(&grid.axis_coordinates(grid.ndim() - 1)),
@@ -252,7 +260,7 @@ pub(crate) fn solve<D: Dynamics, T: Real>(
     }
     // Local steps march pseudo-time: short of convergence a tube's values are no tube at any
     // horizon (a reach tube runs ahead of the clock, too large), so that result is refused.
-    if local_steps && problem.mode.clips() && !end.converged {
+    if local_steps && (problem.mode.clips() || problem.mode == Mode::ReachAvoid) && !end.converged {
         return Err(Error::input(
             "solve.time_steps",
             format!(
@@ -297,8 +305,8 @@ struct Prober<'a, D> {
 
 impl<D: Dynamics> Prober<'_, D> {
     /// The probe for a step from backward time `tau` and its CFL step. A time-varying model
-    /// is probed at the step's start and again at its end (the largest bounds of the two):
-    /// the stages read it at both ends and in the middle.
+    /// is probed at every stage's time and at every knot of its time dependence inside the
+    /// step ([`Dynamics::time_knots`]), and the largest bounds are kept.
     fn over_step(&self, tau: f64, per_node: bool) -> (Probe, f64) {
         let probe_at = |tau: f64| {
             let t = self.problem.time_at(tau);
@@ -316,14 +324,25 @@ impl<D: Dynamics> Prober<'_, D> {
         if !self.model.time_varying() {
             return (first, dt);
         }
-        let end = probe_at(tau + dt);
-        let merged = Probe {
-            alpha: first.alpha.iter().zip(&end.alpha).map(|(a, b)| a.max(*b)).collect(),
-            max_rate: first.max_rate.max(end.max_rate),
-            sparsity: first.sparsity.union(&end.sparsity),
+        let merge = |a: Probe, b: Probe| Probe {
+            alpha: a.alpha.iter().zip(&b.alpha).map(|(x, y)| x.max(*y)).collect(),
+            max_rate: a.max_rate.max(b.max_rate),
+            sparsity: a.sparsity.union(&b.sparsity),
             rates: None,
         };
-        let dt = step_of(&merged);
+        // The model is read at tau + s·dt for each stage's share s; the step found from the
+        // first probe bounds the interval, and a shorter final step stays inside it.
+        let (t0, t1) = (self.problem.time_at(tau), self.problem.time_at(tau + dt));
+        let (lo, hi) = (t0.min(t1), t0.max(t1));
+        let mut merged = first;
+        for &s in self.problem.scheme.time.stage_times().iter().filter(|&&s| s > 0.0) {
+            merged = merge(merged, probe_at(tau + s * dt));
+        }
+        for knot in self.model.time_knots().into_iter().filter(|k| *k > lo && *k < hi) {
+            let p = probe_model(self.grid, self.model, self.control, self.disturbance, self.node_boxes, false, knot);
+            merged = merge(merged, p);
+        }
+        let dt = step_of(&merged).min(dt);
         (merged, dt)
     }
 }
@@ -353,18 +372,18 @@ impl<T: Real> Limits<T> {
         let tv = problem.time_varying.as_ref();
         let (end, mid, half) = (problem.time_at(tau + dt), problem.time_at(tau + 0.5 * dt), 0.5 * dt);
         let grid = &problem.grid;
-        let evaluate = |shape: &dyn crate::model::shape::Shape, t: f64, widen: f64| -> Result<Vec<f64>> {
+        let evaluate = |shape: &dyn crate::model::shape::Shape, key: &str, t: f64, widen: f64| -> Result<Vec<f64>> {
             let shift = widen * shape.time_rate() * half;
             let values = grid.map_nodes(|x| shape.value_at(x, t) + shift);
             match values.iter().any(|v| v.is_nan()) {
-                true => Err(Error::input(problem.mode.set_key(), format!("the shape evaluates to NaN at t = {t}"))),
+                true => Err(Error::input(key, format!("the shape evaluates to NaN at t = {t}"))),
                 false => Ok(values),
             }
         };
         let set_shape = tv.and_then(|t| t.set.as_deref());
         let set_at = |t: f64, widen: f64| -> Result<Vec<f64>> {
             match set_shape {
-                Some(shape) => evaluate(shape, t, widen),
+                Some(shape) => evaluate(shape, problem.mode.set_key(), t, widen),
                 None => Ok(problem.set_values.clone()),
             }
         };
@@ -382,7 +401,7 @@ impl<T: Real> Limits<T> {
             }
             Mode::ReachAvoid => {
                 let obstacle = match (tv.and_then(|t| t.obstacle.as_deref()), &problem.obstacle_values) {
-                    (Some(shape), _) => evaluate(shape, mid, -1.0)?,
+                    (Some(shape), _) => evaluate(shape, "obstacle", mid, -1.0)?,
                     (None, Some(o)) => o.clone(),
                     (None, None) => return Err(Error::input("obstacle", "missing: reach_avoid needs an obstacle")),
                 };

@@ -78,18 +78,24 @@ def main():
     v_a, secs_a = solve(settings_a, DoubleIntegrator(), grid, jnp.maximum(target, -obstacle))
 
     # Case B: reach tube for a disc target with the forcing w(s) = 0.8 max(s - 1, 0).
+    # With time-varying dynamics the tube is V <- min(V, l) after each step of the plain
+    # equation: min(0, H) (backwards_reachable_tube) would let the state wait for the
+    # forcing, which only a time-invariant model may do. Both are computed; the first is saved.
     disc = jnp.sqrt(x1**2 + x2**2) - 0.5
-    settings_b = hj.SolverSettings.with_accuracy(
+    settings_b = hj.SolverSettings.with_accuracy("very_high", value_postprocessor=lambda t, v: jnp.minimum(v, disc))
+    settings_clip = hj.SolverSettings.with_accuracy(
         "very_high", hamiltonian_postprocessor=hj.solver.backwards_reachable_tube)
     forcing = lambda s: 0.8 * jnp.maximum(s - 1.0, 0.0)
     v_b, secs_b = solve(settings_b, DoubleIntegrator(forcing), grid, disc)
+    v_clip, _ = solve(settings_clip, DoubleIntegrator(forcing), grid, disc)
     v_b0, secs_b0 = solve(settings_b, DoubleIntegrator(), grid, disc)  # sanity check, w = 0
 
     frac = lambda v: float(np.mean(v <= 0.0))
-    fa, fb, fb0 = frac(v_a), frac(v_b), frac(v_b0)
+    fa, fb, fb0, fclip = frac(v_a), frac(v_b), frac(v_b0), frac(v_clip)
     print(f"case A reach-avoid:     frac(V<=0) = {fa:.6f}  ({secs_a:.2f} s incl. JIT)")
     print(f"case B time-varying:    frac(V<=0) = {fb:.6f}  ({secs_b:.2f} s incl. JIT)")
     print(f"case B with w = 0:      frac(V<=0) = {fb0:.6f}  ({secs_b0:.2f} s incl. JIT)")
+    print(f"case B with min(0, H):  frac(V<=0) = {fclip:.6f}")
     assert fb != fb0, "forcing had no effect"
 
     OUT.mkdir(parents=True, exist_ok=True)
@@ -97,7 +103,7 @@ def main():
     np.save(OUT / "time_varying_double_integrator.npy", np.ascontiguousarray(v_b))
     (OUT / "README.md").write_text(README.format(
         hj=hj.__version__, jax=jax.__version__, np=np.__version__, py=platform.python_version(),
-        cpu=jax.devices()[0].platform, fa=fa, fb=fb, fb0=fb0, ta=secs_a, tb=secs_b, tb0=secs_b0))
+        cpu=jax.devices()[0].platform, fa=fa, fb=fb, fb0=fb0, fclip=fclip, ta=secs_a, tb=secs_b, tb0=secs_b0))
     print(f"wrote {OUT}")
 
 
@@ -122,6 +128,7 @@ value at hj time -2 (horizon 2 s).
 | `reach_avoid_double_integrator.npy` | A, reach-avoid | {fa:.6f} | {ta:.2f} s |
 | `time_varying_double_integrator.npy` | B, time-varying reach tube | {fb:.6f} | {tb:.2f} s |
 | (not saved) | B with w = 0, sanity check | {fb0:.6f} | {tb0:.2f} s |
+| (not saved) | B with `min(0, H)` instead (lets the state wait: too large) | {fclip:.6f} | |
 
 ## Common settings
 
@@ -153,8 +160,10 @@ value at hj time -2 (horizon 2 s).
 - w(s) = 0 for s in [0, 1], w(s) = 0.8 (s - 1) for s in [1, 2]; coded as
   `0.8 * max(s - 1, 0)` with s = t + 2.
 - Target l = sqrt(x1^2 + x2^2) - 0.5; initial values l.
-- `hamiltonian_postprocessor=hj.solver.backwards_reachable_tube` (min(0, H));
-  value post-processor identity.
+- `value_postprocessor=lambda t, v: min(v, l)`, Hamiltonian post-processor identity:
+  with time-varying dynamics the tube must not use `backwards_reachable_tube`
+  (min(0, H)), which lets the state wait for better dynamics (a set too large; its
+  share is in the table for comparison).
 """
 
 if __name__ == "__main__":

@@ -98,9 +98,10 @@ enum Command {
         name: Option<String>,
         #[arg(long, default_value_t = 1000, allow_negative_numbers = true)]
         samples: usize,
-        /// Seconds per rollout.
-        #[arg(long, default_value_t = 10.0, allow_negative_numbers = true)]
-        horizon: f64,
+        /// Seconds per rollout (default: 10 for a safe set, the solve's horizon for a reach or
+        /// reach-avoid set).
+        #[arg(long, allow_negative_numbers = true)]
+        horizon: Option<f64>,
         /// worst (argmax_d of the Hamiltonian), random (uniform in the bound), gaussian
         /// (centred, std a third of the half-width, truncated to the bound) or zero.
         #[arg(long, default_value = "worst")]
@@ -262,6 +263,14 @@ fn run(cli: Cli) -> hjr::Result<()> {
             if samples == 0 {
                 return Err(hjr::Error::input("--samples", "expected at least 1 rollout, got 0"));
             }
+            let horizon = match horizon {
+                Some(h) => h,
+                None => {
+                    let solved = hjr::app::output::Report::read(&dir)?;
+                    let reach = |m: &str| m == "reach" || m == "reach_avoid";
+                    solved.problems.iter().find(|p| reach(&p.mode)).map_or(10.0, |p| p.horizon)
+                }
+            };
             if !(horizon.is_finite() && horizon > 0.0) {
                 return Err(hjr::Error::input("--horizon", format!("expected seconds > 0, got {horizon}")));
             }
@@ -318,9 +327,16 @@ fn run(cli: Cli) -> hjr::Result<()> {
                             p.outside_samples
                         )
                     };
+                    let beyond = match p.solve_horizon {
+                        Some(h) if p.horizon > h * (1.0 + 1e-9) => format!(
+                            " (rollouts ran past the solve's {h} s horizon: evidence that the set's states reach \
+                             the target at all, not within the horizon)"
+                        ),
+                        _ => String::new(),
+                    };
                     println!(
-                        "{}: {} of {} rollouts from {from} failed ({missed} missed the target within {} s, {} entered \
-                         the obstacle; {} disturbance); {reached}; {:.2} s",
+                        "{}: {} of {} rollouts from {from} failed: {missed} never reached the target within {} s, {} \
+                         entered the obstacle (a rollout may do both; {} disturbance){beyond}; {reached}; {:.2} s",
                         p.name,
                         p.violations,
                         p.samples,

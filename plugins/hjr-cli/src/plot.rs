@@ -207,19 +207,7 @@ pub fn plot_with_paths(
     let values = values.to_f64();
     let xs = grid.axis_coordinates(a);
     let ys = grid.axis_coordinates(b);
-    let field: Vec<Vec<f64>> = xs
-        .iter()
-        .map(|&xa| {
-            ys.iter()
-                .map(|&yb| {
-                    let mut x = base.clone();
-                    x[a] = xa;
-                    x[b] = yb;
-                    grid.interpolate(&values, &x)
-                })
-                .collect()
-        })
-        .collect();
+    let field = slice_field(&xs, &ys, &base, [a, b], |x| grid.interpolate(&values, x));
     let neg = field.iter().flatten().fold(0.0f64, |m, v| m.max(-v)).max(1e-12);
     let mut positive: Vec<f64> = field.iter().flatten().filter(|v| **v > 0.0).cloned().collect();
     positive.sort_by(f64::total_cmp);
@@ -336,6 +324,22 @@ pub fn plot_with_paths(
     std::fs::rename(&tmp, out).map_err(|e| Error::io(out, e))
 }
 
+/// `f` at every node of the slice through `base` over axes `a` (rows) and `b` (columns).
+fn slice_field(xs: &[f64], ys: &[f64], base: &[f64], [a, b]: [usize; 2], f: impl Fn(&[f64]) -> f64) -> Vec<Vec<f64>> {
+    let mut x = base.to_vec();
+    xs.iter()
+        .map(|&xa| {
+            ys.iter()
+                .map(|&yb| {
+                    x[a] = xa;
+                    x[b] = yb;
+                    f(&x)
+                })
+                .collect()
+        })
+        .collect()
+}
+
 /// The zero contours of the saved config's target (or initial set) and obstacle on the
 /// slice, with their legend labels; none when the config is missing or its shapes do not
 /// read the slice's dimension.
@@ -359,19 +363,7 @@ fn set_outlines(
         .filter_map(|(shape, key, colour)| {
             let shape = shape?;
             shape.validate(base.len()).ok()?;
-            let field: Vec<Vec<f64>> = xs
-                .iter()
-                .map(|&xa| {
-                    ys.iter()
-                        .map(|&yb| {
-                            let mut x = base.to_vec();
-                            x[a] = xa;
-                            x[b] = yb;
-                            shape.value_at(&x, 0.0)
-                        })
-                        .collect()
-                })
-                .collect();
+            let field = slice_field(xs, ys, base, [a, b], |x| shape.value_at(x, 0.0));
             let moves = if shape.time_rate() > 0.0 { " at t = 0" } else { "" };
             Some((format!("{key}{moves}"), colour, zero_segments(xs, ys, &field)))
         })

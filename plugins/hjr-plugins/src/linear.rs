@@ -179,6 +179,9 @@ impl Dynamics for LinearModel {
     fn time_varying(&self) -> bool {
         self.spec.forcing.is_some()
     }
+    fn time_knots(&self) -> Vec<f64> {
+        self.spec.forcing.as_ref().map_or_else(Vec::new, |f| f.times.clone())
+    }
     fn affine_at(&self, t: f64, x: &[f64], terms: &mut AffineTerms) -> bool {
         self.terms_at(t, x, terms)
     }
