@@ -207,6 +207,14 @@ impl Watch {
     }
 }
 
+/// Settings a check can run with.
+fn check_settings(settings: &Settings) -> Result<()> {
+    if !(settings.horizon >= 0.0 && settings.control_period > 0.0 && settings.margin >= 0.0) {
+        return Err(Error::input("verify", "expected --horizon >= 0, a control period > 0 and --margin >= 0"));
+    }
+    Ok(())
+}
+
 /// `settings.samples` draws from `{V ≤ −margin}` (an error when the set is empty).
 fn inside_samples(problem: &Problem, values: &[f64], settings: &Settings) -> Result<Vec<Vec<f64>>> {
     let grid = &problem.grid;
@@ -229,13 +237,23 @@ pub fn verify(
     settings: &Settings,
 ) -> Result<Verification> {
     let clock = Instant::now();
-    if !(settings.horizon >= 0.0 && settings.control_period > 0.0 && settings.margin >= 0.0) {
-        return Err(Error::input("verify", "expected --horizon >= 0, a control period > 0 and --margin >= 0"));
-    }
+    check_settings(settings)?;
     if problem.mode != crate::solve::problem::Mode::Viability {
         return Err(Error::input(
             "verify",
             format!("only viability problems have a safe set to check, not {}", problem.mode.name()),
+        ));
+    }
+    // The rollouts hold a controller from the value at t = 0 against the constraint at t = 0:
+    // for a set that changes with time that is no evidence about the set that was solved.
+    if problem.time_varying.is_some() {
+        return Err(Error::input(
+            "verify",
+            format!(
+                "{}: a time-varying safe set is not checked by simulation (its controller needs the value at \
+                 every time, and `hjr solve` keeps t = 0 only)",
+                problem.name
+            ),
         ));
     }
     let controller = SafetyController::new(system, problem, values);
@@ -316,9 +334,7 @@ pub fn verify_reach(
 ) -> Result<Verification> {
     use crate::solve::problem::Mode;
     let clock = Instant::now();
-    if !(settings.horizon >= 0.0 && settings.control_period > 0.0 && settings.margin >= 0.0) {
-        return Err(Error::input("verify", "expected --horizon >= 0, a control period > 0 and --margin >= 0"));
-    }
+    check_settings(settings)?;
     if !matches!(problem.mode, Mode::Reach | Mode::ReachAvoid) || problem.time_varying.is_some() {
         return Err(Error::input(
             "verify",

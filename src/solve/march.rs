@@ -199,7 +199,8 @@ pub(crate) fn solve<D: Dynamics, T: Real>(
     if !(elapsed.is_finite() && elapsed >= 0.0) {
         return Err(Error::input("warm_start", format!("expected an elapsed horizon >= 0, got {elapsed}")));
     }
-    let c0: Vec<T> = limits.set.iter().map(|&c| T::from_f64(c)).collect();
+    // `c` at the march's start (a moving set where it is at t(0)), in storage precision.
+    let c0 = || -> Vec<T> { limits.set(problem).iter().map(|&c| T::from_f64(c)).collect() };
     let initial = || -> Result<Vec<T>> {
         Ok(match start.map(|s| s.values) {
             Some(w) if w.len() != grid.len() => {
@@ -212,14 +213,14 @@ pub(crate) fn solve<D: Dynamics, T: Real>(
                 let mut w = to_storage::<T>(w);
                 match problem.mode {
                     Mode::Avoid | Mode::Reach | Mode::ForwardTube => {
-                        w.iter_mut().zip(&c0).for_each(|(a, &c)| *a = a.min(c))
+                        w.iter_mut().zip(&c0()).for_each(|(a, &c)| *a = a.min(c))
                     }
                     _ => limits.clamp(&mut w),
                 }
                 w
             }
             None => {
-                let mut v = c0.clone();
+                let mut v = c0();
                 limits.clamp(&mut v);
                 v
             }
@@ -308,10 +309,9 @@ impl<D: Dynamics> Prober<'_, D> {
     /// is probed at every stage's time and at every knot of its time dependence inside the
     /// step ([`Dynamics::time_knots`]), and the largest bounds are kept.
     fn over_step(&self, tau: f64, per_node: bool) -> (Probe, f64) {
-        let probe_at = |tau: f64| {
-            let t = self.problem.time_at(tau);
-            probe_model(self.grid, self.model, self.control, self.disturbance, self.node_boxes, per_node, t)
-        };
+        let probe_at_time =
+            |t: f64| probe_model(self.grid, self.model, self.control, self.disturbance, self.node_boxes, per_node, t);
+        let probe_at = |tau: f64| probe_at_time(self.problem.time_at(tau));
         let step_of = |p: &Probe| match self.problem.scheme.dissipation {
             DissipationKind::Global => {
                 let rate: f64 = p.alpha.iter().zip(self.grid.spacing()).map(|(a, h)| a / h).sum();
@@ -339,8 +339,7 @@ impl<D: Dynamics> Prober<'_, D> {
             merged = merge(merged, probe_at(tau + s * dt));
         }
         for knot in self.model.time_knots().into_iter().filter(|k| *k > lo && *k < hi) {
-            let p = probe_model(self.grid, self.model, self.control, self.disturbance, self.node_boxes, false, knot);
-            merged = merge(merged, p);
+            merged = merge(merged, probe_at_time(knot));
         }
         let dt = step_of(&merged).min(dt);
         (merged, dt)
@@ -357,18 +356,21 @@ impl<D: Dynamics> Prober<'_, D> {
 /// obstacle too; a reach target is taken at the step's end only (reaching it at those
 /// instants alone is a subset of the answer).
 struct Limits<T> {
-    /// `c` at every node at the step's end.
-    set: Vec<f64>,
+    /// A moving `c` at every node at the step's end (`None`: `Problem::set_values`).
+    moved: Option<Vec<f64>>,
     floor: Option<Vec<T>>,
     ceiling: Option<Vec<T>>,
     /// Recomputed every step.
     moving: bool,
+    /// Tubes take `min(V, c)` here (no `min(0, H)` in the kernel).
+    clip_tube: bool,
 }
 
 impl<T: Real> Limits<T> {
     /// The clips after a step from backward time `tau` of length `dt` (0: the start);
     /// `clip_tube`: tubes take `min(V, c)` here (no `min(0, H)` in the kernel).
     fn at(problem: &Problem, tau: f64, dt: f64, clip_tube: bool) -> Result<Limits<T>> {
+        // Static sets are read from the problem: no copy of `c` lives beside the march.
         let tv = problem.time_varying.as_ref();
         let (end, mid, half) = (problem.time_at(tau + dt), problem.time_at(tau + 0.5 * dt), 0.5 * dt);
         let grid = &problem.grid;
@@ -381,37 +383,54 @@ impl<T: Real> Limits<T> {
             }
         };
         let set_shape = tv.and_then(|t| t.set.as_deref());
-        let set_at = |t: f64, widen: f64| -> Result<Vec<f64>> {
+        let moved = match set_shape {
+            Some(shape) => Some(evaluate(shape, problem.mode.set_key(), end, 0.0)?),
+            None => None,
+        };
+        let set = moved.as_deref().unwrap_or(&problem.set_values);
+        // `c` over the whole step, widened by `widen` (+1: where it was largest, −1: smallest).
+        let swept = |widen: f64| -> Result<std::borrow::Cow<[f64]>> {
             match set_shape {
-                Some(shape) => evaluate(shape, problem.mode.set_key(), t, widen),
-                None => Ok(problem.set_values.clone()),
+                Some(shape) => Ok(evaluate(shape, problem.mode.set_key(), mid, widen)?.into()),
+                None => Ok(set.into()),
             }
         };
         let to_t = |v: &[f64]| -> Vec<T> { v.iter().map(|&x| T::from_f64(x)).collect() };
-        let set = set_at(end, 0.0)?;
         let (floor, ceiling) = match problem.mode {
             Mode::Viability => {
                 let beta = problem.value_floor.map_or(f64::NEG_INFINITY, |b| -b);
-                let c = if set_shape.is_some() { set_at(mid, 1.0)? } else { set.clone() };
-                (Some(c.iter().map(|&c| T::from_f64(c.max(beta))).collect()), None)
+                (Some(swept(1.0)?.iter().map(|&c| T::from_f64(c.max(beta))).collect()), None)
             }
-            Mode::Reach | Mode::ForwardTube if clip_tube => (None, Some(to_t(&set))),
-            Mode::Avoid if clip_tube => {
-                (None, Some(to_t(&if set_shape.is_some() { set_at(mid, -1.0)? } else { set.clone() })))
-            }
+            Mode::Reach | Mode::ForwardTube if clip_tube => (None, Some(to_t(set))),
+            Mode::Avoid if clip_tube => (None, Some(to_t(&swept(-1.0)?))),
             Mode::ReachAvoid => {
-                let obstacle = match (tv.and_then(|t| t.obstacle.as_deref()), &problem.obstacle_values) {
-                    (Some(shape), _) => evaluate(shape, "obstacle", mid, -1.0)?,
-                    (None, Some(o)) => o.clone(),
-                    (None, None) => return Err(Error::input("obstacle", "missing: reach_avoid needs an obstacle")),
-                };
-                let g: Vec<f64> = obstacle.iter().map(|o| -o).collect();
-                let ceiling = set.iter().zip(&g).map(|(&l, &g)| T::from_f64(l.max(g))).collect();
-                (Some(to_t(&g)), Some(ceiling))
+                let obstacle: std::borrow::Cow<[f64]> =
+                    match (tv.and_then(|t| t.obstacle.as_deref()), &problem.obstacle_values) {
+                        (Some(shape), _) => evaluate(shape, "obstacle", mid, -1.0)?.into(),
+                        (None, Some(o)) => o.as_slice().into(),
+                        (None, None) => return Err(Error::input("obstacle", "missing: reach_avoid needs an obstacle")),
+                    };
+                let floor = obstacle.iter().map(|&o| T::from_f64(-o)).collect();
+                let ceiling = set.iter().zip(obstacle.iter()).map(|(&l, &o)| T::from_f64(l.max(-o))).collect();
+                (Some(floor), Some(ceiling))
             }
             _ => (None, None),
         };
-        Ok(Limits { set, floor, ceiling, moving: tv.is_some_and(|t| t.set.is_some() || t.obstacle.is_some()) })
+        let moving = tv.is_some_and(|t| t.set.is_some() || t.obstacle.is_some());
+        Ok(Limits { moved, floor, ceiling, moving, clip_tube })
+    }
+
+    /// `c` at the step's end.
+    fn set<'p>(&'p self, problem: &'p Problem) -> &'p [f64] {
+        self.moved.as_deref().unwrap_or(&problem.set_values)
+    }
+
+    /// The clips after the next step, when the sets move (`None`: these hold).
+    fn next(&self, problem: &Problem, tau: f64, dt: f64) -> Result<Option<Limits<T>>> {
+        match self.moving {
+            true => Limits::at(problem, tau, dt, self.clip_tube).map(Some),
+            false => Ok(None),
+        }
     }
 
     /// `v ← min(max(v, floor), ceiling)`.
@@ -463,7 +482,6 @@ impl<D: Dynamics, T: Real> March<'_, D, T> {
         let (stop, keeps) = (problem.stop, problem.scheme.time.keeps());
         let stage_times = problem.scheme.time.stage_times();
         let ratios = self.ratios;
-        let clip_tube = !self.op.clip_nonpositive && self.tube.is_none();
         self.snapshot.copy_from_slice(v);
         // The clock starts where the start left off: a continued march (a finer level, a warm
         // start from the same problem) covers the rest of the horizon, not the horizon again.
@@ -485,8 +503,8 @@ impl<D: Dynamics, T: Real> March<'_, D, T> {
             let next_check = (elapsed + checks as f64 * stop.check_every).min(stop.horizon);
             let dt = self.time_step.min(next_check - tau);
             let dt_t = T::from_f64(dt);
-            if self.limits.moving {
-                self.limits = Limits::at(problem, tau, dt, clip_tube)?;
+            if let Some(next) = self.limits.next(problem, tau, dt)? {
+                self.limits = next;
             }
             // The step that reaches a check computes every node: it wakes the frozen nodes that
             // still move, and certifies the others before convergence is declared.

@@ -539,3 +539,29 @@ fn a_time_varying_solve_says_so_in_its_report() {
     assert_eq!(p["converged"], false);
     assert_eq!(p["set"], "reach tube");
 }
+
+#[test]
+fn verify_refuses_a_time_varying_safe_set() {
+    // A safe set inside a moving window: rollouts against the window at t = 0 would be no
+    // evidence about it, so the check is refused (exit 2), not run.
+    let out = scratch("verify_moving_constraint");
+    let dir = out.to_str().unwrap();
+    let moving = "constraint={ type = \"Moving\", shape = { type = \"Box\", lo = [-1.0, -inf], hi = [1.0, inf] }, velocity = [0.1, 0.0] }";
+    let o = hjr(&[
+        "solve",
+        &example("double_integrator.toml"),
+        "--out",
+        dir,
+        "--quiet",
+        "--set",
+        moving,
+        "--set",
+        "grid.shape=[61, 41]",
+        "--set",
+        "solve.horizon=1.0",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let o = hjr(&["verify", dir, "--samples", "10"]);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(stderr(&o).contains("time-varying safe set"), "{}", stderr(&o));
+}
