@@ -15,13 +15,19 @@ fn solved(n: usize) -> (System, Problem, Vec<f64>) {
     (system, problem, values)
 }
 
+/// Over a hundred times the draws the rollout test takes (76).
+const MAX_DRAWS: usize = 10_000;
+
 #[test]
 fn closed_form_control_equals_clarabel_and_rollouts_stay_safe() {
     let (system, problem, values) = solved(101);
     let c = SafetyController::new(&system, &problem, &values);
     let mut rng = Lcg(7);
-    let (mut checked, mut rolled) = (0, 0);
+    // A bounded draw: a set that came out too small fails here instead of drawing forever.
+    let (mut checked, mut rolled, mut draws) = (0, 0, 0);
     while rolled < 40 {
+        draws += 1;
+        assert!(draws <= MAX_DRAWS, "{MAX_DRAWS} draws found only {rolled} of 40 states a cell inside the safe set");
         let x = [rng.uniform(-1.0, 1.0), rng.uniform(-2.0, 2.0)];
         let (u, _) = c.optimal_inputs(&x).unwrap();
         let mut grad = [0.0; 2];

@@ -4,6 +4,10 @@
 
 mod common;
 use common::solve;
+use hjr::app::config::Config;
+use hjr::model::shape::Shape;
+use hjr::Problem;
+use serde::{Deserialize, Serialize};
 
 /// A 1-D line `x' = drift + w(t) + u + d` with the given tables after `[dynamics]`.
 fn line(mode: &str, horizon: f64, dynamics_extra: &str, tables: &str, grid: (f64, f64, usize)) -> String {
@@ -36,6 +40,11 @@ tolerance = 0
 /// the distance in general).
 struct Misfit {
     wrong: usize,
+    /// Of the wrong nodes off the exact boundary (farther than 1e-9 from it: on it, membership
+    /// is a matter of round-off), those in the computed set and not in the exact one
+    /// (`extra`), and those in the exact set that the computed one misses (`missing`).
+    extra: usize,
+    missing: usize,
     nodes: usize,
     farthest: f64,
 }
@@ -48,23 +57,37 @@ impl Misfit {
 
 fn misfit(text: &str, exact: &dyn Fn(&[f64]) -> bool, boundary_distance: &dyn Fn(&[f64]) -> f64) -> Misfit {
     let (problem, outcome) = solve(text, &[]);
-    let v = outcome.values.to_f64();
+    compare(&problem, &outcome.values.to_f64(), exact, boundary_distance)
+}
+
+/// [`misfit`] of values already solved for `problem`.
+fn compare(
+    problem: &Problem,
+    v: &[f64],
+    exact: &dyn Fn(&[f64]) -> bool,
+    boundary_distance: &dyn Fn(&[f64]) -> f64,
+) -> Misfit {
     let grid = &problem.grid;
     let mut x = vec![0.0; grid.ndim()];
-    let (mut wrong, mut farthest) = (0, 0.0f64);
+    let (mut wrong, mut extra, mut missing, mut farthest) = (0, 0, 0, 0.0f64);
     for (n, &value) in v.iter().enumerate() {
         grid.node(n, &mut x);
         if (value <= 0.0) != exact(&x) {
             wrong += 1;
-            farthest = farthest.max(boundary_distance(&x));
+            let distance = boundary_distance(&x);
+            if distance > 1e-9 {
+                *(if value <= 0.0 { &mut extra } else { &mut missing }) += 1;
+            }
+            farthest = farthest.max(distance);
         }
     }
     eprintln!(
-        "{}: {wrong} of {} nodes misclassified, farthest {farthest:.2e} from the exact boundary",
+        "{}: {wrong} of {} nodes misclassified ({extra} extra, {missing} missing off the exact boundary), farthest \
+         {farthest:.2e} from it",
         problem.mode.name(),
         v.len()
     );
-    Misfit { wrong, nodes: v.len(), farthest }
+    Misfit { wrong, extra, missing, nodes: v.len(), farthest }
 }
 
 /// Distance from `x` to the nearest of the 1-D boundary points `ends`.
@@ -228,13 +251,20 @@ fn the_shipped_moving_target_example_matches_its_closed_form() {
 fn the_shipped_forward_example_matches_its_closed_form() {
     // At time t the state is in the disc of radius 0.5 + 0.5 t around (−2 + t, −1 + 0.5 t).
     let gap = |x: &[f64]| cone_gap(x, 3.0, &|t| [-2.0 + t, -1.0 + 0.5 * t], &|t| 0.5 + 0.5 * t);
+    // Forward sets are dilated by a cell (an outer bound at the nodes): every error is an
+    // extra node, within one cell (0.05) of the exact boundary.
     let m = misfit(&common::example("forward.toml"), &|x| gap(x) <= 0.0, &|x| gap(x).abs());
-    assert!(m.farthest <= 0.05 && m.share() < 0.005, "share {}, farthest {}", m.share(), m.farthest);
+    assert!(m.missing == 0 && m.farthest <= 0.0501 && m.share() < 0.02, "share {}, farthest {}", m.share(), m.farthest);
     // The forward set at exactly 3 s: the last disc alone.
     let text = common::example("forward.toml").replace("mode = \"forward_tube\"", "mode = \"forward_set\"");
     let last = |x: &[f64]| ((x[0] - 1.0).powi(2) + (x[1] - 0.5).powi(2)).sqrt() - 2.0;
     let m = misfit(&text, &|x| last(x) <= 0.0, &|x| last(x).abs());
-    assert!(m.farthest <= 0.05 && m.share() < 0.005, "share {}, farthest {}", m.share(), m.farthest);
+    assert!(
+        m.missing == 0 && m.farthest <= 0.0501 && m.share() < 0.015,
+        "share {}, farthest {}",
+        m.share(),
+        m.farthest
+    );
 }
 
 #[test]
@@ -269,4 +299,122 @@ fn a_reach_tube_of_a_time_varying_model_cannot_wait_for_better_dynamics() {
     // The ramp between 1 and 1.0001 s moves the exact end by less than 1e-4.
     let m = misfit(&text, &|x: &[f64]| x[0] <= 1.2, &to_ends(&[1.2]));
     assert!(m.farthest <= 1.01 * CELL_1D && m.share() < 0.01, "share {}, farthest {}", m.share(), m.farthest);
+}
+
+#[test]
+fn an_avoid_tube_of_a_moving_target_holds_every_state_the_pursuit_closes_on() {
+    // x' = u + d, |u| ≤ 0.5 (the evader), |d| ≤ 1 (the pursuer nets 0.5 either way), target
+    // [−0.5, 0.5] moving at +0.25. From the right the gap closes at 0.5 + 0.25, from the left
+    // at 0.5 − 0.25: within 2 s the target is forced on the states of [−1, 2]. Held still, or
+    // read backwards in time (at 0.5 − 0.25 t), it would be forced on [−1.5, 1.5].
+    let extra = "e = [[1.0]]\n[disturbance]\ntype = \"Box\"\nlo = [-1.0]\nhi = [1.0]";
+    let target = r#"
+[target]
+type = "Moving"
+shape = { type = "Box", lo = [-0.5], hi = [0.5] }
+velocity = [0.25]
+"#;
+    let text = line("avoid", 2.0, extra, target, (-3.0, 5.0, 401))
+        .replace("lo = [-1.0], hi = [1.0] }", "lo = [-0.5], hi = [0.5] }");
+    let (problem, outcome) = solve(&text, &[]);
+    let v = outcome.values.to_f64();
+    let m = compare(&problem, &v, &within(-1.0, 2.0), &to_ends(&[-1.0, 2.0]));
+    // Measured: 2 of 401, both on the exact boundary. The avoid tube is the unsafe side: a
+    // state off the boundary that it misses is one the disturbance can force into the target
+    // and the answer calls safe.
+    assert_eq!(m.missing, 0, "{} states of the exact tube called safe", m.missing);
+    assert!(m.farthest <= 1.01 * CELL_1D && m.share() < 0.01, "share {}", m.share());
+    // The closed form tells the motion apart: the still target's tube is 50 nodes away.
+    let still = compare(&problem, &v, &within(-1.5, 1.5), &to_ends(&[-1.5, 1.5]));
+    assert!(still.wrong >= 40, "only {} nodes from the still target's tube", still.wrong);
+}
+
+#[test]
+fn reach_avoid_outruns_an_obstacle_that_chases_the_state_to_the_target() {
+    // Target x ≤ 0, obstacle [1, 1.5] moving at −2, |u| ≤ 1, 2 s. Between the two the state
+    // runs left and reaches 0 at t = x, while the obstacle's left edge 1 − 2t meets it at
+    // t = 1 − x: it gets home from x ≤ 0.5. Behind the obstacle it follows (the obstacle runs
+    // away faster) and gets home from x ≤ 2. So (−∞, 0.5] ∪ [1.5, 2] (the obstacle's edge is
+    // on {V ≤ 0}, as in the static case above). Held still the obstacle would leave (−∞, 1);
+    // read backwards in time (from [−3, −2.5], moving right) (−∞, −3] ∪ [−2.5, 1.25].
+    let tables = r#"
+[target]
+type = "Box"
+lo = [-inf]
+hi = [0.0]
+[obstacle]
+type = "Moving"
+shape = { type = "Box", lo = [1.0], hi = [1.5] }
+velocity = [-2.0]
+"#;
+    let (problem, outcome) = solve(&line("reach_avoid", 2.0, "", tables, (-4.0, 4.0, 401)), &[]);
+    let v = outcome.values.to_f64();
+    let exact = |x: &[f64]| x[0] <= 0.5 || (1.5..=2.0).contains(&x[0]);
+    let m = compare(&problem, &v, &exact, &to_ends(&[0.5, 1.5, 2.0]));
+    // Measured: 1 of 401, on the exact boundary. A node of the set off the boundary and
+    // outside the exact set is a state claimed to get home that is caught on the way (or
+    // cannot make it in time).
+    assert_eq!(m.extra, 0, "{} states claimed that cannot reach the target safely", m.extra);
+    assert!(m.farthest <= 1.01 * CELL_1D && m.share() < 0.01, "share {}", m.share());
+    let still = compare(&problem, &v, &|x: &[f64]| x[0] <= 1.0, &to_ends(&[1.0]));
+    let backwards = |x: &[f64]| x[0] <= -3.0 || (-2.5..=1.25).contains(&x[0]);
+    let backwards = compare(&problem, &v, &backwards, &to_ends(&[-3.0, -2.5, 1.25]));
+    assert!(still.wrong >= 40 && backwards.wrong >= 40, "{} and {} nodes", still.wrong, backwards.wrong);
+}
+
+/// `c(x) = x³ − 1` in 1-D: a shape steeper without bound, which declares no Lipschitz constant.
+#[derive(Debug, Serialize, Deserialize)]
+struct Cubic {}
+
+#[typetag::serde]
+impl Shape for Cubic {
+    fn validate(&self, _state_dim: usize) -> hjr::Result<()> {
+        Ok(())
+    }
+    fn value(&self, x: &[f64]) -> f64 {
+        x[0].powi(3) - 1.0
+    }
+}
+
+/// Why `text` is not a valid config (it must parse).
+fn refusal(text: &str) -> hjr::Error {
+    Config::from_toml(text, &[]).expect("config parses").jobs().expect_err("refused")
+}
+
+#[test]
+fn a_moving_shape_without_a_lipschitz_constant_is_refused() {
+    // How fast c₀(x − p(t)) changes in t is |p'| times c₀'s Lipschitz constant: without one,
+    // the widening that covers a moving set between a step's instants has no bound.
+    let grid = (-3.0, 3.0, 61);
+    let still = "[constraint]\ntype = \"Cubic\"";
+    Config::from_toml(&line("viability", 1.0, "", still, grid), &[]).unwrap().jobs().expect("a still Cubic is fine");
+    let moving = "[constraint]\ntype = \"Moving\"\nshape = { type = \"Cubic\" }\nvelocity = [0.5]";
+    let e = refusal(&line("viability", 1.0, "", moving, grid));
+    assert_eq!((e.key.as_str(), e.exit_code()), ("constraint.shape", 2), "{e}");
+    assert!(e.message.contains("Lipschitz"), "{e}");
+    // Inside a union too: the union's constant is its members' largest, unknown here.
+    let union = moving.replace("{ type = \"Cubic\" }", "{ type = \"Union\", shapes = [{ type = \"Cubic\" }] }");
+    let e = refusal(&line("viability", 1.0, "", &union, grid));
+    assert_eq!((e.key.as_str(), e.exit_code()), ("constraint.shape", 2), "{e}");
+}
+
+#[test]
+fn a_moving_shape_whose_offsets_jump_faster_than_any_bound_is_refused() {
+    // Offsets 1 apart over the smallest positive time: a speed beyond any float, so the
+    // shape's time rate is infinite (the same schedule over 1 s is accepted).
+    let grid = (-3.0, 3.0, 61);
+    let schedule = |dt: &str| {
+        let shape = "shape = { type = \"Box\", lo = [-0.5], hi = [0.5] }";
+        format!("type = \"Moving\"\n{shape}\ntimes = [0.0, {dt}]\noffsets = [[0.0], [1.0]]")
+    };
+    let target = |dt: &str| format!("[target]\n{}", schedule(dt));
+    Config::from_toml(&line("reach", 1.0, "", &target("1.0"), grid), &[]).unwrap().jobs().expect("1 m/s is fine");
+    let e = refusal(&line("reach", 1.0, "", &target("5e-324"), grid));
+    assert_eq!((e.key.as_str(), e.exit_code()), ("target", 2), "{e}");
+    assert!(e.message.contains("cannot be bounded"), "{e}");
+    // The same schedule on a reach-avoid obstacle, which the march widens by that rate.
+    let obstacle = format!("[target]\ntype = \"Box\"\nlo = [2.0]\nhi = [2.5]\n[obstacle]\n{}", schedule("5e-324"));
+    let e = refusal(&line("reach_avoid", 1.0, "", &obstacle, grid));
+    assert_eq!((e.key.as_str(), e.exit_code()), ("obstacle", 2), "{e}");
+    assert!(e.message.contains("cannot be bounded"), "{e}");
 }

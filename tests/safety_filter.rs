@@ -12,17 +12,25 @@ use hjr::safety::filter::SafetyFilter;
 use hjr::safety::measure::{measure, DisturbanceMeter};
 use hjr::{Problem, Silent, System};
 
+/// Twenty times what the thinnest band below (`-0.03 ≤ V ≤ 0`) takes: about 50 draws a state.
+const MAX_DRAWS_PER_STATE: usize = 1000;
+
 fn quad2d() -> (System, Problem, Vec<f64>) {
     let (system, problem) = Config::from_toml(&common::example("quad2d.toml"), &[]).unwrap().resolve().unwrap();
     let values = system.solve(&problem, None, &mut Silent).unwrap().values.to_f64();
     (system, problem, values)
 }
 
-/// States drawn uniformly from `{lo ≤ V ≤ hi}` of the grid's box.
+/// States drawn uniformly from `{lo ≤ V ≤ hi}` of the grid's box, from at most
+/// `MAX_DRAWS_PER_STATE · n` draws: a band that came out empty (or nearly) fails here instead
+/// of drawing forever.
 fn states(safety: &SafetyController, lo: f64, hi: f64, n: usize, seed: u64) -> Vec<Vec<f64>> {
     let mut rng = Lcg(seed);
-    let mut out = Vec::new();
+    let (mut out, mut draws) = (Vec::new(), 0);
     while out.len() < n {
+        draws += 1;
+        let most = MAX_DRAWS_PER_STATE * n;
+        assert!(draws <= most, "{most} draws found only {} of {n} states with {lo} <= V <= {hi}", out.len());
         let x = vec![rng.uniform(0.0, 3.2), rng.uniform(-4.0, 4.0)];
         let v = safety.value(&x);
         if (lo..=hi).contains(&v) {

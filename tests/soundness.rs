@@ -248,10 +248,15 @@ fn a_tube_warm_start_continues_its_own_march_or_is_dropped() {
 fn a_local_step_tube_that_did_not_converge_is_refused() {
     // Local steps run ahead of the clock: cut off by the horizon, a reach tube is too large.
     let text = line("reach", 0.0, 0.5, (1.0, 101), 0.3, 1e-6);
-    let over = ["solve.time_steps=\"local\"".to_string(), "scheme.dissipation=\"local\"".to_string()];
+    let mut over = vec!["solve.time_steps=\"local\"".to_string(), "scheme.dissipation=\"local\"".to_string()];
+    // Asked for at a finite horizon, the config is refused outright.
+    let e = Config::from_toml(&text, &over).unwrap().resolve().unwrap_err();
+    assert_eq!((e.key.as_str(), e.exit_code()), ("solve.time_steps", 2), "{e}");
+    // Asked for converged, the march that did not converge is refused.
+    over.push("solve.infinite_horizon=true".to_string());
     let (system, problem) = Config::from_toml(&text, &over).unwrap().resolve().unwrap();
     let e = system.solve(&problem, None, &mut Silent).unwrap_err();
-    assert_eq!((e.key.as_str(), e.exit_code()), ("solve.time_steps", 2), "{e}");
+    assert_eq!((e.key.as_str(), e.exit_code()), ("solve.infinite_horizon", 2), "{e}");
 }
 
 #[test]
@@ -544,6 +549,253 @@ fn a_data_header_of_only_d_var_is_an_error_not_a_panic() {
     let e = hjr::gp::Table::parse("d_var\n0.1\n", "x.csv").unwrap_err();
     assert_eq!(e.exit_code(), 2);
     assert!(e.message.contains("header"), "{e}");
+}
+
+// Round 2 (issue 25): each case below answered optimistically with exit 0 at 7d064c7.
+
+/// The rotation `x' = −y, y' = x` from a disc at (0.8, 0) of radius 0.2 on a grid whose face
+/// x = −0.5 the disc crosses half-way round.
+fn rotation(mode: &str) -> String {
+    format!(
+        r#"
+name = "rotation"
+[dynamics]
+type = "Linear"
+a = [[0.0, -1.0], [1.0, 0.0]]
+b = [[0.0], [0.0]]
+control = {{ type = "Box", lo = [-1.0], hi = [1.0] }}
+names = ["x", "y"]
+[initial]
+type = "Ball"
+center = [0.8, 0.0]
+radius = 0.2
+[grid]
+lo = [-0.5, -1.2]
+hi = [1.2, 1.2]
+shape = [86, 121]
+[solve]
+mode = "{mode}"
+horizon = 6.283185307179586
+tolerance = 0
+"#
+    )
+}
+
+#[test]
+fn a_forward_set_that_leaves_through_a_face_says_when_and_where() {
+    // Truth: the initial disc (a full turn). What crossed x = -0.5 could not come back.
+    let dir = scratch("rotation");
+    let report = solve_in(&dir, &rotation("forward_set"), &[], None).unwrap();
+    let p = &report["problems"][0];
+    let contacts = p["face_contacts"].as_array().unwrap_or_else(|| panic!("no face_contacts in {p}"));
+    let lo_x = contacts.iter().find(|c| c["axis"] == "x" && c["side"] == "lo").unwrap_or_else(|| panic!("{p}"));
+    // The disc's left edge reaches x = -0.5 when 0.8 cos t - 0.2 = -0.5: t = 1.955 s.
+    let first = lo_x["first_at"].as_f64().unwrap();
+    assert!((1.8..2.05).contains(&first), "first contact at {first} s");
+    assert_eq!(p["outer_bound"], false, "{p}");
+    // The final set touches no face: the flag comes from the march, not its last step.
+    assert_eq!(p["touches_boundary"], serde_json::json!([]), "{p}");
+    // A forward set that stays inside the grid is not flagged.
+    let inside = scratch("rotation_inside");
+    let report = solve_in(&inside, &rotation("forward_set"), &["solve.horizon=0.5"], None).unwrap();
+    let p = &report["problems"][0];
+    assert_eq!(p["face_contacts"], serde_json::json!([]), "{p}");
+    assert_eq!(p["outer_bound"], true, "{p}");
+}
+
+/// `θ' = −1` on the circle [−π, π) with a target `Box` [lo, hi] to avoid, horizon 1.
+fn drift_on_circle(lo: f64, hi: f64) -> String {
+    format!(
+        r#"
+name = "circle"
+[dynamics]
+type = "Linear"
+a = [[0.0]]
+b = [[0.0]]
+c = [-1.0]
+control = {{ type = "Box", lo = [-1.0], hi = [1.0] }}
+names = ["theta"]
+[target]
+type = "Box"
+lo = [{lo}]
+hi = [{hi}]
+[grid]
+lo = [-3.141592653589793]
+hi = [3.141592653589793]
+shape = [400]
+periodic = [0]
+[solve]
+mode = "avoid"
+horizon = 1.0
+tolerance = 0
+"#
+    )
+}
+
+#[test]
+fn a_shape_on_a_periodic_axis_is_evaluated_on_the_circle() {
+    use std::f64::consts::PI;
+    // Past π the target continues at −π: the capture tube is θ ∈ [2.8, 4.5] on the circle.
+    let (problem, outcome) = common::solve(&drift_on_circle(2.8, 3.5), &[]);
+    let v = outcome.values.to_f64();
+    let xs = problem.grid.axis_coordinates(0);
+    let unwrap = |x: f64| if x < 0.0 { x + 2.0 * PI } else { x };
+    let truth = |x: f64| (2.8..=4.5).contains(&unwrap(x));
+    let h = 2.0 * PI / 400.0;
+    let near = |x: f64| (unwrap(x) - 2.8).abs() < h || (unwrap(x) - 4.5).abs() < h;
+    let optimistic = xs.iter().zip(&v).filter(|(&x, &w)| truth(x) && w > 0.0 && !near(x)).count();
+    let wrong = xs.iter().zip(&v).filter(|(&x, &w)| truth(x) != (w <= 0.0) && !near(x)).count();
+    assert_eq!((optimistic, wrong), (0, 0), "{} nodes in the tube", v.iter().filter(|w| **w <= 0.0).count());
+    // The same target written in (−π, π] coordinates gives the same tube.
+    let (_, again) = common::solve(&drift_on_circle(2.8 - 2.0 * PI, 3.5 - 2.0 * PI), &[]);
+    let same = again.values.to_f64().iter().zip(&v).filter(|(a, b)| (**a <= 0.0) == (**b <= 0.0)).count();
+    assert_eq!(same, 400);
+    // A shape longer than a period along the circle is refused, naming it.
+    let text = drift_on_circle(2.8, 3.5).replace(
+        "[target]\ntype = \"Box\"\nlo = [2.8]\nhi = [3.5]",
+        "[target]\ntype = \"HalfSpace\"\nnormal = [1.0]\noffset = 0.0",
+    );
+    let e = Config::from_toml(&text, &[]).unwrap().resolve().unwrap_err();
+    assert_eq!(e.key, "target", "{e}");
+    assert!(e.message.contains("period"), "{e}");
+}
+
+/// `x' = u`, `|u| ≤ 1`: reach [2, 2.5] from [0, 5] (step 0.01) past a thin obstacle.
+fn thin_obstacle(lo: f64, hi: f64) -> String {
+    format!(
+        r#"
+name = "thin"
+[dynamics]
+type = "Linear"
+a = [[0.0]]
+b = [[1.0]]
+control = {{ type = "Box", lo = [-1.0], hi = [1.0] }}
+[target]
+type = "Box"
+lo = [2.0]
+hi = [2.5]
+[obstacle]
+type = "Box"
+lo = [{lo}]
+hi = [{hi}]
+[grid]
+lo = [0.0]
+hi = [5.0]
+shape = [501]
+[solve]
+mode = "reach_avoid"
+horizon = 5.0
+tolerance = 0
+"#
+    )
+}
+
+#[test]
+fn a_feature_thinner_than_a_cell_is_refused() {
+    // No node lies in [0.503, 0.507]: at the nodes the wall was gone, and [0.01, 0.5] reached
+    // the target through it (exit 0).
+    let e = Config::from_toml(&thin_obstacle(0.503, 0.507), &[]).unwrap().resolve().unwrap_err();
+    assert_eq!(e.key, "obstacle", "{e}");
+    assert!(e.message.contains("thinner than a cell") && e.message.contains("refine the grid"), "{e}");
+    // A wall two nodes lie in holds at the nodes: nothing behind it reaches the target.
+    let (problem, outcome) = common::solve(&thin_obstacle(0.485, 0.507), &[]);
+    let xs = problem.grid.axis_coordinates(0);
+    let v = outcome.values.to_f64();
+    assert_eq!(xs.iter().zip(&v).filter(|(&x, &w)| x <= 0.507 && w <= 0.0).count(), 0);
+    assert_eq!(xs.iter().zip(&v).filter(|(&x, &w)| x > 0.52 && x < 4.49 && w > 0.0).count(), 0);
+    // A viability constraint with a forbidden sliver between nodes is refused too.
+    let text = line("viability", 0.0, 0.0, (1.5, 301), 2.0, 0.0).replace(
+        "[constraint]\ntype = \"Box\"\nlo = [-1]\nhi = [1]",
+        "[constraint]\ntype = \"Intersection\"\nshapes = [{ type = \"Box\", lo = [-1.0], hi = [1.0] }, \
+         { type = \"Union\", shapes = [{ type = \"Box\", lo = [-2.0], hi = [0.502] }, \
+         { type = \"Box\", lo = [0.508], hi = [2.0] }] }]",
+    );
+    assert!(text.contains("Intersection"), "{text}");
+    let e = Config::from_toml(&text, &[]).unwrap().resolve().unwrap_err();
+    assert_eq!(e.key, "constraint", "{e}");
+}
+
+#[test]
+fn local_steps_answer_only_the_converged_tube_and_say_so() {
+    // x' = x + u, |u| ≤ 1, reach [-0.1, 0.1]: the 2-s tube is |x| ≤ 1 - 0.9 e^-2 = 0.878, the
+    // converged one |x| < 1.
+    let text = line("reach", 1.0, 0.0, (1.5, 301), 2.0, 1e-3).replace("e = [[1.0]]\n", "")
+        + "time_steps = \"local\"\n[scheme]\ndissipation = \"local\"\n";
+    let text = text.replace("[disturbance]\ntype = \"Box\"\nlo = [-0]\nhi = [0]\n", "");
+    let e = Config::from_toml(&text, &[]).unwrap().resolve().unwrap_err();
+    assert_eq!(e.key, "solve.time_steps", "{e}");
+    assert!(e.message.contains("solve.infinite_horizon = true"), "{e}");
+    // Asked for explicitly, the converged tube is returned and reported as such.
+    let dir = scratch("local_tube");
+    let report = solve_in(&dir, &text, &["solve.infinite_horizon=true", "solve.horizon=20"], None).unwrap();
+    let p = &report["problems"][0];
+    assert_eq!((p["converged"].as_bool(), p["covers"].as_str()), (Some(true), Some("infinite horizon")), "{p}");
+    let v = values(&dir, "line");
+    let xs: Vec<f64> = (0..301).map(|i| -1.5 + 3.0 * i as f64 / 300.0).collect();
+    let ends = zero_crossings(&xs, &v);
+    eprintln!("converged tube ends {ends:?}");
+    assert!(ends.len() == 2 && ends[1] <= 1.01 && ends[1] > 1.0 - 0.9 * (-2.0f64).exp(), "{ends:?}");
+    // With uniform steps the 2-s tube is the closed form.
+    let uniform = text.replace("time_steps = \"local\"\n", "").replace("tolerance = 0.001", "tolerance = 0");
+    let (problem, outcome) = common::solve(&uniform, &[]);
+    let ends = zero_crossings(&problem.grid.axis_coordinates(0), &outcome.values.to_f64());
+    let exact = 1.0 - 0.9 * (-2.0f64).exp();
+    assert!(ends.len() == 2 && (ends[1] - exact).abs() < 0.02, "{ends:?} vs {exact}");
+}
+
+#[test]
+fn a_forward_set_is_an_outer_bound_at_the_nodes() {
+    // Double integrator x' = v, v' = u, |u| ≤ 1, from the disc of radius 0.3 for 1.5 s. The
+    // exact set is convex with support function h(η) = 0.3 |Φᵀη| + ∫₀ᵀ |η₁ s + η₂| ds.
+    let text = r#"
+name = "di_forward"
+[dynamics]
+type = "DoubleIntegrator"
+control = { type = "Box", lo = [-1.0], hi = [1.0] }
+[disturbance]
+type = "Box"
+lo = [0.0]
+hi = [0.0]
+[initial]
+type = "Ball"
+center = [0.0, 0.0]
+radius = 0.3
+[grid]
+lo = [-3.0, -3.0]
+hi = [3.0, 3.0]
+shape = [201, 201]
+[solve]
+mode = "forward_set"
+horizon = 1.5
+tolerance = 0
+"#;
+    let (problem, outcome) = common::solve(text, &[]);
+    let t = 1.5;
+    let support = |e: [f64; 2]| {
+        // Φ = [[1, t], [0, 1]]: Φᵀη = (η₁, η₁ t + η₂).
+        let disc = 0.3 * (e[0] * e[0] + (e[0] * t + e[1]).powi(2)).sqrt();
+        let n = 2000;
+        let input: f64 =
+            (0..n).map(|k| (e[0] * (k as f64 + 0.5) * t / n as f64 + e[1]).abs()).sum::<f64>() * t / n as f64;
+        disc + input
+    };
+    let dirs: Vec<([f64; 2], f64)> = (0..720)
+        .map(|k| {
+            let a = k as f64 * std::f64::consts::PI / 360.0;
+            let e = [a.cos(), a.sin()];
+            (e, support(e))
+        })
+        .collect();
+    let v = outcome.values.to_f64();
+    let mut x = [0.0; 2];
+    let mut missed = 0;
+    for n in 0..problem.grid.len() {
+        problem.grid.node(n, &mut x);
+        // Reachable with a margin of 1e-3 (the directions' own outer error is below it).
+        let inside = dirs.iter().all(|(e, h)| e[0] * x[0] + e[1] * x[1] <= h - 1e-3);
+        missed += (inside && v[n] > 0.0) as usize;
+    }
+    assert_eq!(missed, 0, "truly reachable nodes labelled unreachable");
 }
 
 mod property {

@@ -3,7 +3,9 @@
 mod common;
 use common::example;
 use hjr::app::config::Config;
+use hjr::app::resolve::Job;
 use hjr::app::run::{solve_job, Solved};
+use hjr::solve::problem::Mode;
 use hjr::solve::warm_start::{BoundChange, OnTighter, WarmStart};
 use hjr::{Grid, Silent};
 
@@ -132,4 +134,169 @@ fn refine_levels_are_validated() {
     let o = ["solve.refine=[[51]]".to_string()];
     let e = Config::from_toml(&example("double_integrator.toml"), &o).unwrap().jobs().unwrap_err();
     assert_eq!(e.key, "solve.refine[0]");
+}
+
+/// `x' = u + d` on a line, `|u| ≤ 1`, `|d| ≤ 0.5`, for 0.5 s in `mode`, with the box ±`half` as
+/// its constraint, target or initial set (reach-avoid: and the obstacle [2, 2.5]).
+fn line_job(mode: Mode, half: f64) -> Job {
+    line_job_with(mode, half, &[])
+}
+
+/// [`line_job`] with config overrides.
+fn line_job_with(mode: Mode, half: f64, overrides: &[&str]) -> Job {
+    let obstacle = if mode == Mode::ReachAvoid { "[obstacle]\ntype = \"Box\"\nlo = [2.0]\nhi = [2.5]" } else { "" };
+    let text = format!(
+        r#"
+name = "line"
+[dynamics]
+type = "Linear"
+a = [[0.0]]
+b = [[1.0]]
+e = [[1.0]]
+control = {{ type = "Box", lo = [-1.0], hi = [1.0] }}
+[disturbance]
+type = "Box"
+lo = [-0.5]
+hi = [0.5]
+[{set}]
+type = "Box"
+lo = [-{half}]
+hi = [{half}]
+{obstacle}
+[grid]
+lo = [-4.0]
+hi = [4.0]
+shape = [161]
+[solve]
+mode = "{mode}"
+horizon = 0.5
+tolerance = 0
+"#,
+        set = mode.set_key(),
+        mode = mode.name()
+    );
+    let overrides: Vec<String> = overrides.iter().map(|s| s.to_string()).collect();
+    Config::from_toml(&text, &overrides).unwrap().jobs().unwrap().remove(0)
+}
+
+/// The half-widths of the old and the new problem's set: ±1 then ±0.5, except in viability,
+/// where the old constraint is the smaller (±0.5 then ±1). Either way the old values, marched
+/// on, would keep a set the new problem does not have.
+fn halves(mode: Mode) -> (f64, f64) {
+    if mode == Mode::Viability {
+        (0.5, 1.0)
+    } else {
+        (1.0, 0.5)
+    }
+}
+
+fn labels_differ(a: &[f64], b: &[f64]) -> usize {
+    a.iter().zip(b).filter(|(x, y)| (**x <= 0.0) != (**y <= 0.0)).count()
+}
+
+#[test]
+fn a_start_from_another_problem_is_dropped_in_every_mode_by_default() {
+    for mode in Mode::ALL {
+        let (old_half, new_half) = halves(mode);
+        let old = solve_job(&line_job(mode, old_half), None, OnTighter::Cold, &mut Silent).unwrap();
+        let warm = warm_from(&old);
+        let job = line_job(mode, new_half);
+        let cold = solve_job(&job, None, OnTighter::Cold, &mut Silent).unwrap();
+        let started = solve_job(&job, Some(&warm), OnTighter::Cold, &mut Silent).unwrap();
+        let r = started.warm_start.as_ref().unwrap();
+        assert!(!r.same_problem && !r.used && !r.conservative, "{}: {r:?}", mode.name());
+        assert!(r.note.as_deref().is_some_and(|n| n.contains("another problem")), "{}: {r:?}", mode.name());
+        assert_eq!(started.outcome.values, cold.outcome.values, "{}: not the cold solve", mode.name());
+        // Dropping it matters: marched on from the old values, the set differs from the cold one.
+        let used = job.system.solve(&job.fine, Some(&old.outcome.values), &mut Silent).unwrap();
+        let differ = labels_differ(&used.values.to_f64(), &cold.outcome.values.to_f64());
+        eprintln!("{}: the old start, used, moves {differ} of 161 labels", mode.name());
+        assert!(differ >= 10, "{}: the old start would move only {differ} labels", mode.name());
+    }
+}
+
+#[test]
+fn a_start_from_another_problem_cannot_be_kept_or_relaxed_outside_viability() {
+    for mode in Mode::ALL.into_iter().filter(|&m| m != Mode::Viability) {
+        let (old_half, new_half) = halves(mode);
+        let old = solve_job(&line_job(mode, old_half), None, OnTighter::Cold, &mut Silent).unwrap();
+        let job = line_job(mode, new_half);
+        for policy in [OnTighter::Keep, OnTighter::Relax] {
+            let e = solve_job(&job, Some(&warm_from(&old)), policy, &mut Silent).err().expect("refused");
+            assert_eq!((e.key.as_str(), e.exit_code()), ("solve.on_tighter", 2), "{} {policy:?}: {e}", mode.name());
+            assert!(e.message.contains("another problem"), "{} {policy:?}: {e}", mode.name());
+        }
+    }
+}
+
+#[test]
+fn a_viability_start_from_another_problem_is_kept_conservatively_or_relaxed_to_c() {
+    // New constraint ±1, control ahead of the disturbance: the kernel is ±1, which the cold
+    // march keeps. Kept from the kernel of ±0.5, the set grows toward it at 0.5 and is at
+    // ±0.75 when the 0.5 s horizon ends: smaller, never larger. Kept from the kernel of ±2,
+    // whose values lie below the new c, the march's `max(c, V)` holds it inside ±1.
+    let job = line_job(Mode::Viability, 1.0);
+    let cold = solve_job(&job, None, OnTighter::Cold, &mut Silent).unwrap();
+    let c = cold.outcome.values.to_f64();
+    for (half, least_given_up) in [(0.5, 10), (2.0, 0)] {
+        let old = solve_job(&line_job(Mode::Viability, half), None, OnTighter::Cold, &mut Silent).unwrap();
+        let kept = solve_job(&job, Some(&warm_from(&old)), OnTighter::Keep, &mut Silent).unwrap();
+        let r = kept.warm_start.as_ref().unwrap();
+        assert!(r.used && r.conservative && !r.same_problem, "{r:?}");
+        let k = kept.outcome.values.to_f64();
+        let claimed = c.iter().zip(&k).filter(|(c, k)| **k <= 0.0 && **c > 0.0).count();
+        let given_up = c.iter().zip(&k).filter(|(c, k)| **c <= 0.0 && **k > 0.0).count();
+        // Measured: from ±0.5, 0 claimed and 12 given up (0.05 per cell); from ±2, 0 and 0.
+        eprintln!("kept from ±{half}: {claimed} nodes safe only kept, {given_up} safe only cold");
+        assert_eq!(claimed, 0, "from ±{half}: keep labelled states safe that the cold solve does not");
+        assert!(given_up >= least_given_up, "from ±{half}: {given_up} nodes given up");
+        // relax: another problem differs everywhere, so it resets to c at every node: the
+        // cold solve.
+        let relaxed = solve_job(&job, Some(&warm_from(&old)), OnTighter::Relax, &mut Silent).unwrap();
+        let r = relaxed.warm_start.as_ref().unwrap();
+        assert!(r.used && !r.conservative, "{r:?}");
+        assert_eq!(relaxed.outcome.values, cold.outcome.values, "from ±{half}: relax is not the cold solve");
+    }
+}
+
+/// The double integrator in a window moving at 0.1 m/s on 41² for 1 s, with `extra` overrides.
+fn moving_window(extra: &[&str]) -> Vec<String> {
+    let moving = "constraint={ type = \"Moving\", shape = { type = \"Box\", lo = [-1.0, -inf], hi = [1.0, inf] }, \
+                  velocity = [0.1, 0.0] }";
+    [moving, "grid.shape=[41,41]", "solve.horizon=1.0"].iter().chain(extra).map(|s| s.to_string()).collect()
+}
+
+#[test]
+fn a_time_varying_problem_refuses_coarse_levels() {
+    // A coarse level hands on a converged value, and a time-varying problem never converges.
+    let di = example("double_integrator.toml");
+    let refine = ["solve.refine=[[21,21]]"];
+    let still = ["grid.shape=[41,41]", "solve.horizon=1.0", refine[0]].map(String::from);
+    Config::from_toml(&di, &still).unwrap().jobs().expect("the still window refines");
+    let e = Config::from_toml(&di, &moving_window(&refine)).unwrap().jobs().unwrap_err();
+    assert_eq!((e.key.as_str(), e.exit_code()), ("solve.refine", 2), "{e}");
+    assert!(e.message.contains("time-varying"), "{e}");
+}
+
+#[test]
+fn a_time_varying_problem_refuses_a_warm_start_even_from_its_own_solve() {
+    // A time-varying march starts from its set at the horizon, t = T, and a value solved for
+    // t = 0 is no point on it: it takes no warm start, not even its own solve's, in viability
+    // and in a tube alike (a still tube's own solve continues its march).
+    let di = example("double_integrator.toml");
+    let window = Config::from_toml(&di, &moving_window(&[])).unwrap().jobs().unwrap().remove(0);
+    let moving = "target={ type = \"Moving\", shape = { type = \"Box\", lo = [-0.5], hi = [0.5] }, velocity = [0.5] }";
+    for job in [window, line_job_with(Mode::Reach, 0.5, &[moving])] {
+        let mode = job.fine.mode.name();
+        let first = solve_job(&job, None, OnTighter::Cold, &mut Silent).unwrap();
+        assert!(first.problem.time_varying.is_some() && !first.outcome.converged, "{mode}");
+        let e = solve_job(&job, Some(&warm_from(&first)), OnTighter::Cold, &mut Silent).err().expect("refused");
+        assert_eq!((e.key.as_str(), e.exit_code()), ("--warm-start", 2), "{mode}: {e}");
+        assert!(e.message.contains("time-varying"), "{mode}: {e}");
+    }
+    // The same start of the still tube continues its march.
+    let still = line_job(Mode::Reach, 0.5);
+    let first = solve_job(&still, None, OnTighter::Cold, &mut Silent).unwrap();
+    let again = solve_job(&still, Some(&warm_from(&first)), OnTighter::Cold, &mut Silent).unwrap();
+    assert!(again.warm_start.unwrap().continued_from.is_some());
 }

@@ -120,6 +120,11 @@ pub struct SolveConfig {
     /// `"uniform"` (default, time-accurate) or `"local"` (per-node pseudo-time steps).
     #[serde(default)]
     pub time_steps: crate::solve::problem::TimeSteps,
+    /// `true`: the answer must be the converged (infinite-horizon) one, and `horizon` is only
+    /// the march's budget; a march that does not converge within it is an error. Local steps
+    /// in a tube mode need it (pseudo-time answers no finite-horizon question).
+    #[serde(default)]
+    pub infinite_horizon: bool,
 }
 
 fn two() -> usize {

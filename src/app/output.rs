@@ -155,6 +155,28 @@ pub struct ProblemReport {
     /// set depends on the extrapolation beyond the grid, not on the dynamics (grow the grid).
     #[serde(default)]
     pub touches_boundary: Vec<String>,
+    /// Every face the set reached at some step of the march, and when it first did. A forward
+    /// set or tube that reached a face lost what left through it: it is no outer bound.
+    #[serde(default)]
+    pub face_contacts: Vec<FaceContactReport>,
+    /// Forward modes: whether the set is an outer bound at the nodes (it never reached a face,
+    /// and was dilated by `dilated_cells` against the scheme's front error). `null` elsewhere.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub outer_bound: Option<bool>,
+    /// Forward modes: cells the result was dilated by.
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub dilated_cells: usize,
+    /// What horizon the set answers for: `"infinite horizon"` (converged: the same set for
+    /// every longer horizon), `"horizon"` (exactly `horizon` seconds), or `"none"` (local
+    /// pseudo-time steps short of convergence: no horizon at all).
+    #[serde(default)]
+    pub covers: String,
+    /// `uniform` or `local` (pseudo-time) steps.
+    #[serde(default)]
+    pub time_steps: crate::solve::problem::TimeSteps,
+    /// How each set was taken at the nodes (see `hjr::numerics::sampling`).
+    #[serde(default)]
+    pub sampling: Vec<crate::numerics::sampling::SamplingNote>,
     /// The level viability values were clipped at (`solve.value_cap`).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub value_cap: Option<f64>,
@@ -193,6 +215,22 @@ impl ProblemReport {
     }
 }
 
+/// A face of the grid the set reached during the march.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct FaceContactReport {
+    /// The axis's name.
+    pub axis: String,
+    /// `lo` or `hi`.
+    pub side: String,
+    /// Seconds of the march when the set first reached it (forward modes: `t`; backward
+    /// modes: backward time).
+    pub first_at: f64,
+}
+
+fn is_zero(n: &usize) -> bool {
+    *n == 0
+}
+
 /// One level of a coarse-to-fine solve.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct LevelReport {
@@ -209,6 +247,21 @@ impl ProblemReport {
     pub fn new(problem: &Problem, axes: Vec<String>, outcome: &Outcome) -> Self {
         let s = problem.scheme;
         let touches_boundary = outcome.touches_boundary.iter().map(|&k| axes[k].clone()).collect();
+        let face_contacts: Vec<FaceContactReport> = outcome
+            .face_contacts
+            .iter()
+            .map(|c| FaceContactReport {
+                axis: axes[c.axis].clone(),
+                side: if c.high { "hi" } else { "lo" }.to_string(),
+                first_at: c.first_at,
+            })
+            .collect();
+        let forward = problem.mode.forward();
+        let covers = match (outcome.converged, problem.stop.time_steps) {
+            (true, _) => "infinite horizon",
+            (false, crate::solve::problem::TimeSteps::Local) => "none",
+            (false, _) => "horizon",
+        };
         ProblemReport {
             name: problem.name.clone(),
             value_file: format!("{}.npy", problem.name),
@@ -252,6 +305,12 @@ impl ProblemReport {
             same_as: None,
             bounds_file: None,
             touches_boundary,
+            outer_bound: forward.then_some(face_contacts.is_empty() && outcome.dilated_cells > 0),
+            face_contacts,
+            dilated_cells: outcome.dilated_cells,
+            covers: covers.to_string(),
+            time_steps: problem.stop.time_steps,
+            sampling: problem.sampled.clone(),
             value_cap: problem.value_cap,
             value_floor: problem.value_floor,
             fingerprint: Some(problem.fingerprint.clone()),

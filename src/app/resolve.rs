@@ -8,6 +8,7 @@ use crate::model::disturbance::DisturbanceModel;
 use crate::model::shape::Shape;
 use crate::numerics::field::DisturbanceBounds;
 use crate::numerics::grid::Grid;
+use crate::numerics::sampling::{sample, Role};
 use crate::numerics::scalar::Precision;
 use crate::solve::problem::{ActiveSet, Mode, Problem, StopRule, TimeSteps, TimeVarying};
 use crate::solve::system::System;
@@ -197,11 +198,9 @@ impl Config {
                         &print,
                     )?;
                     if let Some(o) = obstacle {
-                        let values = problem.grid.map_nodes(|x| o.value(x));
-                        if values.iter().any(|v| v.is_nan()) {
-                            return Err(Error::input("obstacle", "the shape evaluates to NaN on the grid"));
-                        }
+                        let (values, note) = sample(&problem.grid, &**o, 0.0, 0.0, Role::MayGrow, "obstacle")?;
                         problem.obstacle_values = Some(values);
+                        problem.sampled.push(note);
                     }
                     problem.time_varying = time_varying.clone();
                     // A moving constraint's c can grow by its time rate over the horizon: the cap
@@ -299,12 +298,9 @@ impl Config {
             (None, None) => DisturbanceBounds::none(),
             (None, Some(model)) => DisturbanceBounds::of(model, &grid).map_err(|e| e.under("disturbance"))?,
         };
-        let set_values = grid.map_nodes(|x| set.value(x));
-        if set_values.iter().any(|v| v.is_nan()) {
-            return Err(Error::input(set_key, "the shape evaluates to NaN on the grid"));
-        }
         let s = &self.solve;
         let mode = s.mode;
+        let (set_values, note) = sample(&grid, set, 0.0, 0.0, mode.set_role(), set_key)?;
         check::positive("solve.horizon", s.horizon)?;
         check::positive("solve.check_every", s.check_every)?;
         if !(s.tolerance.is_finite() && s.tolerance >= 0.0) {
@@ -321,7 +317,33 @@ impl Config {
             None if s.band_cells == 0 => return Err(Error::input("solve.band_cells", "expected at least 1 cell")),
             None => crate::solve::convergence::Band::Cells(s.band_cells),
         };
+        if s.infinite_horizon && (!mode.converges() || s.tolerance == 0.0) {
+            return Err(Error::input(
+                "solve.infinite_horizon",
+                format!(
+                    "the converged answer needs a converging mode (not reach_set or forward_set) and solve.tolerance                      > 0; got mode {} with tolerance {}",
+                    mode.name(),
+                    s.tolerance
+                ),
+            ));
+        }
         if s.time_steps == TimeSteps::Local {
+            // Pseudo-time reaches the fixed point, the tube for an unbounded horizon: a tube
+            // asked for at a finite horizon would get another one (x' = x + u: the 2-s reach
+            // tube is |x| <= 0.878, the converged one |x| < 1).
+            let tube = mode.clips() || mode == Mode::ReachAvoid;
+            if tube && !s.infinite_horizon && mode.converges() {
+                return Err(Error::input(
+                    "solve.time_steps",
+                    format!(
+                        "\"local\" steps march pseudo-time to a fixed point, the converged {} (an unbounded horizon), not \
+                         the tube at solve.horizon = {}: use uniform steps for a finite-horizon tube, or set \
+                         solve.infinite_horizon = true to ask for the converged one",
+                        mode.set_words(),
+                        s.horizon
+                    ),
+                ));
+            }
             if !mode.converges() || s.tolerance == 0.0 {
                 return Err(Error::input(
                     "solve.time_steps",
@@ -398,6 +420,7 @@ impl Config {
                 band,
                 time_steps: s.time_steps,
                 active_set,
+                infinite_horizon: s.infinite_horizon,
             },
             precision,
             disturbance,
@@ -406,6 +429,7 @@ impl Config {
             value_floor,
             obstacle_values: None,
             time_varying: None,
+            sampled: vec![note],
             fingerprint: fingerprint.to_string(),
         })
     }
@@ -461,6 +485,9 @@ impl Config {
         }
         if s.value_floor.is_some() {
             return refuse("solve.value_floor", "a floor is exact only for a time-invariant viability kernel");
+        }
+        if s.infinite_horizon {
+            return refuse("solve.infinite_horizon", "the converged answer is a fixed point");
         }
         Ok(Some(tv))
     }

@@ -333,6 +333,52 @@ impl Grid {
         out
     }
 
+    /// Whether `inside` holds at some node of the `lo` (`high = false`) or `hi` face of
+    /// `axis`; reads only that face's nodes.
+    pub fn face_any(&self, axis: usize, high: bool, inside: impl Fn(usize) -> bool + Sync) -> bool {
+        use rayon::prelude::*;
+        let (len, stride) = (self.shape[axis], self.strides[axis]);
+        let i = if high { len - 1 } else { 0 };
+        // Face nodes: outer blocks of `len · stride` nodes, each holding `stride` of them.
+        (0..self.len() / (len * stride)).into_par_iter().any(|outer| {
+            let base = outer * len * stride + i * stride;
+            (base..base + stride).any(&inside)
+        })
+    }
+
+    /// `out[n] = min` of `values` over the node and its `2d` neighbours one cell away along
+    /// the axes (wrapped on periodic axes, cut at the faces of the others): the set
+    /// `{v ≤ 0}` dilated by one cell along each axis.
+    pub fn min_over_neighbours<T: Real>(&self, values: &[T]) -> Vec<T> {
+        use rayon::prelude::*;
+        let d = self.ndim();
+        (0..values.len())
+            .into_par_iter()
+            .map(|n| {
+                let mut m = values[n];
+                for k in 0..d {
+                    let (len, stride) = (self.shape[k], self.strides[k]);
+                    let i = (n / stride) % len;
+                    let base = n - i * stride;
+                    let below = match (i, self.periodic[k]) {
+                        (0, true) => Some(len - 1),
+                        (0, false) => None,
+                        _ => Some(i - 1),
+                    };
+                    let above = match (i + 1 == len, self.periodic[k]) {
+                        (true, true) => Some(0),
+                        (true, false) => None,
+                        _ => Some(i + 1),
+                    };
+                    for j in below.into_iter().chain(above) {
+                        m = m.min(values[base + j * stride]);
+                    }
+                }
+                m
+            })
+            .collect()
+    }
+
     /// The non-periodic axes on which some node where `inside` holds lies on a face.
     pub fn face_axes(&self, inside: impl Fn(usize) -> bool + Sync) -> Vec<usize> {
         use rayon::prelude::*;
@@ -352,6 +398,19 @@ impl Grid {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn faces_and_one_cell_dilation() {
+        let g = Grid::new(&[0.0, 0.0], &[1.0, 1.0], &[4, 5], &[1]).unwrap();
+        let mut v = vec![1.0f64; 20];
+        v[5 + 4] = -1.0; // (1, 4): on the periodic axis's last node, inside the other axis
+        assert!(!g.face_any(0, false, |n| v[n] <= 0.0) && !g.face_any(0, true, |n| v[n] <= 0.0));
+        let w = g.min_over_neighbours(&v);
+        let inside: Vec<usize> = (0..20).filter(|&n| w[n] <= 0.0).collect();
+        // (1, 4) and its axis neighbours (0, 4), (2, 4), (1, 3) and (1, 0) (wrapped).
+        assert_eq!(inside, vec![4, 5, 8, 9, 14]);
+        assert!(g.face_any(0, false, |n| w[n] <= 0.0) && !g.face_any(0, true, |n| w[n] <= 0.0));
+    }
 
     #[test]
     fn periodic_axes_exclude_hi_and_others_include_it() {

@@ -9,6 +9,7 @@ pub mod hamiltonian;
 pub mod hamiltonian_row;
 pub(crate) mod kernel;
 pub mod rng;
+pub mod sampling;
 pub mod scalar;
 pub mod scheme;
 pub mod stencil;

@@ -8,16 +8,23 @@
 //! store, between two control steps. The control thread never waits for a solve, and an
 //! update that fails leaves the current value function in place. Off the critical path the
 //! same thread then solves the new bound cold, so warm and cold are timed on the same data.
+//!
+//! A panic in the update (the caller's bound or the warm solve) is that update's failure: it
+//! arrives as [`Event::Failed`] like any other, so a loop that waits for the update in flight
+//! hears of it and may ask again. The cold recompute only times the comparison: one that
+//! fails sends nothing.
 
 use crate::error::{Error, Result};
 use crate::numerics::field::DisturbanceBounds;
 use crate::solve::problem::{Problem, Silent};
 use crate::solve::system::System;
 use crate::solve::warm_start::{prepare, OnTighter, Prepared, WarmReport, WarmStart};
-use std::sync::mpsc::{channel, Receiver};
+use std::any::Any;
+use std::panic::{catch_unwind, AssertUnwindSafe};
+use std::sync::mpsc::{channel, Receiver, RecvTimeoutError};
 use std::sync::Arc;
 use std::thread::JoinHandle;
-use std::time::Instant;
+use std::time::{Duration, Instant};
 
 /// A value function in force, with the problem (grid, bound) it was solved for.
 #[derive(Debug, Clone)]
@@ -67,6 +74,17 @@ pub enum Event {
     Failed { trigger: String, error: Error },
     /// The cold recompute of a landed update finished.
     Cold(ColdReport),
+}
+
+/// What [`OnlineSafety::wait_timeout`] took before the update finished or the time ran out.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Waited {
+    /// The events that arrived, taken as [`OnlineSafety::poll`] takes them (a landed update
+    /// is live).
+    pub events: Vec<Event>,
+    /// The time ran out with the update (or its cold recompute) still running: its later
+    /// events come to a later `poll` or wait.
+    pub timed_out: bool,
 }
 
 enum Message {
@@ -168,7 +186,11 @@ impl OnlineSafety {
         self.inbox = Some(inbox);
         self.worker = Some(std::thread::spawn(move || {
             let clock = Instant::now();
-            let warm = update(&system, &live, policy, &trigger, bound, clock);
+            // Unwind safety: after a panic nothing the update touched is read again (the
+            // live value function is shared read-only, and the cold solve runs only after a
+            // warm one that returned).
+            let warm = catch_unwind(AssertUnwindSafe(|| update(&system, &live, policy, &trigger, bound, clock)))
+                .unwrap_or_else(|payload| Err(panicked(&trigger, payload.as_ref())));
             let problem = match warm {
                 Ok((next, report)) => {
                     let problem = next.problem.clone();
@@ -213,11 +235,41 @@ impl OnlineSafety {
 
     /// Waits for the update in flight (and its cold recompute) and takes its events: for a
     /// deterministic clock, which lands updates at modelled times instead of wall-clock ones.
+    /// It blocks as long as the update runs; [`OnlineSafety::wait_timeout`] is the bounded wait.
     pub fn wait(&mut self) -> Vec<Event> {
         if let Some(worker) = self.worker.take() {
             let _ = worker.join();
         }
         self.poll()
+    }
+
+    /// [`OnlineSafety::wait`], for at most `timeout`: takes what arrives until the update in
+    /// flight (and its cold recompute) is done, or until the time runs out, when the update
+    /// goes on running and `timed_out` says so. With nothing in flight it returns at once.
+    pub fn wait_timeout(&mut self, timeout: Duration) -> Waited {
+        let deadline = Instant::now() + timeout;
+        let mut messages = Vec::new();
+        let mut timed_out = false;
+        if let Some(inbox) = &self.inbox {
+            loop {
+                // A message already sent is taken even when no time is left.
+                match inbox.recv_timeout(deadline.saturating_duration_since(Instant::now())) {
+                    Ok(message) => messages.push(message),
+                    // The thread dropped its sender: it has sent all it will.
+                    Err(RecvTimeoutError::Disconnected) => break,
+                    Err(RecvTimeoutError::Timeout) => {
+                        timed_out = true;
+                        break;
+                    }
+                }
+            }
+        }
+        if !timed_out {
+            if let Some(worker) = self.worker.take() {
+                let _ = worker.join();
+            }
+        }
+        Waited { events: messages.into_iter().map(|m| self.take(m)).collect(), timed_out }
     }
 
     fn take(&mut self, message: Message) -> Event {
@@ -232,6 +284,17 @@ impl OnlineSafety {
             Message::Cold(report) => Event::Cold(report),
         }
     }
+}
+
+/// The failure an update that panicked reports, with the panic's message when it has one
+/// (`panic!` with a literal or a format string).
+fn panicked(trigger: &str, payload: &(dyn Any + Send)) -> Error {
+    let message =
+        payload.downcast_ref::<&str>().map(|s| s.to_string()).or_else(|| payload.downcast_ref::<String>().cloned());
+    Error::numerical(match message {
+        Some(m) => format!("the update `{trigger}` panicked: {m}; the value function in force stays"),
+        None => format!("the update `{trigger}` panicked (no message); the value function in force stays"),
+    })
 }
 
 /// The warm-started update of `live` to the bound `bound` computes.

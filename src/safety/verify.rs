@@ -10,6 +10,7 @@
 
 use crate::error::{Error, Result};
 use crate::model::shape::Shape;
+use crate::numerics::sampling::value_on_grid;
 use crate::safety::control::{DisturbancePolicy, SafetyController};
 use crate::solve::problem::Problem;
 use crate::solve::system::System;
@@ -142,7 +143,8 @@ fn roll(
     let path = controller.rollout(x0, settings.horizon, settings.control_period, settings.substeps, policy)?;
     let mut watch = Watch::default();
     for (i, x) in path.iter().enumerate() {
-        watch.see(shape.value(x), i as f64 * settings.control_period)?;
+        // On the grid's topology: a periodic coordinate sees every image of the shape.
+        watch.see(value_on_grid(controller.grid, shape, x, 0.0), i as f64 * settings.control_period)?;
     }
     Ok((watch.result(), keep_path.then_some(path)))
 }
@@ -260,7 +262,7 @@ pub fn verify(
     let grid = &problem.grid;
     let inside = inside_samples(problem, values, settings)?;
     let outside = draw(grid, settings.samples, settings.seed ^ 0xA5A5, &|x| {
-        grid.interpolate(values, x) > 0.0 && shape.value(x) <= 0.0
+        grid.interpolate(values, x) > 0.0 && value_on_grid(grid, shape, x, 0.0) <= 0.0
     });
     let rolled: Vec<(Outcome, Option<Path>)> = inside
         .par_iter()
@@ -296,10 +298,19 @@ struct Arrival {
     score: f64,
 }
 
-fn arrive(path: &[Vec<f64>], target: &dyn Shape, obstacle: Option<&dyn Shape>, period: f64) -> Result<Arrival> {
+fn arrive(
+    grid: &crate::numerics::grid::Grid,
+    path: &[Vec<f64>],
+    target: &dyn Shape,
+    obstacle: Option<&dyn Shape>,
+    period: f64,
+) -> Result<Arrival> {
     let (mut least_l, mut most_g, mut entered) = (f64::INFINITY, f64::NEG_INFINITY, None);
     for (i, x) in path.iter().enumerate() {
-        let (l, g) = (target.value(x), obstacle.map_or(f64::NEG_INFINITY, |o| -o.value(x)));
+        let (l, g) = (
+            value_on_grid(grid, target, x, 0.0),
+            obstacle.map_or(f64::NEG_INFINITY, |o| -value_on_grid(grid, o, x, 0.0)),
+        );
         if !l.is_finite() || g.is_nan() {
             return Err(Error::numerical("a rollout left the representable range (NaN or inf state)"));
         }
@@ -345,12 +356,14 @@ pub fn verify_reach(
     let grid = &problem.grid;
     let inside = inside_samples(problem, values, settings)?;
     let outside = draw(grid, settings.samples, settings.seed ^ 0xA5A5, &|x| {
-        grid.interpolate(values, x) > 0.0 && target.value(x) > 0.0 && obstacle.map_or(true, |o| o.value(x) > 0.0)
+        grid.interpolate(values, x) > 0.0
+            && value_on_grid(grid, target, x, 0.0) > 0.0
+            && obstacle.map_or(true, |o| value_on_grid(grid, o, x, 0.0) > 0.0)
     });
     let roll = |x: &Vec<f64>, seed: u64| -> Result<(Arrival, Path)> {
         let policy = settings.policy.reseeded(seed);
         let path = controller.rollout(x, settings.horizon, settings.control_period, settings.substeps, policy)?;
-        Ok((arrive(&path, target, obstacle, settings.control_period)?, path))
+        Ok((arrive(&problem.grid, &path, target, obstacle, settings.control_period)?, path))
     };
     let rolled: Vec<(Arrival, Path)> = inside
         .par_iter()

@@ -9,13 +9,14 @@ use crate::numerics::grid::{Grid, MAX_DIM};
 use crate::numerics::hamiltonian::partial_bounds;
 use crate::numerics::hamiltonian_row::Sparsity;
 use crate::numerics::kernel::{Active, Dissipation, Operator, ScratchPool, Stage};
+use crate::numerics::sampling::{sample, Role};
 use crate::numerics::scalar::Real;
 use crate::numerics::scalar::Values;
 use crate::numerics::scheme::DissipationKind;
 use crate::numerics::tiles::Tiles;
 use crate::solve::active::ActiveTiles;
 use crate::solve::convergence::{compare, Comparison};
-use crate::solve::problem::{Mode, Observer, Outcome, Problem, Progress, Start, TimeSteps};
+use crate::solve::problem::{FaceContact, Mode, Observer, Outcome, Problem, Progress, Start, TimeSteps};
 use rayon::prelude::*;
 use std::time::Instant;
 
@@ -260,17 +261,27 @@ pub(crate) fn solve<D: Dynamics, T: Real>(
         v = tube;
     }
     // Local steps march pseudo-time: short of convergence a tube's values are no tube at any
-    // horizon (a reach tube runs ahead of the clock, too large), so that result is refused.
-    if local_steps && (problem.mode.clips() || problem.mode == Mode::ReachAvoid) && !end.converged {
+    // horizon (a reach tube runs ahead of the clock, too large), so that result is refused;
+    // so is any answer asked for converged that is not.
+    let tube = problem.mode.clips() || problem.mode == Mode::ReachAvoid;
+    if ((local_steps && tube) || problem.stop.infinite_horizon) && !end.converged {
         return Err(Error::input(
-            "solve.time_steps",
+            if problem.stop.infinite_horizon { "solve.infinite_horizon" } else { "solve.time_steps" },
             format!(
-                "the {} tube did not converge within solve.horizon = {}, and local steps mean something only \
-                 converged: raise the horizon, or use uniform steps for a finite-horizon tube",
-                problem.mode.name(),
-                problem.stop.horizon
+                "the {} did not converge within solve.horizon = {}, and the converged answer was asked for{}: raise \
+                 the horizon, or use uniform steps for a finite-horizon answer",
+                problem.mode.set_words(),
+                problem.stop.horizon,
+                if local_steps { " (local steps mean something only converged)" } else { "" }
             ),
         ));
+    }
+    // The scheme's front lags the true forward set by up to 0.4 cell (the double integrator
+    // from a disc, 201²): one cell of dilation makes the forward modes outer bounds at the
+    // nodes on every closed form measured.
+    let dilated_cells = if problem.mode.forward() { FORWARD_DILATION_CELLS } else { 0 };
+    for _ in 0..dilated_cells {
+        v = grid.min_over_neighbours(&v);
     }
     let safe = v.par_iter().filter(|x| **x <= T::zero()).count();
     let touches_boundary = grid.face_axes(|n| v[n] <= T::zero());
@@ -291,7 +302,39 @@ pub(crate) fn solve<D: Dynamics, T: Real>(
         node_updates: end.node_updates,
         active_threshold: threshold,
         touches_boundary,
+        face_contacts: end.faces.contacts,
+        dilated_cells,
     })
+}
+
+/// Cells a forward set or tube is dilated by after its march (see [`Outcome::dilated_cells`]).
+pub const FORWARD_DILATION_CELLS: usize = 1;
+
+/// The faces the set `{V ≤ 0}` has reached so far in a march.
+struct Faces {
+    contacts: Vec<FaceContact>,
+    /// Faces not reached yet (non-periodic axes only): `(axis, high)`.
+    open: Vec<(usize, bool)>,
+}
+
+impl Faces {
+    fn new(grid: &Grid) -> Faces {
+        let open = (0..grid.ndim()).filter(|&k| !grid.is_periodic(k)).flat_map(|k| [(k, false), (k, true)]).collect();
+        Faces { contacts: Vec::new(), open }
+    }
+    /// Records the faces `v` reaches at march time `at` (reads only the nodes of faces not
+    /// reached before).
+    fn see<T: Real>(&mut self, grid: &Grid, v: &[T], at: f64) {
+        if self.open.is_empty() {
+            return;
+        }
+        let reached: Vec<(usize, bool)> =
+            self.open.iter().copied().filter(|&(k, high)| grid.face_any(k, high, |n| v[n] <= T::zero())).collect();
+        for (axis, high) in reached {
+            self.open.retain(|&f| f != (axis, high));
+            self.contacts.push(FaceContact { axis, high, first_at: at });
+        }
+    }
 }
 
 /// Probes the model over the grid for a step's CFL bound and dissipation.
@@ -374,13 +417,11 @@ impl<T: Real> Limits<T> {
         let tv = problem.time_varying.as_ref();
         let (end, mid, half) = (problem.time_at(tau + dt), problem.time_at(tau + 0.5 * dt), 0.5 * dt);
         let grid = &problem.grid;
+        // Sampled as at t = 0 (on the circle, thin features refused or kept by cells).
         let evaluate = |shape: &dyn crate::model::shape::Shape, key: &str, t: f64, widen: f64| -> Result<Vec<f64>> {
             let shift = widen * shape.time_rate() * half;
-            let values = grid.map_nodes(|x| shape.value_at(x, t) + shift);
-            match values.iter().any(|v| v.is_nan()) {
-                true => Err(Error::input(key, format!("the shape evaluates to NaN at t = {t}"))),
-                false => Ok(values),
-            }
+            let role = if key == "obstacle" { Role::MayGrow } else { problem.mode.set_role() };
+            Ok(sample(grid, shape, t, shift, role, key)?.0)
         };
         let set_shape = tv.and_then(|t| t.set.as_deref());
         let moved = match set_shape {
@@ -465,6 +506,7 @@ struct March<'a, D: Dynamics, T: Real> {
 
 /// How a march ended.
 struct End {
+    faces: Faces,
     tau: f64,
     steps: usize,
     converged: bool,
@@ -491,6 +533,8 @@ impl<D: Dynamics, T: Real> March<'_, D, T> {
         let mut stage_seconds = 0.0;
         let mut node_updates = 0u64;
         let tiles = &self.tiles;
+        let mut faces = Faces::new(grid);
+        faces.see(grid, v, tau);
         while tau < stop.horizon * (1.0 - 1e-12) {
             if let Some(prober) = &self.prober {
                 let (probe, dt) = prober.over_step(tau, false);
@@ -551,6 +595,7 @@ impl<D: Dynamics, T: Real> March<'_, D, T> {
             }
             steps += 1;
             tau = if dt == next_check - tau { next_check } else { tau + dt };
+            faces.see(grid, v, tau);
             if tau >= next_check {
                 checks += 1;
                 let frozen = self.active.as_ref().and_then(ActiveTiles::unseen_motion).map(|m| (tiles, m));
@@ -566,11 +611,11 @@ impl<D: Dynamics, T: Real> March<'_, D, T> {
                     entered: last.entered,
                 });
                 if problem.converges() && stop.settled(&last, grid.len()) {
-                    return Ok(End { tau, steps, converged: true, last, stage_seconds, node_updates });
+                    return Ok(End { faces, tau, steps, converged: true, last, stage_seconds, node_updates });
                 }
             }
         }
-        Ok(End { tau, steps, converged: false, last, stage_seconds, node_updates })
+        Ok(End { faces, tau, steps, converged: false, last, stage_seconds, node_updates })
     }
 }
 

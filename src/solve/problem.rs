@@ -52,6 +52,17 @@ impl Mode {
     pub fn clips(self) -> bool {
         matches!(self, Mode::Avoid | Mode::Reach | Mode::ForwardTube)
     }
+    /// Which way sampling `c` at the nodes may err for this mode's set (the config table
+    /// [`Mode::set_key`]) without making the answer optimistic.
+    pub fn set_role(self) -> crate::numerics::sampling::Role {
+        use crate::numerics::sampling::Role;
+        match self {
+            // A target to avoid or a forward initial set must not shrink.
+            Mode::Avoid | Mode::ForwardSet | Mode::ForwardTube => Role::MayGrow,
+            // A constraint or a target to reach must not grow.
+            _ => Role::MayShrink,
+        }
+    }
     /// Infinite-horizon modes stop early once converged (a time-invariant problem only).
     pub fn converges(self) -> bool {
         !matches!(self, Mode::ReachSet | Mode::ForwardSet)
@@ -154,6 +165,9 @@ pub struct StopRule {
     pub time_steps: TimeSteps,
     /// Active-set marching (converging modes only).
     pub active_set: ActiveSet,
+    /// The answer must be the converged one (`solve.infinite_horizon`): a march that stops at
+    /// the horizon unconverged is an error.
+    pub infinite_horizon: bool,
 }
 
 impl StopRule {
@@ -220,6 +234,9 @@ pub struct Problem {
     pub obstacle_values: Option<Vec<f64>>,
     /// What changes with time; `None`: a time-invariant problem.
     pub time_varying: Option<TimeVarying>,
+    /// How each set was taken at the nodes, for the report (the march samples a moving set
+    /// the same way every step).
+    pub sampled: Vec<crate::numerics::sampling::SamplingNote>,
     /// Names everything the march reads besides the grid, the disturbance bound and the stop
     /// rule (dynamics, subsystem, `c`'s shape, scheme, precision, mode, cap): two problems
     /// with equal fingerprints and bounds are one march, so a start from one continues the
@@ -289,6 +306,23 @@ pub struct Outcome {
     /// Non-periodic axes on whose faces the computed set `{V ≤ 0}` has nodes: there the
     /// answer depends on the ghost extrapolation beyond the grid, not on the dynamics.
     pub touches_boundary: Vec<usize>,
+    /// Every face the set `{V ≤ 0}` reached at some step of the march, with when it first did:
+    /// a forward set that leaves through a face is lost (nothing flows back in).
+    pub face_contacts: Vec<FaceContact>,
+    /// Forward modes: cells the result was dilated by (the scheme's front error, measured at
+    /// under half a cell, would otherwise leave reachable nodes out). 0 elsewhere.
+    pub dilated_cells: usize,
+}
+
+/// A face of the grid that the computed set reached during the march.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FaceContact {
+    pub axis: usize,
+    /// The `hi` face (`false`: the `lo` face).
+    pub high: bool,
+    /// Seconds of the march at the step that first reached it (forward modes: `t`; backward
+    /// modes: backward time).
+    pub first_at: f64,
 }
 
 /// A progress report at each convergence check.
@@ -328,6 +362,7 @@ mod tests {
             band: Band::Cells(2),
             time_steps: TimeSteps::Uniform,
             active_set: ActiveSet::Off,
+            infinite_horizon: false,
         }
     }
 

@@ -157,6 +157,20 @@ fn run(cli: Cli) -> hjr::Result<()> {
                         p.touches_boundary.join(", ")
                     );
                 }
+                if p.outer_bound == Some(false) && !p.face_contacts.is_empty() {
+                    let faces: Vec<String> = p
+                        .face_contacts
+                        .iter()
+                        .map(|c| format!("the {} face of {} at t = {:.3} s", c.side, c.axis, c.first_at))
+                        .collect();
+                    eprintln!(
+                        "warning: {}: the {} reached {}: what leaves through a face is lost (nothing flows back in), \
+                         so this set is not an outer bound; widen grid.lo/grid.hi on those axes",
+                        p.name,
+                        p.set,
+                        faces.join(", ")
+                    );
+                }
                 if let (Some(t), false) = (p.active_threshold, p.converged) {
                     eprintln!(
                         "warning: {}: not converged, and the march froze nodes moving less than {t:.2e} per step: \
@@ -181,16 +195,24 @@ fn run(cli: Cli) -> hjr::Result<()> {
                         println!("{}: identical to {twin}, solved once", p.name);
                     }
                     let delta = p.max_delta_band.map_or("-".to_string(), |d| format!("{d:.2e}"));
+                    // A pseudo-time march covers no horizon: its clock is not printed as one.
+                    let clock = match (p.converged, p.covers.as_str()) {
+                        (true, _) if p.time_steps == hjr::solve::problem::TimeSteps::Local => {
+                            format!("pseudo-time {:.3} s", p.horizon)
+                        }
+                        (true, _) => format!("settled at {:.3} s", p.horizon),
+                        (false, "none") => format!("pseudo-time {:.3} s: no horizon", p.horizon),
+                        (false, _) => format!("horizon {:.3} s", p.horizon),
+                    };
                     println!(
-                        "{}: {} {}, horizon {:.3} s, {} steps, {} {:.4} of the nodes, max |dV| in band {delta}, {:.2} s -> {}",
+                        "{}: {} {}, {clock}, {} steps, {} {:.4} of the nodes, max |dV| in band {delta}, {:.2} s -> {}",
                         p.name,
                         p.mode,
                         match (p.converged, p.time_varying.is_empty()) {
-                            (true, _) => "converged".to_string(),
+                            (true, _) => "converged (infinite horizon)".to_string(),
                             (false, true) => "not converged".to_string(),
                             (false, false) => format!("time-varying ({}; set at t = 0)", p.time_varying.join(", ")),
                         },
-                        p.horizon,
                         p.steps,
                         p.set,
                         p.set_fraction,

@@ -356,6 +356,10 @@ fn set_outlines(
         return Vec::new();
     };
     let key = mode.set_key();
+    let g = &config.grid;
+    let Ok(grid) = hjr::Grid::new(&g.lo, &g.hi, &g.shape, &g.periodic) else {
+        return Vec::new();
+    };
     let set = if key == "initial" { config.initial } else { config.target };
     let shapes = [(set, key, RGBColor(20, 150, 60)), (config.obstacle, "obstacle", RGBColor(90, 90, 90))];
     shapes
@@ -363,7 +367,9 @@ fn set_outlines(
         .filter_map(|(shape, key, colour)| {
             let shape = shape?;
             shape.validate(base.len()).ok()?;
-            let field = slice_field(xs, ys, base, [a, b], |x| shape.value_at(x, 0.0));
+            // On the circle where an axis is periodic, as the solve sampled it.
+            let field =
+                slice_field(xs, ys, base, [a, b], |x| hjr::numerics::sampling::value_on_grid(&grid, &*shape, x, 0.0));
             let moves = if shape.time_rate() > 0.0 { " at t = 0" } else { "" };
             Some((format!("{key}{moves}"), colour, zero_segments(xs, ys, &field)))
         })

@@ -565,3 +565,118 @@ fn verify_refuses_a_time_varying_safe_set() {
     assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
     assert!(stderr(&o).contains("time-varying safe set"), "{}", stderr(&o));
 }
+
+/// The double integrator inside a window moving at 0.1 m/s, on 41² for 1 s.
+const MOVING_WINDOW: [&str; 6] = [
+    "--set",
+    "constraint={ type = \"Moving\", shape = { type = \"Box\", lo = [-1.0, -inf], hi = [1.0, inf] }, velocity = [0.1, 0.0] }",
+    "--set",
+    "grid.shape=[41, 41]",
+    "--set",
+    "solve.horizon=1.0",
+];
+
+#[test]
+fn a_time_varying_solve_refuses_coarse_levels_and_warm_starts_with_exit_2() {
+    let (first, second) = (scratch("moving_first"), scratch("moving_second"));
+    let di = example("double_integrator.toml");
+    let solve = |out: &Path, extra: &[&str]| {
+        hjr(&[&["solve", di.as_str(), "--out", out.to_str().unwrap(), "--quiet"][..], &MOVING_WINDOW, extra].concat())
+    };
+    let o = solve(&first, &["--set", "solve.refine=[[21, 21]]"]);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(stderr(&o).contains("`solve.refine`") && stderr(&o).contains("time-varying"), "{}", stderr(&o));
+    assert!(!first.exists(), "nothing written");
+    let o = solve(&first, &[]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    // Its own solve is no start for it either.
+    let o = solve(&second, &["--warm-start", first.to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert_eq!(stderr(&o).trim().lines().count(), 1, "one message: {}", stderr(&o));
+    assert!(stderr(&o).contains("--warm-start") && stderr(&o).contains("time-varying"), "{}", stderr(&o));
+    assert!(!second.exists(), "nothing written");
+}
+
+#[test]
+fn a_moving_target_whose_speed_cannot_be_bounded_exits_2() {
+    // Offsets 1 m apart over the smallest positive time: a speed beyond any float.
+    let out = scratch("moving_jump");
+    let jump = "target={ type = \"Moving\", shape = { type = \"Ball\", center = [0.0, 0.0], radius = 0.5 }, times = \
+                [0.0, 5e-324], offsets = [[0.0, 0.0], [1.0, 0.0]] }";
+    let o = hjr(&["solve", &example("moving_target.toml"), "--out", out.to_str().unwrap(), "--set", jump]);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(stderr(&o).contains("`target`") && stderr(&o).contains("cannot be bounded"), "{}", stderr(&o));
+    assert!(!out.exists(), "nothing written");
+}
+
+/// `x' = u`, `|u| ≤ 1`, on the `altitude` axis [-2, 2]: reach `x ≤ 0` within 0.5 s, a tube
+/// `x ≤ 0.5` that runs into the grid's lower face.
+const FALL: &str = r#"
+name = "fall"
+[dynamics]
+type = "Linear"
+a = [[0.0]]
+b = [[1.0]]
+control = { type = "Box", lo = [-1.0], hi = [1.0] }
+names = ["altitude"]
+[target]
+type = "Box"
+lo = [-inf]
+hi = [0.0]
+[grid]
+lo = [-2.0]
+hi = [2.0]
+shape = [81]
+[solve]
+mode = "reach"
+horizon = 0.5
+tolerance = 0
+"#;
+
+#[test]
+fn solve_warns_on_stderr_when_the_set_reaches_a_face_of_the_grid() {
+    let dir = scratch("face_warning");
+    std::fs::create_dir_all(&dir).unwrap();
+    let config = dir.join("fall.toml");
+    std::fs::write(&config, FALL).unwrap();
+    let out = dir.join("out");
+    let run = |extra: &[&str]| {
+        hjr(&[&["solve", config.to_str().unwrap(), "--out", out.to_str().unwrap(), "--quiet"][..], extra].concat())
+    };
+    // --quiet or not: the set there is the extrapolation's, not the dynamics'.
+    let o = run(&[]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let err = stderr(&o).to_lowercase();
+    assert!(err.contains("warning") && err.contains("altitude"), "{err}");
+    assert!(err.contains("face") || err.contains("boundary"), "{err}");
+    assert_eq!(json(&out.join("report.json"))["problems"][0]["touches_boundary"], serde_json::json!(["altitude"]));
+    // The target [-0.5, 0]: its tube [-1, 0.5] stays inside, and nothing is said of faces.
+    let o = run(&["--set", "target.lo=[-0.5]"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let err = stderr(&o).to_lowercase();
+    assert!(!err.lines().any(|l| l.contains("warning") && (l.contains("face") || l.contains("boundary"))), "{err}");
+}
+
+#[test]
+fn solve_warns_on_stderr_when_an_active_set_march_did_not_converge() {
+    // 0.2 s is far too short for the double integrator's safe set to settle.
+    let out = scratch("active_warning");
+    let run = |extra: &[&str]| {
+        let base = ["solve", &example("double_integrator.toml"), "--out", out.to_str().unwrap(), "--quiet"];
+        hjr(&[&base[..], &["--set", "grid.shape=[41, 41]"], extra].concat())
+    };
+    let warned = |o: &Output| {
+        let err = stderr(o);
+        err.lines().any(|l| l.contains("warning") && l.contains("not converged") && l.contains("active_set"))
+    };
+    let o = run(&["--set", "solve.horizon=0.2"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(warned(&o), "{}", stderr(&o));
+    assert_eq!(json(&out.join("report.json"))["problems"][0]["converged"], false);
+    // The full march to the same horizon, and the active-set march that converges, say nothing.
+    let o = run(&["--set", "solve.horizon=0.2", "--set", "solve.active_set=false"]);
+    assert!(o.status.success() && !warned(&o), "{}", stderr(&o));
+    let o = run(&[]);
+    assert!(o.status.success() && !warned(&o), "{}", stderr(&o));
+    assert_eq!(json(&out.join("report.json"))["problems"][0]["converged"], true);
+}

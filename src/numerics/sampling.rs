@@ -1,0 +1,266 @@
+//! Sets sampled at the grid's nodes, soundly for what they are used for.
+//!
+//! A solve sees a shape only through `c` at the nodes. Two things can make that optimistic:
+//! - **Periodic axes.** A state on a circle is every one of its images `x + k·P`, so the set
+//!   there is the union of the shape's images: `c` is the minimum over them. A shape whose
+//!   images further than a period away still matter (a half-space across the angle) has no
+//!   meaning on the circle and is refused.
+//! - **Features thinner than a cell.** A wall between two nodes holds no node, so at the
+//!   nodes it is gone. Every point lies within the cell's half-diagonal `r` of a node, so a
+//!   shape with Lipschitz constant `L` that has a point `p` has `c ≤ L·r` at the node nearest
+//!   `p`; such a node must have a node of the set near it, or the config is refused, naming
+//!   the shape and where. (Moving `c` by `L·r` instead keeps such a wall at the nodes, but
+//!   a barrier one or two nodes thick is lower than the scheme's smear: x' = u past walls of
+//!   one and two nodes, step 0.01, leaked with first, eno2 and weno3, and eno2 leaked through
+//!   two nodes a cell deep. So refining the grid is the remedy, not a shifted sampling.)
+
+use crate::error::{Error, Result};
+use crate::model::shape::Shape;
+use crate::numerics::grid::Grid;
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+
+/// Which way a set may err without making the answer optimistic.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Role {
+    /// The set must not shrink: an obstacle, a target to avoid, a forward initial set.
+    MayGrow,
+    /// The set must not grow (its complement must not shrink): a viability constraint, a
+    /// target to reach.
+    MayShrink,
+}
+
+/// How one set was sampled, for the report.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SamplingNote {
+    /// The config table (`constraint`, `target`, `obstacle`, `initial`).
+    pub set: String,
+    /// How it was taken: `nodes` (`c` at the nodes, checked for features no node lies in)
+    /// or `nodes, unchecked` (the shape has no Lipschitz constant).
+    pub method: String,
+    /// `L·r`: how far from every node a part of the set was looked for (`None`: unchecked).
+    pub margin: Option<f64>,
+    /// Periodic axes the shape was wrapped on (their images were folded in).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub wrapped: Vec<usize>,
+}
+
+/// Half the diagonal of one cell: every point of the grid's box lies within it of a node.
+pub fn half_diagonal(grid: &Grid) -> f64 {
+    0.5 * grid.spacing().iter().map(|h| h * h).sum::<f64>().sqrt()
+}
+
+/// The periodic axes `shape` reads (all periodic axes when it does not say).
+fn wrapped_axes(grid: &Grid, shape: &dyn Shape) -> Vec<usize> {
+    let reads = shape.axes();
+    grid.periodic_axes().into_iter().filter(|k| reads.as_ref().map_or(true, |r| r.contains(k))).collect()
+}
+
+/// `c(x, t)` on the grid's topology: the minimum over the images of `x` within `reach`
+/// periods on each periodic axis in `axes`.
+fn over_images(grid: &Grid, shape: &dyn Shape, axes: &[usize], x: &[f64], t: f64, reach: i32) -> f64 {
+    let mut y = x.to_vec();
+    let per = (2 * reach + 1) as usize;
+    let mut best = f64::INFINITY;
+    for combo in 0..per.pow(axes.len() as u32) {
+        let mut rest = combo;
+        for &k in axes {
+            let shift = (rest % per) as i32 - reach;
+            rest /= per;
+            y[k] = x[k] + shift as f64 * (grid.hi()[k] - grid.lo()[k]);
+        }
+        best = best.min(shape.value_at(&y, t));
+    }
+    best
+}
+
+/// `c(x, t)` at any point, on the grid's topology (periodic coordinates wrapped into the
+/// grid's period first): what rollouts and plots compare with the solved set.
+pub fn value_on_grid(grid: &Grid, shape: &dyn Shape, x: &[f64], t: f64) -> f64 {
+    let axes = wrapped_axes(grid, shape);
+    if axes.is_empty() {
+        return shape.value_at(x, t);
+    }
+    let mut y = x.to_vec();
+    for &k in &axes {
+        let (lo, period) = (grid.lo()[k], grid.hi()[k] - grid.lo()[k]);
+        y[k] = lo + (x[k] - lo).rem_euclid(period);
+    }
+    over_images(grid, shape, &axes, &y, t, 1)
+}
+
+/// `c` at every node at time `t` for a set of `role` named `key`, shifted by `shift` (a
+/// moving set's widening): on the circle along periodic axes, and refused where a feature
+/// of the guarded side holds no node.
+pub fn sample(
+    grid: &Grid,
+    shape: &dyn Shape,
+    t: f64,
+    shift: f64,
+    role: Role,
+    key: &str,
+) -> Result<(Vec<f64>, SamplingNote)> {
+    let axes = wrapped_axes(grid, shape);
+    let values = match axes.is_empty() {
+        true => grid.map_nodes(|x| shape.value_at(x, t) + shift),
+        false => {
+            // Images one period away are folded in; two periods away must change nothing.
+            let near_far = grid
+                .map_nodes(|x| (over_images(grid, shape, &axes, x, t, 1), over_images(grid, shape, &axes, x, t, 2)));
+            if let Some(n) = near_far.iter().position(|(near, far)| far < near) {
+                let mut x = vec![0.0; grid.ndim()];
+                grid.node(n, &mut x);
+                return Err(Error::input(
+                    key,
+                    format!(
+                        "the shape runs past a whole period of the periodic axes {axes:?} (at x = {x:?} its image two \
+                         periods away is nearer than every closer one), so it has no meaning on the circle: write it \
+                         within one period, or make the axis non-periodic"
+                    ),
+                ));
+            }
+            near_far.into_iter().map(|(near, _)| near + shift).collect()
+        }
+    };
+    if let Some(n) = values.iter().position(|v| v.is_nan()) {
+        let mut x = vec![0.0; grid.ndim()];
+        grid.node(n, &mut x);
+        return Err(Error::input(key, format!("the shape evaluates to NaN at x = {x:?} (t = {t})")));
+    }
+    let margin = shape.lipschitz().map(|l| l * half_diagonal(grid));
+    let method = if margin.is_some() { "nodes" } else { "nodes, unchecked" };
+    let note = SamplingNote { set: key.to_string(), method: method.to_string(), margin, wrapped: axes };
+    if let Some(m) = margin {
+        if let Some(n) = hidden_feature(grid, &values, role, m) {
+            let mut x = vec![0.0; grid.ndim()];
+            grid.node(n, &mut x);
+            let what = match role {
+                Role::MayGrow => {
+                    format!("the {key} has a feature thinner than a cell near x = {x:?}: no node lies in it")
+                }
+                Role::MayShrink => {
+                    format!(
+                        "the {key} excludes a sliver thinner than a cell near x = {x:?}: no node lies outside it there"
+                    )
+                }
+            };
+            return Err(Error::input(
+                key,
+                format!(
+                    "{what}, so at the nodes it would be lost and the answer could be optimistic: refine the grid until \
+                     nodes lie in it (a barrier needs a few nodes across to hold against the scheme's smear), or make \
+                     it thicker (widening what must not shrink is conservative)"
+                ),
+            ));
+        }
+    }
+    Ok((values, note))
+}
+
+/// A node within `margin` of a part of the role's guarded side (the set for `MayGrow`, its
+/// complement for `MayShrink`) with no guarded node within twice the cell's half-diagonal:
+/// the sign of a feature the nodes miss. (A boundary the nodes see has a guarded node within
+/// one cell across it; where the cells are long along one axis, `margin` reaches further
+/// along the short ones, hence the ball of radius `2r`.) Nodes on the faces of non-periodic
+/// axes are not checked.
+fn hidden_feature(grid: &Grid, c: &[f64], role: Role, margin: f64) -> Option<usize> {
+    // `guarded(c)`: the node lies on the side that must not be lost.
+    let guarded = |v: f64| match role {
+        Role::MayGrow => v <= 0.0,
+        Role::MayShrink => v > 0.0,
+    };
+    let near = |v: f64| match role {
+        Role::MayGrow => v > 0.0 && v <= margin,
+        Role::MayShrink => v <= 0.0 && v > -margin,
+    };
+    let d = grid.ndim();
+    let (shape, strides, h) = (grid.shape(), grid.strides(), grid.spacing());
+    let reach = 2.0 * half_diagonal(grid) * (1.0 + 1e-9);
+    // Offsets within the ball, nearest first (a seen boundary is found in a step or two).
+    let span: Vec<isize> = h.iter().map(|&hk| (reach / hk).floor() as isize).collect();
+    let mut offsets: Vec<(f64, Vec<isize>)> = Vec::new();
+    let count: usize = span.iter().map(|&m| (2 * m + 1) as usize).product();
+    for combo in 0..count {
+        let mut rest = combo;
+        let off: Vec<isize> = span
+            .iter()
+            .map(|&m| {
+                let w = (2 * m + 1) as usize;
+                let o = (rest % w) as isize - m;
+                rest /= w;
+                o
+            })
+            .collect();
+        let dist = off.iter().zip(h).map(|(&o, &hk)| (o as f64 * hk).powi(2)).sum::<f64>().sqrt();
+        if dist > 0.0 && dist <= reach {
+            offsets.push((dist, off));
+        }
+    }
+    offsets.sort_by(|a, b| a.0.total_cmp(&b.0));
+    (0..c.len()).into_par_iter().find_first(|&n| {
+        if !near(c[n]) {
+            return false;
+        }
+        let mut index = vec![0usize; d];
+        grid.unravel(n, &mut index);
+        // On a face the nearest part may lie beyond the grid (a grid that ends where K does):
+        // there the answer rests on the extrapolation anyway, which the report flags.
+        if (0..d).any(|k| !grid.is_periodic(k) && (index[k] == 0 || index[k] + 1 == shape[k])) {
+            return false;
+        }
+        let seen = offsets.iter().any(|(_, off)| {
+            let mut flat = 0usize;
+            for k in 0..d {
+                let len = shape[k] as isize;
+                let mut j = index[k] as isize + off[k];
+                if grid.is_periodic(k) {
+                    j = j.rem_euclid(len);
+                } else if !(0..len).contains(&j) {
+                    return false;
+                }
+                flat += j as usize * strides[k];
+            }
+            guarded(c[flat])
+        });
+        !seen
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::model::shape::BoxShape;
+
+    fn boxed(lo: f64, hi: f64) -> BoxShape {
+        BoxShape { lo: vec![lo], hi: vec![hi] }
+    }
+
+    #[test]
+    fn images_fold_a_shape_past_the_period_onto_the_circle() {
+        let g = Grid::new(&[-1.0], &[1.0], &[20], &[0]).unwrap();
+        let (c, note) = sample(&g, &boxed(0.8, 1.3), 0.0, 0.0, Role::MayGrow, "target").unwrap();
+        assert_eq!(note.wrapped, vec![0]);
+        // Nodes at -1.0, -0.9, -0.8, -0.7 are 1.0, 1.1, 1.2, 1.3 one period up.
+        let inside: Vec<f64> = (0..20).filter(|&i| c[i] <= 1e-12).map(|i| g.coordinate(0, i)).collect();
+        let want = [-1.0, -0.9, -0.8, -0.7, 0.8, 0.9];
+        assert_eq!(inside.len(), want.len(), "{inside:?}");
+        assert!(inside.iter().zip(want).all(|(a, b)| (a - b).abs() < 1e-9), "{inside:?}");
+        assert!((value_on_grid(&g, &boxed(0.8, 1.3), &[-2.9], 0.0) - c[1]).abs() < 1e-12);
+    }
+
+    #[test]
+    fn a_wall_between_nodes_is_refused_and_a_thick_box_is_sampled_at_the_nodes() {
+        let g = Grid::new(&[0.0], &[1.0], &[11], &[]).unwrap();
+        let wall = boxed(0.33, 0.36);
+        let e = sample(&g, &wall, 0.0, 0.0, Role::MayGrow, "obstacle").unwrap_err();
+        assert!(e.message.contains("thinner than a cell"), "{e}");
+        // As a target to reach, losing it is conservative: no refusal.
+        assert!(sample(&g, &wall, 0.0, 0.0, Role::MayShrink, "target").is_ok());
+        // A gap between nodes in what must not grow is refused.
+        let gap = crate::model::shape::Union { shapes: vec![Box::new(boxed(-1.0, 0.33)), Box::new(boxed(0.36, 2.0))] };
+        assert!(sample(&g, &gap, 0.0, 0.0, Role::MayShrink, "constraint").is_err());
+        let (c, note) = sample(&g, &boxed(0.25, 0.55), 0.0, 0.0, Role::MayGrow, "obstacle").unwrap();
+        assert_eq!(c.iter().filter(|v| **v <= 0.0).count(), 3);
+        assert_eq!((note.method.as_str(), note.margin), ("nodes", Some(0.05)));
+    }
+}
