@@ -1,8 +1,8 @@
 //! Sound or refused: configurations whose answers are known, which an earlier version
 //! accepted and answered optimistically (a set claimed safe or reachable that is not), with
 //! exit 0 and nothing in the report. Each test reproduces one and failed on that version
-//! (commit f513c98); the property test at the end and the second halves of some tests are
-//! guards that held there too.
+//! (commit f513c98, and 7d064c7 for round 2); the second halves of some tests are guards that
+//! held there too. (The decomposition property test lives in tests/decomposition.rs.)
 #![allow(clippy::needless_range_loop)]
 
 mod common;
@@ -796,88 +796,4 @@ tolerance = 0
         missed += (inside && v[n] > 0.0) as usize;
     }
     assert_eq!(missed, 0, "truly reachable nodes labelled unreachable");
-}
-
-mod property {
-    use super::*;
-    use proptest::prelude::*;
-
-    /// Two decoupled 1-D linear subsystems `x_i' = a_i x_i + b_i u_i + e_i d_i` in a box.
-    fn system(a: [f64; 2], b: [f64; 2], e: [f64; 2], d: f64, decompose: bool) -> String {
-        format!(
-            r#"
-name = "pair"
-[dynamics]
-type = "Linear"
-a = [[{a0}, 0.0], [0.0, {a1}]]
-b = [[{b0}, 0.0], [0.0, {b1}]]
-e = [[{e0}, 0.0], [0.0, {e1}]]
-control = {{ type = "Box", lo = [-1.0, -1.0], hi = [1.0, 1.0] }}
-subsystems = [
-  {{ name = "p", states = [0], controls = [0], disturbances = [0] }},
-  {{ name = "q", states = [1], controls = [1], disturbances = [1] }},
-]
-[disturbance]
-type = "Box"
-lo = [-{d}, -{d}]
-hi = [{d}, {d}]
-[constraint]
-type = "Box"
-lo = [-1.0, -1.0]
-hi = [1.0, 1.0]
-[grid]
-lo = [-1.5, -1.5]
-hi = [1.5, 1.5]
-shape = [41, 41]
-[scheme]
-spatial = "eno2"
-[solve]
-mode = "viability"
-horizon = 4.0
-tolerance = 0
-decompose = {decompose}
-"#,
-            a0 = a[0],
-            a1 = a[1],
-            b0 = b[0],
-            b1 = b[1],
-            e0 = e[0],
-            e1 = e[1]
-        )
-    }
-
-    proptest! {
-        #![proptest_config(ProptestConfig { cases: 12, ..ProptestConfig::default() })]
-
-        #[test]
-        fn decomposed_and_whole_viability_solves_give_the_same_set(
-            a0 in -1.0..1.0f64, a1 in -1.0..1.0f64, b0 in 0.5..2.0f64, b1 in 0.5..2.0f64,
-            e0 in 0.0..1.0f64, e1 in 0.0..1.0f64, d in 0.0..0.5f64,
-        ) {
-            let solve = |decompose: bool| {
-                let text = system([a0, a1], [b0, b1], [e0, e1], d, decompose);
-                hjr::app::run::solve_config(&Config::from_toml(&text, &[]).unwrap(), &mut Silent).unwrap()
-            };
-            let (split, whole) = (solve(true), solve(false));
-            let (grid, v) = (&whole[0].problem.grid, whole[0].outcome.values.to_f64());
-            let (p, q) = (split[0].outcome.values.to_f64(), split[1].outcome.values.to_f64());
-            // Labels may differ only next to the product set's boundary (the whole solve's
-            // dissipation rounds the corners of max(V_p, V_q)).
-            let mut far = 0;
-            for i in 0..41 {
-                for j in 0..41 {
-                    let combined = p[i].max(q[j]);
-                    if (combined <= 0.0) != (v[i * 41 + j] <= 0.0) {
-                        let near = |k: usize, w: &[f64]| {
-                            (k > 0 && (w[k - 1] <= 0.0) != (w[k] <= 0.0)) || (k < 40 && (w[k + 1] <= 0.0) != (w[k] <= 0.0))
-                        };
-                        if !(near(i, &p) || near(j, &q)) {
-                            far += 1;
-                        }
-                    }
-                }
-            }
-            prop_assert_eq!(far, 0, "labels differ away from the boundary ({} nodes)", grid.len());
-        }
-    }
 }

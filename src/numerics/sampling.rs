@@ -8,7 +8,7 @@
 //! - **Features thinner than a cell.** A wall between two nodes holds no node, so at the
 //!   nodes it is gone. Every point lies within the cell's half-diagonal `r` of a node, so a
 //!   shape with Lipschitz constant `L` that has a point `p` has `c ≤ L·r` at the node nearest
-//!   `p`; such a node must have a node of the set near it, or the config is refused, naming
+//!   `p`; such a node must have a node of the set within `3r`, or the config is refused, naming
 //!   the shape and where. (Moving `c` by `L·r` instead keeps such a wall at the nodes, but
 //!   a barrier one or two nodes thick is lower than the scheme's smear: x' = u past walls of
 //!   one and two nodes, step 0.01, leaked with first, eno2 and weno3, and eno2 leaked through
@@ -158,11 +158,11 @@ pub fn sample(
 }
 
 /// A node within `margin` of a part of the role's guarded side (the set for `MayGrow`, its
-/// complement for `MayShrink`) with no guarded node within twice the cell's half-diagonal:
-/// the sign of a feature the nodes miss. (A boundary the nodes see has a guarded node within
-/// one cell across it; where the cells are long along one axis, `margin` reaches further
-/// along the short ones, hence the ball of radius `2r`.) Nodes on the faces of non-periodic
-/// axes are not checked.
+/// complement for `MayShrink`) with no guarded node within three half-diagonals `r`: the sign
+/// of a feature the nodes miss. (Past a flat boundary at most `r` away, the cell around a
+/// point just across it has a corner across it too, within `2r` of that point: a boundary
+/// the nodes see always passes, whatever the cells' aspect.) Nodes on the faces of
+/// non-periodic axes are not checked.
 fn hidden_feature(grid: &Grid, c: &[f64], role: Role, margin: f64) -> Option<usize> {
     // `guarded(c)`: the node lies on the side that must not be lost.
     let guarded = |v: f64| match role {
@@ -175,7 +175,7 @@ fn hidden_feature(grid: &Grid, c: &[f64], role: Role, margin: f64) -> Option<usi
     };
     let d = grid.ndim();
     let (shape, strides, h) = (grid.shape(), grid.strides(), grid.spacing());
-    let reach = 2.0 * half_diagonal(grid) * (1.0 + 1e-9);
+    let reach = 3.0 * half_diagonal(grid) * (1.0 + 1e-9);
     // Offsets within the ball, nearest first (a seen boundary is found in a step or two).
     let span: Vec<isize> = h.iter().map(|&hk| (reach / hk).floor() as isize).collect();
     let mut offsets: Vec<(f64, Vec<isize>)> = Vec::new();
@@ -246,6 +246,28 @@ mod tests {
         assert_eq!(inside.len(), want.len(), "{inside:?}");
         assert!(inside.iter().zip(want).all(|(a, b)| (a - b).abs() < 1e-9), "{inside:?}");
         assert!((value_on_grid(&g, &boxed(0.8, 1.3), &[-2.9], 0.0) - c[1]).abs() < 1e-12);
+    }
+
+    #[test]
+    fn thick_shapes_on_long_thin_cells_are_never_refused() {
+        use crate::model::shape::{BallShape, HalfSpace};
+        use crate::numerics::rng::SplitMix;
+        let mut rng = SplitMix(7);
+        for case in 0..60 {
+            let d = 2 + case % 2;
+            // Cells up to 8 times longer on one axis than another.
+            let shape: Vec<usize> = (0..d).map(|_| 5 + (rng.uniform() * 40.0) as usize).collect();
+            let grid = Grid::new(&vec![-2.0; d], &vec![2.0; d], &shape, &[]).unwrap();
+            let normal: Vec<f64> = (0..d).map(|_| rng.uniform() - 0.5).collect();
+            let tilted = HalfSpace { normal, offset: rng.uniform() - 0.5 };
+            let ball = BallShape { axes: None, center: vec![0.1; d], radius: 1.0 + rng.uniform() };
+            for role in [Role::MayGrow, Role::MayShrink] {
+                for (name, s) in [("half-space", &tilted as &dyn Shape), ("ball", &ball)] {
+                    let got = sample(&grid, s, 0.0, 0.0, role, "set");
+                    assert!(got.is_ok(), "{name} on {shape:?} ({role:?}): {}", got.unwrap_err());
+                }
+            }
+        }
     }
 
     #[test]
