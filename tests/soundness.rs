@@ -697,6 +697,16 @@ fn a_feature_thinner_than_a_cell_is_refused() {
     let e = Config::from_toml(&thin_obstacle(0.503, 0.507), &[]).unwrap().resolve().unwrap_err();
     assert_eq!(e.key, "obstacle", "{e}");
     assert!(e.message.contains("thinner than a cell") && e.message.contains("refine the grid"), "{e}");
+    // Beside thick parts of the same obstacle (which have nodes within a cell of it) the wall
+    // is still found, on the edge between the two nodes it passes.
+    let masked = thin_obstacle(0.503, 0.507).replace(
+        "[obstacle]\ntype = \"Box\"\nlo = [0.503]\nhi = [0.507]",
+        "[obstacle]\ntype = \"Union\"\nshapes = [{ type = \"Box\", lo = [0.3], hi = [0.49] }, \
+         { type = \"Box\", lo = [0.503], hi = [0.507] }, { type = \"Box\", lo = [0.52], hi = [0.7] }]",
+    );
+    assert!(masked.contains("Union"));
+    let e = Config::from_toml(&masked, &[]).unwrap().resolve().unwrap_err();
+    assert_eq!(e.key, "obstacle", "{e}");
     // A wall two nodes lie in holds at the nodes: nothing behind it reaches the target.
     let (problem, outcome) = common::solve(&thin_obstacle(0.485, 0.507), &[]);
     let xs = problem.grid.axis_coordinates(0);
@@ -796,4 +806,19 @@ tolerance = 0
         missed += (inside && v[n] > 0.0) as usize;
     }
     assert_eq!(missed, 0, "truly reachable nodes labelled unreachable");
+}
+
+#[test]
+fn a_forward_set_of_a_stencil_the_dilation_was_not_validated_for_is_no_outer_bound() {
+    // x' = 2 + u + d from [0, 1] for 6 s is [3, 22]; first-order Lax–Friedrichs lags further
+    // than a cell behind that front (16 reachable nodes missed at 161 nodes).
+    let text = line("forward_set", 0.0, 0.5, (25.0, 161), 6.0, 0.0)
+        .replace("[target]", "[initial]")
+        .replace("lo = [-0.1]\nhi = [0.1]", "lo = [0.0]\nhi = [1.0]")
+        .replace("b = [[1.0]]", "b = [[1.0]]\nc = [2.0]");
+    for (spatial, outer) in [("first", false), ("weno5", true)] {
+        let dir = scratch(&format!("forward_{spatial}"));
+        let report = solve_in(&dir, &text, &[&format!("scheme.spatial=\"{spatial}\"")], None).unwrap();
+        assert_eq!(report["problems"][0]["outer_bound"], outer, "{spatial}: {}", report["problems"][0]);
+    }
 }

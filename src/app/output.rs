@@ -257,6 +257,10 @@ impl ProblemReport {
             })
             .collect();
         let forward = problem.mode.forward();
+        // One cell of dilation covers the front's lag with WENO5 on every closed form measured;
+        // more dissipative stencils lag further (x' = 2 + u + d over 6 s, 161 nodes: first
+        // missed 16 reachable nodes, eno2 2), so they are no outer bound.
+        let validated_outer = s.spatial.name() == "weno5";
         let covers = match (outcome.converged, problem.stop.time_steps) {
             (true, _) => "infinite horizon",
             (false, crate::solve::problem::TimeSteps::Local) => "none",
@@ -305,7 +309,7 @@ impl ProblemReport {
             same_as: None,
             bounds_file: None,
             touches_boundary,
-            outer_bound: forward.then_some(face_contacts.is_empty() && outcome.dilated_cells > 0),
+            outer_bound: forward.then_some(face_contacts.is_empty() && outcome.dilated_cells > 0 && validated_outer),
             face_contacts,
             dilated_cells: outcome.dilated_cells,
             covers: covers.to_string(),

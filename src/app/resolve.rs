@@ -321,7 +321,8 @@ impl Config {
             return Err(Error::input(
                 "solve.infinite_horizon",
                 format!(
-                    "the converged answer needs a converging mode (not reach_set or forward_set) and solve.tolerance                      > 0; got mode {} with tolerance {}",
+                    "the converged answer needs a converging mode (not reach_set or forward_set) and solve.tolerance > 0; \
+                     got mode {} with tolerance {}",
                     mode.name(),
                     s.tolerance
                 ),

@@ -129,11 +129,20 @@ pub fn sample(
     }
     let margin = shape.lipschitz().map(|l| l * half_diagonal(grid));
     let method = if margin.is_some() { "nodes" } else { "nodes, unchecked" };
-    let note = SamplingNote { set: key.to_string(), method: method.to_string(), margin, wrapped: axes };
     if let Some(m) = margin {
-        if let Some(n) = hidden_feature(grid, &values, role, m) {
-            let mut x = vec![0.0; grid.ndim()];
-            grid.node(n, &mut x);
+        let at = |x: &[f64]| match axes.is_empty() {
+            true => shape.value_at(x, t) + shift,
+            false => over_images(grid, shape, &axes, x, t, 1) + shift,
+        };
+        let lipschitz = shape.lipschitz().unwrap_or(f64::INFINITY);
+        let found = hidden_feature(grid, &values, role, m)
+            .map(|n| {
+                let mut x = vec![0.0; grid.ndim()];
+                grid.node(n, &mut x);
+                x
+            })
+            .or_else(|| feature_on_an_edge(grid, &values, role, lipschitz, &at));
+        if let Some(x) = found {
             let what = match role {
                 Role::MayGrow => {
                     format!("the {key} has a feature thinner than a cell near x = {x:?}: no node lies in it")
@@ -154,7 +163,72 @@ pub fn sample(
             ));
         }
     }
-    Ok((values, note))
+    Ok((values, SamplingNote { set: key.to_string(), method: method.to_string(), margin, wrapped: axes }))
+}
+
+/// Points along each edge between two nodes, for [`feature_on_an_edge`] (every eighth).
+const EDGE_POINTS: usize = 7;
+
+/// A point on an edge between two unguarded nodes that lies on the guarded side by at least
+/// a tenth of the edge (times `L`): a wall across the edge that both nodes miss, even one
+/// beside another part of the set (which masks it from [`hidden_feature`]). A wall crossing a
+/// cell crosses one of its edges; the depth allowance keeps a large curved boundary that
+/// grazes an edge (sagitta `h²/8R`) from counting, so walls under about a third of a cell
+/// thick beside another part of the set can still pass.
+fn feature_on_an_edge(
+    grid: &Grid,
+    c: &[f64],
+    role: Role,
+    lipschitz: f64,
+    at: &(dyn Fn(&[f64]) -> f64 + Sync),
+) -> Option<Vec<f64>> {
+    let d = grid.ndim();
+    let (shape, strides, h) = (grid.shape(), grid.strides(), grid.spacing());
+    // The guarded side, by `depth` or more.
+    let deep = |v: f64, depth: f64| match role {
+        Role::MayGrow => v <= -depth,
+        Role::MayShrink => v >= depth,
+    };
+    let guarded = |v: f64| match role {
+        Role::MayGrow => v <= 0.0,
+        Role::MayShrink => v > 0.0,
+    };
+    (0..c.len()).into_par_iter().find_map_first(|n| {
+        if guarded(c[n]) {
+            return None;
+        }
+        let mut x = vec![0.0; d];
+        grid.node(n, &mut x);
+        let mut index = vec![0usize; d];
+        grid.unravel(n, &mut index);
+        for k in 0..d {
+            let next = match (index[k] + 1 == shape[k], grid.is_periodic(k)) {
+                (true, false) => continue,
+                (true, true) => n - index[k] * strides[k],
+                (false, _) => n + strides[k],
+            };
+            if guarded(c[next]) {
+                continue;
+            }
+            let depth = 0.1 * lipschitz * h[k];
+            // Along the edge c stays within L·h/2 of the nearer end: nothing deep enough there.
+            let nearest = match role {
+                Role::MayGrow => c[n].min(c[next]),
+                Role::MayShrink => -c[n].max(c[next]),
+            };
+            if nearest - lipschitz * 0.5 * h[k] > -depth {
+                continue;
+            }
+            let mut y = x.clone();
+            for j in 1..=EDGE_POINTS {
+                y[k] = x[k] + h[k] * j as f64 / (EDGE_POINTS + 1) as f64;
+                if deep(at(&y), depth) {
+                    return Some(y);
+                }
+            }
+        }
+        None
+    })
 }
 
 /// A node within `margin` of a part of the role's guarded side (the set for `MayGrow`, its
@@ -281,6 +355,12 @@ mod tests {
         // A gap between nodes in what must not grow is refused.
         let gap = crate::model::shape::Union { shapes: vec![Box::new(boxed(-1.0, 0.33)), Box::new(boxed(0.36, 2.0))] };
         assert!(sample(&g, &gap, 0.0, 0.0, Role::MayShrink, "constraint").is_err());
+        // Beside thick parts of the same obstacle, the wall is still found on its edge.
+        let masked = crate::model::shape::Union {
+            shapes: vec![Box::new(boxed(0.0, 0.25)), Box::new(boxed(0.32, 0.37)), Box::new(boxed(0.45, 0.7))],
+        };
+        let e = sample(&g, &masked, 0.0, 0.0, Role::MayGrow, "obstacle").unwrap_err();
+        assert!(e.message.contains("near x = [0.3"), "{e}");
         let (c, note) = sample(&g, &boxed(0.25, 0.55), 0.0, 0.0, Role::MayGrow, "obstacle").unwrap();
         assert_eq!(c.iter().filter(|v| **v <= 0.0).count(), 3);
         assert_eq!((note.method.as_str(), note.margin), ("nodes", Some(0.05)));

@@ -256,7 +256,7 @@ pub(crate) fn solve<D: Dynamics, T: Real>(
     // stops the values of unstable systems, which grow like the escaping trajectories' c, from
     // overflowing and leaking into the safe set through the stencils. Discretely it moves the
     // front when M is small: the config keeps M at or above the largest c on the grid.
-    let end = march.run(&mut v, elapsed, problem.value_cap, observer)?;
+    let mut end = march.run(&mut v, elapsed, problem.value_cap, observer)?;
     if let Some(tube) = march.tube.take() {
         v = tube;
     }
@@ -269,10 +269,15 @@ pub(crate) fn solve<D: Dynamics, T: Real>(
             if problem.stop.infinite_horizon { "solve.infinite_horizon" } else { "solve.time_steps" },
             format!(
                 "the {} did not converge within solve.horizon = {}, and the converged answer was asked for{}: raise \
-                 the horizon, or use uniform steps for a finite-horizon answer",
+                 the horizon, or {}",
                 problem.mode.set_words(),
                 problem.stop.horizon,
-                if local_steps { " (local steps mean something only converged)" } else { "" }
+                if local_steps { " (local steps mean something only converged)" } else { "" },
+                if local_steps {
+                    "use uniform steps for a finite-horizon answer"
+                } else {
+                    "set solve.infinite_horizon = false for the answer at the horizon"
+                }
             ),
         ));
     }
@@ -282,6 +287,10 @@ pub(crate) fn solve<D: Dynamics, T: Real>(
     let dilated_cells = if problem.mode.forward() { FORWARD_DILATION_CELLS } else { 0 };
     for _ in 0..dilated_cells {
         v = grid.min_over_neighbours(&v);
+    }
+    // A face the dilation reached is a face the answer reached.
+    if dilated_cells > 0 {
+        end.faces.see(grid, &v, end.tau);
     }
     let safe = v.par_iter().filter(|x| **x <= T::zero()).count();
     let touches_boundary = grid.face_axes(|n| v[n] <= T::zero());

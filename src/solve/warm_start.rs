@@ -385,12 +385,16 @@ pub fn prepare(warm: &WarmStart, problem: &Problem, policy: OnTighter) -> Result
     let within = warm.horizon <= problem.stop.horizon * (1.0 + 1e-12);
     let continuation = same_problem && change == BoundChange::Same && within && (!resampled || warm.converged);
     if problem.mode != Mode::Viability {
-        if continuation && !resampled {
+        // A forward result is dilated after its march, and faces it reached are not in the
+        // file: marching on from it would compound the dilation and forget the faces.
+        if continuation && !resampled && !problem.mode.forward() {
             let values = Values::F64(on_grid()?);
             return Ok((Some(Prepared::new(values, warm.horizon)), report(true, false, Some(warm.horizon), None)));
         }
         let why = if !same_problem {
             "it was solved for another problem (dynamics, target, scheme or precision differ, or unknown)".to_string()
+        } else if problem.mode.forward() && continuation {
+            "a forward result is dilated after its march (a march from it would dilate it again)".to_string()
         } else if change != BoundChange::Same {
             "it was solved for another disturbance bound".to_string()
         } else if !within {

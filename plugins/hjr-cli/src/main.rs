@@ -171,7 +171,21 @@ fn run(cli: Cli) -> hjr::Result<()> {
                         faces.join(", ")
                     );
                 }
-                if let (Some(t), false) = (p.active_threshold, p.converged) {
+                if p.outer_bound == Some(false) && p.face_contacts.is_empty() {
+                    eprintln!(
+                        "warning: {}: the {} is dilated by one cell against the scheme's front lag, which covers it \
+                         with scheme.spatial = \"weno5\" only ({} lags further): it may miss reachable nodes",
+                        p.name, p.set, p.scheme
+                    );
+                }
+                if p.covers == "none" {
+                    eprintln!(
+                        "warning: {}: local (pseudo-time) steps did not converge within solve.horizon, so the {} \
+                         answers no horizon at all: raise solve.horizon, or use uniform steps",
+                        p.name, p.set
+                    );
+                }
+                if let (Some(t), false, false) = (p.active_threshold, p.converged, p.covers == "none") {
                     eprintln!(
                         "warning: {}: not converged, and the march froze nodes moving less than {t:.2e} per step: \
                          its values may lie below the full march's and the set be larger; for a finite-horizon \
