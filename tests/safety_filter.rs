@@ -187,7 +187,7 @@ fn an_update_releases_the_level_by_its_rule() {
     let widened_both = |_: &[f64], d: &[f64]| d[0].abs() <= 1.5;
     let contracted = || {
         let mut c = Contraction::default();
-        assert_eq!(c.land(Release::Covered, 0, |_, _| true), Landing::default(), "nothing to release");
+        assert_eq!(c.land(Release::Covered, 0..0, |_, _| true), Landing::default(), "nothing to release");
         c.observe(-0.1, &[0.0], &[0.1], &bound, 1e-9); // inside: index 0
         c.observe(-0.4, &[0.5], &[1.2], &bound, 1e-9); // outside: index 1
         c.observe(-0.2, &[2.0], &[-0.5], &bound, 1e-9); // outside: index 2
@@ -196,15 +196,15 @@ fn an_update_releases_the_level_by_its_rule() {
     };
     // Covered: only a bound that holds both outside measurements, where they were taken.
     let mut c = contracted();
-    assert_eq!(c.land(Release::Covered, 3, widened_near), Landing { released: false, uncovered: 0 });
+    assert_eq!(c.land(Release::Covered, 0..3, widened_near), Landing { released: false, uncovered: 0 });
     assert_eq!((c.level(), c.contracted()), (-0.4, true));
-    assert_eq!(c.land(Release::Covered, 3, widened_both), Landing { released: true, uncovered: 0 });
+    assert_eq!(c.land(Release::Covered, 0..3, widened_both), Landing { released: true, uncovered: 0 });
     assert_eq!((c.level(), c.contracted()), (0.0, false));
     // Learned: an update that had not seen the last measurement keeps the level; one that
     // had releases it and says how many its bound still leaves outside.
     let mut c = contracted();
-    assert!(!c.land(Release::Learned, 2, widened_both).released);
-    assert_eq!(c.land(Release::Learned, 3, widened_near), Landing { released: true, uncovered: 1 });
+    assert!(!c.land(Release::Learned, 0..2, widened_both).released);
+    assert_eq!(c.land(Release::Learned, 0..3, widened_near), Landing { released: true, uncovered: 1 });
     assert_eq!((c.level(), c.contracted(), c.observed()), (0.0, false, 3));
 }
 

@@ -91,6 +91,13 @@ pub fn run(config: &Path, out: &Path, seed: Option<u64>, set: &[String], quiet: 
             s.failed_updates
         );
     }
+    if s.pinned_samples_max > 0 {
+        eprintln!(
+            "note: the GP's data kept up to {} samples past learning.max_samples = {}: their measurements had left \
+             the bound, and the update that releases the level must have learned them (updates.csv: pinned)",
+            s.pinned_samples_max, config.learning.max_samples
+        );
+    }
     if s.released_uncovered > 0 {
         eprintln!(
             "note: {} measurements that left the bound were still outside the learned bound that released the level \
@@ -128,11 +135,11 @@ fn write_log(w: &mut dyn Write, steps: &[Step]) -> std::io::Result<()> {
 }
 
 fn write_updates(w: &mut dyn Write, updates: &[UpdateRow]) -> std::io::Result<()> {
-    writeln!(w, "t_start,t_end,seconds,method,steps,safe_fraction,trigger,why")?;
+    writeln!(w, "t_start,t_end,seconds,method,steps,safe_fraction,trigger,why,samples,pinned,released")?;
     for u in updates {
         writeln!(
             w,
-            "{:.2},{:.3},{:.4},{},{},{:.5},{},\"{}\"",
+            "{:.2},{:.3},{:.4},{},{},{:.5},{},\"{}\",{},{},{}",
             u.t_start,
             u.t_end,
             u.seconds,
@@ -140,7 +147,10 @@ fn write_updates(w: &mut dyn Write, updates: &[UpdateRow]) -> std::io::Result<()
             u.steps,
             u.safe_fraction,
             u.trigger,
-            u.why.replace('"', "\"\"")
+            u.why.replace('"', "\"\""),
+            u.data.len(),
+            u.pinned,
+            u.released as u8
         )?;
     }
     Ok(())

@@ -77,6 +77,13 @@ pub fn run(config: &Quad10DConfig, out: &Path, quiet: bool) -> Result<()> {
             config.run.duration
         );
     }
+    if s.pinned_samples_max > 0 {
+        eprintln!(
+            "note: the GPs' data kept up to {} samples past learning.max_samples = {}: their measurements had left a \
+             subsystem's bound, and the update that releases its level must have learned them (updates.csv: pinned)",
+            s.pinned_samples_max, config.learning.max_samples
+        );
+    }
     if s.failed_updates > 0 {
         eprintln!(
             "note: {} subsystem updates failed (e.g. did not converge by solve.horizon: their sets could be too large) \
@@ -93,7 +100,7 @@ fn write_log(w: &mut dyn Write, steps: &[Step]) -> std::io::Result<()> {
     header.extend(states.iter().map(|s| s.to_string()));
     header.extend(["Sx", "Sy", "Tz", "Sx_perf", "Sy_perf", "Tz_perf", "ref_x", "ref_y", "ref_z"].map(String::from));
     header.extend(["wind_x", "wind_y", "wind_z"].map(String::from));
-    for what in ["value", "level", "override", "safe_lo", "safe_hi"] {
+    for what in ["value", "level", "override", "outside", "safe_lo", "safe_hi"] {
         header.extend(SUBSYSTEMS.iter().map(|s| format!("{what}_{s}")));
     }
     writeln!(w, "{}", header.join(","))?;
@@ -102,7 +109,7 @@ fn write_log(w: &mut dyn Write, steps: &[Step]) -> std::io::Result<()> {
         row.extend(s.x.iter().map(|v| format!("{v:.6}")));
         row.extend(s.u.iter().chain(&s.u_perf).chain(&s.reference).chain(&s.wind).map(|v| format!("{v:.6}")));
         row.extend(s.value.iter().chain(&s.level).map(|v| format!("{v:.6}")));
-        row.extend(s.overridden.iter().map(|&o| (o as u8).to_string()));
+        row.extend(s.overridden.iter().chain(&s.outside).map(|&o| (o as u8).to_string()));
         row.extend(s.safe_lo.iter().chain(&s.safe_hi).map(|v| format!("{v:.4}")));
         writeln!(w, "{}", row.join(","))?;
     }
@@ -110,11 +117,14 @@ fn write_log(w: &mut dyn Write, steps: &[Step]) -> std::io::Result<()> {
 }
 
 fn write_updates(w: &mut dyn Write, updates: &[UpdateRow]) -> std::io::Result<()> {
-    writeln!(w, "subsystem,trigger,t_start,t_end,bound_seconds,solve_seconds,steps,safe_fraction,failed,why")?;
+    writeln!(
+        w,
+        "subsystem,trigger,t_start,t_end,bound_seconds,solve_seconds,steps,safe_fraction,failed,why,samples,pinned,released"
+    )?;
     for u in updates {
         writeln!(
             w,
-            "{},{},{:.2},{:.3},{:.4},{:.4},{},{:.5},{},\"{}\"",
+            "{},{},{:.2},{:.3},{:.4},{:.4},{},{:.5},{},\"{}\",{},{},{}",
             u.subsystem,
             u.trigger,
             u.t_start,
@@ -124,7 +134,10 @@ fn write_updates(w: &mut dyn Write, updates: &[UpdateRow]) -> std::io::Result<()
             u.steps,
             u.safe_fraction,
             u.failed as u8,
-            u.why.replace('"', "\"\"")
+            u.why.replace('"', "\"\""),
+            u.data.len(),
+            u.pinned,
+            u.released as u8
         )?;
     }
     Ok(())

@@ -10,13 +10,14 @@
 
 use crate::config::{Clock, FilterRule, LearnConfig};
 use crate::controller::Observation;
+use crate::window::SampleWindow;
 use hjr::app::config::Config;
 use hjr::gp::model::{Component, GaussianProcessModel, Prior, Support};
 use hjr::gp::{GaussianProcess, Hyper, Samples, Settings};
 use hjr::model::shape::Shape;
 use hjr::numerics::field::DisturbanceBounds;
 use hjr::numerics::rng::SplitMix as Rng;
-use hjr::safety::contraction::Contraction;
+use hjr::safety::contraction::{Contraction, Landing};
 use hjr::safety::control::SafetyController;
 use hjr::safety::filter::SafetyFilter;
 use hjr::safety::measure::DisturbanceMeter;
@@ -59,6 +60,14 @@ pub struct UpdateRow {
     pub trigger: String,
     /// Why a failed update failed (empty otherwise).
     pub why: String,
+    /// Warm rows: the indices (among all measurements sampled) of the samples the update's
+    /// GP was fitted to, oldest first; empty on the others.
+    pub data: Vec<usize>,
+    /// Of those, how many a window of the newest `learning.max_samples` would have dropped:
+    /// pinned, their measurement having left the bound with no release since.
+    pub pinned: usize,
+    /// Whether its landing gave a contracted level back.
+    pub released: bool,
 }
 
 /// The run's figures (`summary.json`).
@@ -84,6 +93,10 @@ pub struct Summary {
     /// measurements outside, summed over those measurements: the learned bound treats them
     /// as noise. 0 under `"covered"`.
     pub released_uncovered: usize,
+    /// The most samples the GP's data held at once past the newest `learning.max_samples`:
+    /// those whose measurement had left the bound and that no update had released yet are
+    /// kept (pinned), so that the update that releases the level has learned them.
+    pub pinned_samples_max: usize,
     /// The most one control period can move `V` near the switch's edge, over every value
     /// function the run flew on: `filter.margin` below it is flagged.
     pub margin_needed: f64,
@@ -163,8 +176,10 @@ fn learned_bound(
     for &(z, d) in samples {
         s.push(&[z], d, 0.0)?;
     }
+    // The loop's window chose the data (pinned samples first, the oldest): the GP conditions
+    // on all of them, rather than cutting its own window of the newest.
     let settings =
-        Settings { confidence: learning.confidence, max_samples: learning.max_samples, seed, ..Settings::default() };
+        Settings { confidence: learning.confidence, max_samples: samples.len().max(1), seed, ..Settings::default() };
     // One update runs at a time, so holding the store through the fit blocks no one; a fit
     // that panicked left the store as it was, so a poisoned lock is still good.
     let mut store = hyper.lock().unwrap_or_else(std::sync::PoisonError::into_inner);
@@ -198,8 +213,10 @@ fn learned_bound(
 struct Pending {
     lands_at: f64,
     live: Arc<Live>,
-    /// The update's GP data were the first this many measurements.
-    learned_from: usize,
+    /// The indices of the measurements the update's GP data held.
+    data: Vec<usize>,
+    /// Its warm row in the ledger.
+    row: usize,
 }
 
 /// How far one control period can move `V` where the switch is about to engage (grid nodes
@@ -217,6 +234,65 @@ pub(crate) fn margin_needed(system: &System, live: &Live, margin: f64, dt: f64) 
         }
     }
     Ok(most)
+}
+
+/// Whether the loop can fly the safety config's model: the vertical vehicle `(z, vz)` its
+/// wind, reference and controllers are written for, a control set that holds the thrusts
+/// `[0, 1]` its controllers propose (the filter passes them unchanged inside the set), a
+/// start inside the constraint and the grid, and a reference the constraint allows at rest.
+fn flyable(config: &LearnConfig, system: &System, problem: &Problem, shape: &dyn Shape) -> Result<()> {
+    let dims = system.dims();
+    if (dims.state, dims.control, dims.disturbance) != (2, 1, 1) {
+        return Err(Error::input(
+            "safety",
+            format!("expected a vertical vehicle (2 states, 1 control, 1 disturbance), got {dims:?}"),
+        ));
+    }
+    let names = system.state_names();
+    if names != ["z", "vz"] {
+        return Err(Error::input(
+            "safety",
+            format!(
+                "expected the vertical vehicle's states (z, vz), which the loop's wind, reference and controllers \
+                 read as altitude and vertical speed; {} has ({})",
+                config.safety.display(),
+                names.join(", ")
+            ),
+        ));
+    }
+    if !(system.control().contains(&[0.0], 1e-9) && system.control().contains(&[1.0], 1e-9)) {
+        return Err(Error::input(
+            "safety",
+            format!(
+                "expected a control set that holds the thrusts 0 to 1 the loop's controllers propose, got {:?}",
+                system.control()
+            ),
+        ));
+    }
+    let start = config.run.start;
+    let grid = &problem.grid;
+    let on_grid = (0..2).all(|k| (grid.lo()[k]..=grid.hi()[k]).contains(&start[k]));
+    if !on_grid || shape.value(&start) > 0.0 {
+        return Err(Error::input(
+            "run.start",
+            format!(
+                "expected a start inside the constraint set and the grid of {}, got {start:?}",
+                config.safety.display()
+            ),
+        ));
+    }
+    for (key, z) in [("reference.low", config.reference.low), ("reference.high", config.reference.high)] {
+        if !(z.is_finite() && shape.value(&[z, 0.0]) <= 0.0) {
+            return Err(Error::input(
+                key,
+                format!(
+                    "expected an altitude the constraint set of {} holds at rest, got {z}",
+                    config.safety.display()
+                ),
+            ));
+        }
+    }
+    Ok(())
 }
 
 /// Whether `live`'s bound holds the disturbance `d` measured at `x`.
@@ -240,14 +316,20 @@ pub fn run(config: &LearnConfig, progress: &mut dyn FnMut(f64, f64)) -> Result<O
         .as_deref()
         .ok_or_else(|| Error::input("safety", "expected a viability config (with a [constraint])"))?;
     let (system, problem) = safety.resolve().map_err(within)?;
-    let dims = system.dims();
-    if (dims.state, dims.control, dims.disturbance) != (2, 1, 1) {
+    flyable(config, &system, &problem, shape)?;
+    let values = solve_initial(&system, &problem)?;
+    let at_start = problem.grid.interpolate(&values, &config.run.start);
+    if at_start > 0.0 {
         return Err(Error::input(
-            "safety",
-            format!("expected a vertical vehicle (2 states, 1 control, 1 disturbance), got {dims:?}"),
+            "run.start",
+            format!(
+                "expected a start inside the safe set of {}, but V({:?}) = {at_start:.4} > 0: from there no input \
+                 keeps the vehicle in the constraint set",
+                config.safety.display(),
+                config.run.start
+            ),
         ));
     }
-    let values = solve_initial(&system, &problem)?;
     let mut online = OnlineSafety::new(system.clone(), problem.clone(), values, true, config.learning.on_tighter)?;
     let mut live = online.live();
     let mut needed = margin_needed(&system, &live, config.filter.margin, config.run.control_period)?;
@@ -261,9 +343,9 @@ pub fn run(config: &LearnConfig, progress: &mut dyn FnMut(f64, f64)) -> Result<O
     let mut meter = DisturbanceMeter::new(learning.window)?;
     let mut contraction = Contraction::default();
     let mut contractions = 0usize;
-    let mut samples: Vec<(f64, f64)> = Vec::new();
+    let mut samples: SampleWindow<(f64, f64)> = SampleWindow::new(learning.max_samples);
     let mut pending: Option<Pending> = None;
-    let mut in_flight: Option<usize> = None; // realtime: solving, with data up to this measurement
+    let mut in_flight: Option<(Vec<usize>, usize)> = None; // realtime: solving, on these data (and pinned)
     let mut log = Vec::new();
     let mut ledger = Ledger::default();
     let dt = run.control_period;
@@ -276,26 +358,28 @@ pub fn run(config: &LearnConfig, progress: &mut dyn FnMut(f64, f64)) -> Result<O
     for k in 0..periods {
         let t = k as f64 * dt;
         // Updates land: modelled time (deterministic) or whenever they finish (realtime).
-        if let Some(p) = pending.as_ref().filter(|p| t >= p.lands_at) {
-            live = p.live.clone();
+        if let Some(p) = pending.take_if(|p| t >= p.lands_at) {
+            live = p.live;
             needed = needed.max(margin_needed(&system, &live, config.filter.margin, dt)?);
-            ledger.released_uncovered +=
-                contraction.land(learning.release, p.learned_from, |x, d| covers(&live, x, d)).uncovered;
-            pending = None;
+            let landing = contraction.land(learning.release, p.data.as_slice(), |x, d| covers(&live, x, d));
+            ledger.landed(p.row, landing);
         }
         if run.clock == Clock::Realtime {
             for event in online.poll() {
                 // A failed update ends too: the loop may request the next one.
-                let learned_from = in_flight.unwrap_or(0);
-                if matches!(event, Event::Swapped(_) | Event::Failed { .. }) {
-                    in_flight = None;
-                }
+                let swapped = matches!(event, Event::Swapped(_));
+                let ended = swapped || matches!(event, Event::Failed { .. });
+                let (data, pinned) = if ended { in_flight.take().unwrap_or_default() } else { Default::default() };
+                let row = ledger.rows.len();
                 ledger.record(event, t);
-                if online.live().version != live.version {
+                // The swap's own event lands it, with the data of the update in flight (a cold
+                // recompute's report may come in the same poll, before or after it).
+                if swapped {
                     live = online.live();
                     needed = needed.max(margin_needed(&system, &live, config.filter.margin, dt)?);
-                    ledger.released_uncovered +=
-                        contraction.land(learning.release, learned_from, |x, d| covers(&live, x, d)).uncovered;
+                    let landing = contraction.land(learning.release, data.as_slice(), |x, d| covers(&live, x, d));
+                    ledger.fitted(row, data, pinned);
+                    ledger.landed(row, landing);
                 }
             }
         }
@@ -331,42 +415,44 @@ pub fn run(config: &LearnConfig, progress: &mut dyn FnMut(f64, f64)) -> Result<O
         controller.learn(&obs, filtered.u[0], reward, &next)?;
         let mut trigger = None;
         if k % sample_stride == 0 && k >= learning.window {
-            samples.push((mid[0], d_meas));
-            if samples.len() > learning.max_samples {
-                samples.remove(0);
-            }
+            // The sample and the measurement share their index; one that leaves the bound is
+            // pinned in the window until a landing releases it.
+            let index = contraction.observed();
             if contraction.observe(filtered.value, &mid, &[d_meas], &bound, 1e-9) {
                 contractions += 1;
                 trigger = Some("contraction");
             }
+            samples.push(index, (mid[0], d_meas), |i| contraction.awaits_release(i));
         }
         if trigger.is_none() && k > 0 && k % refit_stride == 0 {
             trigger = Some("schedule");
         }
         let idle = pending.is_none() && in_flight.is_none() && !online.busy();
         if let (Some(trigger), true, true) = (trigger, idle, samples.len() >= 2) {
-            let (snapshot, settings, seed, store) = (samples.clone(), learning.clone(), run.seed, hyper.clone());
-            let learned_from = contraction.observed();
+            let snapshot = samples.snapshot();
+            let fitted = (snapshot.indices, snapshot.pinned);
+            let (data, settings, seed, store) = (snapshot.samples, learning.clone(), run.seed, hyper.clone());
             online.compare_cold = true;
-            if online.request(trigger, move |p: &Problem| learned_bound(&snapshot, &settings, seed, &store, p)) {
+            if online.request(trigger, move |p: &Problem| learned_bound(&data, &settings, seed, &store, p)) {
                 ledger.requested.push((trigger.to_string(), t));
                 match run.clock {
                     Clock::Deterministic | Clock::Measured => {
-                        let mut lands_at = None;
+                        let mut landing = None;
                         for event in online.wait() {
                             if let Event::Swapped(r) = &event {
-                                lands_at = Some(t + run.clock.latency(r, learning.seconds_per_step));
+                                landing =
+                                    Some((t + run.clock.latency(r, learning.seconds_per_step), ledger.rows.len()));
                             }
                             ledger.record(event, t);
                         }
-                        if let Some(lands_at) = lands_at {
-                            if let Some(row) = ledger.rows.iter_mut().rev().find(|r| r.method == "warm") {
-                                row.t_end = lands_at;
-                            }
-                            pending = Some(Pending { lands_at, live: online.live(), learned_from });
+                        if let Some((lands_at, row)) = landing {
+                            ledger.rows[row].t_end = lands_at;
+                            let (data, pinned) = fitted;
+                            ledger.fitted(row, data.clone(), pinned);
+                            pending = Some(Pending { lands_at, live: online.live(), data, row });
                         }
                     }
-                    Clock::Realtime => in_flight = Some(learned_from),
+                    Clock::Realtime => in_flight = Some(fitted),
                 }
             }
         }
@@ -401,6 +487,7 @@ pub fn run(config: &LearnConfig, progress: &mut dyn FnMut(f64, f64)) -> Result<O
     for event in online.wait() {
         ledger.record(event, run.duration);
     }
+    ledger.pinned_most = samples.pinned_most();
     let summary =
         summarize(&log, wind.shift_time, violations, &ledger, contractions, needed, wall.elapsed().as_secs_f64());
     let inside: Vec<f64> = (0..=2000)
@@ -424,6 +511,7 @@ struct Ledger {
     failed: usize,
     /// Measurements outside the old bound that a landing's release left outside the new one.
     released_uncovered: usize,
+    pinned_most: usize,
 }
 
 impl Ledger {
@@ -445,7 +533,30 @@ impl Ledger {
             }
         };
         let t_start = self.requested.iter().rev().find(|(name, _)| *name == trigger).map_or(t, |(_, at)| *at);
-        self.rows.push(UpdateRow { t_start, t_end: t, seconds, method, steps, safe_fraction, trigger, why });
+        self.rows.push(UpdateRow {
+            t_start,
+            t_end: t,
+            seconds,
+            method,
+            steps,
+            safe_fraction,
+            trigger,
+            why,
+            data: Vec::new(),
+            pinned: 0,
+            released: false,
+        });
+    }
+
+    /// The data warm row `row`'s GP was fitted to, and how many of them were pinned.
+    fn fitted(&mut self, row: usize, data: Vec<usize>, pinned: usize) {
+        (self.rows[row].data, self.rows[row].pinned) = (data, pinned);
+    }
+
+    /// Warm row `row`'s update landed with `landing`.
+    fn landed(&mut self, row: usize, landing: Landing) {
+        self.rows[row].released = landing.released;
+        self.released_uncovered += landing.uncovered;
     }
 }
 
@@ -482,6 +593,7 @@ fn summarize(
         failed_updates: ledger.failed,
         contractions,
         released_uncovered: ledger.released_uncovered,
+        pinned_samples_max: ledger.pinned_most,
         margin_needed: needed,
         steps: log.len(),
         wall_seconds,

@@ -15,6 +15,7 @@ pub mod quad10d;
 pub mod reference;
 pub mod sac;
 pub mod wind;
+pub mod window;
 
 pub use config::LearnConfig;
 pub use experiment::{run, Summary};

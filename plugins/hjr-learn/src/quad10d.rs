@@ -14,6 +14,7 @@ use crate::config::{Clock, Filter, FilterRule, Learning};
 use crate::experiment::rk4;
 use crate::lqr::{lqr, Lqr};
 use crate::wind::CornerWind;
+use crate::window::SampleWindow;
 use hjr::app::config::Config;
 use hjr::gp::model::{Component, GaussianProcessModel, Prior, Support};
 use hjr::gp::{GaussianProcess, Samples, Settings};
@@ -298,6 +299,9 @@ pub struct Step {
     pub value: [f64; 3],
     pub level: [f64; 3],
     pub overridden: [bool; 3],
+    /// Per subsystem: whether the step's GP sample left its live bound (and contracted its
+    /// level); false on steps without a sample.
+    pub outside: [bool; 3],
     /// Per subsystem: the positions the live set `{V ≤ level}` spans along its axis with the
     /// other states as they are (NaN when none).
     pub safe_lo: [f64; 3],
@@ -319,6 +323,14 @@ pub struct UpdateRow {
     pub failed: bool,
     /// Why a failed update failed (empty otherwise).
     pub why: String,
+    /// The indices (among all measurements sampled) of the samples the update's GPs were
+    /// fitted to, oldest first; empty for a failed one.
+    pub data: Vec<usize>,
+    /// Of those, how many a window of the newest `learning.max_samples` would have dropped:
+    /// pinned, their measurement having left some subsystem's bound with no release since.
+    pub pinned: usize,
+    /// Whether its landing gave the subsystem's contracted level back.
+    pub released: bool,
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize)]
@@ -348,6 +360,10 @@ pub struct Summary {
     pub landed_per_subsystem: [usize; 3],
     /// When updates land: `"deterministic"` or `"measured"`.
     pub clock: Clock,
+    /// The most samples the GPs' data held at once past the newest `learning.max_samples`:
+    /// those whose measurement had left a subsystem's bound and that no update had released
+    /// yet are kept (pinned), so that the update that releases the level has learned them.
+    pub pinned_samples_max: usize,
     /// Tracking RMSE (m, 3-D position) before the wind and after it started.
     pub rmse_before_wind: f64,
     pub rmse_after_wind: f64,
@@ -365,6 +381,16 @@ pub struct Outcome {
     pub wind_corner: [f64; 3],
 }
 
+/// A subsystem's update, solved and waiting for its modelled landing time.
+struct Pending {
+    lands_at: f64,
+    live: Arc<Live>,
+    /// The indices of the measurements its GPs' data held.
+    data: Vec<usize>,
+    /// Its row in the updates.
+    row: usize,
+}
+
 /// One subsystem's share of the loop.
 struct Part {
     sub: Subsystem,
@@ -372,6 +398,8 @@ struct Part {
     online: OnlineSafety,
     live: Arc<Live>,
     contraction: Contraction,
+    /// The figure-eight's axis it tracks (0: x, 1: y, 2: z).
+    axis: usize,
     regulator: Lqr,
     /// The input that holds the operating point (least squares of `G u = −f0`).
     hover: f64,
@@ -379,9 +407,9 @@ struct Part {
     /// reference's feedforward; 0 where it acts through other states (the lateral axes).
     accel: f64,
     control: (f64, f64),
-    /// An update solved and waiting for its modelled landing time, and the measurement count
-    /// its data held.
-    pending: Option<(f64, Arc<Live>, usize)>,
+    /// An update solved and waiting for its modelled landing time, with the indices of the
+    /// measurements its data held and its row.
+    pending: Option<Pending>,
     contractions: usize,
     overrides: usize,
     landed: usize,
@@ -465,6 +493,9 @@ fn learned_bound(
     problem: &Problem,
 ) -> Result<DisturbanceBounds> {
     let mut model = gp_model(learning, options, seed, Vec::new());
+    // The loop's window chose the data (pinned samples first, the oldest): the GPs condition
+    // on all of them, rather than cutting their own window of the newest.
+    model.settings.max_samples = samples.len().max(1);
     for &j in &sub.disturbances {
         let mut s = Samples::new(3);
         for (p, d) in samples {
@@ -496,6 +527,94 @@ fn safe_span(safety: &SafetyController, state: &[f64], level: f64) -> (f64, f64)
     }
 }
 
+/// The full state's positions `(px, py, pz)` and their speeds.
+const POSITIONS: [usize; 3] = [0, 4, 8];
+
+/// The figure-eight's axis subsystem `sub` tracks: its first state a position, its second
+/// (if any) that position's speed, which the LQR's target sets.
+fn tracked_axis(sub: &Subsystem) -> Result<usize> {
+    let axis = POSITIONS.iter().position(|&p| p == sub.states[0]);
+    match axis {
+        Some(a) if sub.states.len() < 2 || sub.states[1] == POSITIONS[a] + 1 => Ok(a),
+        _ => Err(Error::input(
+            "safety",
+            format!(
+                "subsystem {}: expected a position (px, py or pz) and its speed as the first states, got states {:?}",
+                sub.name, sub.states
+            ),
+        )),
+    }
+}
+
+/// Whether the demo can fly the safety config's model: the near-hover quadrotor's states
+/// (the wind, the figure-eight and the LQRs read positions and speeds by index), a start at
+/// rest on the figure-eight's `p(0)` inside the constraint and the grid, and a figure-eight
+/// the constraint holds all along (positions and speeds, level attitude).
+fn flyable(config: &Quad10DConfig, full: &System, shape: &dyn Shape, ranges: &[(f64, f64)]) -> Result<()> {
+    let dims = full.dims();
+    if (dims.state, dims.control, dims.disturbance) != (10, 3, 3) {
+        return Err(Error::input(
+            "safety",
+            format!("expected the near-hover quadrotor (10 states, 3 inputs, 3 disturbances), got {dims:?}"),
+        ));
+    }
+    let names = full.state_names();
+    let expected = ["px", "vx", "thx", "wx", "py", "vy", "thy", "wy", "pz", "vz"];
+    if names != expected {
+        return Err(Error::input(
+            "safety",
+            format!(
+                "expected the near-hover quadrotor's states ({}), got ({}) in {}",
+                expected.join(", "),
+                names.join(", "),
+                config.safety.display()
+            ),
+        ));
+    }
+    // On the figure-eight at `t`, level, at its speed or at rest.
+    let state = |t: f64, moving: bool| {
+        let [p, v, _] = config.reference.at(t);
+        let mut x = [0.0; 10];
+        for k in 0..3 {
+            (x[POSITIONS[k]], x[POSITIONS[k] + 1]) = (p[k], if moving { v[k] } else { 0.0 });
+        }
+        x
+    };
+    // (A NaN value is outside.)
+    let inside = |x: &[f64]| shape.value(x) <= 0.0;
+    let start = state(0.0, false);
+    let on_grid = start.iter().zip(ranges).all(|(x, &(lo, hi))| (lo..=hi).contains(x));
+    if !on_grid || !inside(&start) {
+        return Err(Error::input(
+            "reference",
+            format!(
+                "expected the start (at rest on the figure-eight's p(0) = {:?}) inside the constraint set and the \
+                 grid of {}",
+                [start[0], start[4], start[8]],
+                config.safety.display()
+            ),
+        ));
+    }
+    let lap = config.reference.period;
+    for i in 1..=400 {
+        let t = lap * i as f64 / 400.0;
+        let x = state(t, true);
+        if !inside(&x) {
+            return Err(Error::input(
+                "reference",
+                format!(
+                    "expected a figure-eight inside the constraint set of {}: at t = {t:.2} s it asks for position \
+                     {:.3?} at speed {:.3?}, outside it",
+                    config.safety.display(),
+                    [x[0], x[4], x[8]],
+                    [x[1], x[5], x[9]]
+                ),
+            ));
+        }
+    }
+    Ok(())
+}
+
 /// Runs the demo; `progress` is told the simulated time now and then.
 pub fn run(config: &Quad10DConfig, progress: &mut dyn FnMut(f64, f64)) -> Result<Outcome> {
     let wall = Instant::now();
@@ -517,18 +636,15 @@ pub fn run(config: &Quad10DConfig, progress: &mut dyn FnMut(f64, f64)) -> Result
         .as_deref()
         .ok_or_else(|| Error::input("safety", "expected a viability config (with a [constraint])"))?;
     let full = safety.dynamics.build().map_err(within)?;
-    let dims = full.dims();
-    if (dims.state, dims.control, dims.disturbance) != (10, 3, 3) {
-        return Err(Error::input(
-            "safety",
-            format!("expected the near-hover quadrotor (10 states, 3 inputs, 3 disturbances), got {dims:?}"),
-        ));
-    }
     let ranges: Vec<(f64, f64)> = safety.grid.lo.iter().zip(&safety.grid.hi).map(|(&l, &h)| (l, h)).collect();
+    flyable(config, &full, shape, &ranges)?;
     let jobs = safety.jobs().map_err(within)?;
     let (run, learning, wind, reference) = (&config.run, &config.learning, &config.wind, &config.reference);
     let dt = run.control_period;
     let start = reference.at(0.0)[0];
+    let mut x0 = [0.0; 10];
+    (x0[0], x0[4], x0[8]) = (start[0], start[1], start[2]);
+    let mut tracked = [false; 3];
     let mut parts: Vec<Part> = Vec::new();
     let mut solved: Vec<Vec<f64>> = Vec::new();
     for (n, job) in jobs.iter().enumerate() {
@@ -548,14 +664,40 @@ pub fn run(config: &Quad10DConfig, progress: &mut dyn FnMut(f64, f64)) -> Result
             None => crate::experiment::solve_initial(&job.system, &job.fine)?,
         };
         solved.push(values.clone());
-        let axis = sub.states[0];
+        let axis = tracked_axis(&sub)?;
+        if std::mem::replace(&mut tracked[axis], true) {
+            return Err(Error::input("safety", format!("subsystem {}: a second subsystem on the same axis", sub.name)));
+        }
+        let xs: Vec<f64> = sub.states.iter().map(|&s| x0[s]).collect();
+        let at_start = job.fine.grid.interpolate(&values, &xs);
+        if at_start > 0.0 {
+            return Err(Error::input(
+                "reference",
+                format!(
+                    "expected the start (at rest on the figure-eight's p(0) = {start:?}) inside subsystem {}'s safe \
+                     set of {}, but V = {at_start:.4} > 0 there: from there no input keeps the vehicle in the room",
+                    sub.name,
+                    config.safety.display()
+                ),
+            ));
+        }
         let mut op = vec![0.0; sub.states.len()];
-        op[0] = start[[0, 4, 8].iter().position(|&k| k == axis).unwrap_or(0)];
+        op[0] = start[axis];
         let key = format!("controller ({})", sub.name);
         let (regulator, hover, accel) = regulator(&job.system, &op, &config.controller, dt, &key)?;
+        // The LQR's input is clipped to the control set (the filter passes it unchanged
+        // inside the safe set): a box, or it could leave what the safe set was solved for.
         let control = match job.system.control() {
             SetShape::Box { lo, hi } => (lo[0], hi[0]),
-            _ => (f64::NEG_INFINITY, f64::INFINITY),
+            other => {
+                return Err(Error::input(
+                    "safety",
+                    format!(
+                        "subsystem {}: expected a box control set (the LQR's input is clipped to it), got {other:?}",
+                        sub.name
+                    ),
+                ))
+            }
         };
         let mut online = OnlineSafety::new(job.system.clone(), job.fine.clone(), values, true, learning.on_tighter)?;
         online.compare_cold = false;
@@ -568,6 +710,7 @@ pub fn run(config: &Quad10DConfig, progress: &mut dyn FnMut(f64, f64)) -> Result
             online,
             live,
             contraction: Contraction::default(),
+            axis,
             regulator,
             hover,
             control,
@@ -578,36 +721,43 @@ pub fn run(config: &Quad10DConfig, progress: &mut dyn FnMut(f64, f64)) -> Result
             margin_needed,
         });
     }
+    if tracked != [true; 3] {
+        return Err(Error::input(
+            "safety",
+            format!(
+                "expected one subsystem per axis (x, y, z) of the figure-eight, got {:?}",
+                parts.iter().map(|p| &p.sub.name).collect::<Vec<_>>()
+            ),
+        ));
+    }
     let filter = match config.filter.rule {
         FilterRule::Switch => SafetyFilter::switch(config.filter.margin),
         FilterRule::Qp => SafetyFilter::minimally_invasive(config.filter.margin),
     };
     let mut rng = Rng::new(run.seed ^ 0x10D);
     let mut meter = DisturbanceMeter::new(learning.window)?;
-    let mut samples: Vec<([f64; 3], [f64; 3])> = Vec::new();
-    let mut x = [0.0; 10];
-    (x[0], x[4], x[8]) = (start[0], start[1], start[2]);
+    let mut samples: SampleWindow<([f64; 3], [f64; 3])> = SampleWindow::new(learning.max_samples);
+    let mut measured = 0usize;
+    let mut x = x0;
     let periods = (run.duration / dt).round() as usize;
     let sample_stride = ((learning.sample_every / dt).round() as usize).max(1);
     let refit_stride = ((learning.refit_every / dt).round() as usize).max(1);
-    let (mut log, mut rows) = (Vec::with_capacity(periods), Vec::new());
+    let (mut log, mut rows): (Vec<Step>, Vec<UpdateRow>) = (Vec::with_capacity(periods), Vec::new());
     let mut violations = 0;
     let mut round_seconds: Vec<f64> = Vec::new();
     for k in 0..periods {
         let t = k as f64 * dt;
         for part in parts.iter_mut() {
-            if let Some((lands_at, _, _)) = &part.pending {
-                if t >= *lands_at {
-                    let (_, live, learned_from) = part.pending.take().expect("checked above");
-                    part.landed += 1;
-                    let needed = crate::experiment::margin_needed(&part.system, &live, config.filter.margin, dt)?;
-                    part.margin_needed = part.margin_needed.max(needed);
-                    part.live = live;
-                    let live = part.live.clone();
-                    part.contraction.land(learning.release, learned_from, |xs, d| {
-                        live.problem.disturbance.at_point(&live.problem.grid, xs).contains(d, 1e-9)
-                    });
-                }
+            if let Some(p) = part.pending.take_if(|p| t >= p.lands_at) {
+                part.landed += 1;
+                let needed = crate::experiment::margin_needed(&part.system, &p.live, config.filter.margin, dt)?;
+                part.margin_needed = part.margin_needed.max(needed);
+                part.live = p.live;
+                let live = part.live.clone();
+                let landing = part.contraction.land(learning.release, p.data.as_slice(), |xs, d| {
+                    live.problem.disturbance.at_point(&live.problem.grid, xs).contains(d, 1e-9)
+                });
+                rows[p.row].released = landing.released;
             }
         }
         let [p_ref, v_ref, a_ref] = reference.at(t);
@@ -616,7 +766,7 @@ pub fn run(config: &Quad10DConfig, progress: &mut dyn FnMut(f64, f64)) -> Result
         let (mut safe_lo, mut safe_hi) = ([f64::NAN; 3], [f64::NAN; 3]);
         for (i, part) in parts.iter_mut().enumerate() {
             let xs: Vec<f64> = part.sub.states.iter().map(|&s| x[s]).collect();
-            let axis = [0, 4, 8].iter().position(|&a| a == part.sub.states[0]).unwrap_or(i);
+            let axis = part.axis;
             let mut target = vec![0.0; xs.len()];
             target[0] = p_ref[axis];
             if target.len() > 1 {
@@ -650,36 +800,48 @@ pub fn run(config: &Quad10DConfig, progress: &mut dyn FnMut(f64, f64)) -> Result
         let d_meas = meter.push(&full, &before, &step_u, &x, dt)?;
         let mid: Vec<f64> = before.iter().zip(&x).map(|(a, b)| 0.5 * (a + b)).collect();
         let mut contracted = false;
+        let mut outside = [false; 3];
         if k % sample_stride == 0 && k >= learning.window {
-            samples.push(([mid[0], mid[4], mid[8]], [d_meas[0], d_meas[1], d_meas[2]]));
-            if samples.len() > learning.max_samples {
-                samples.remove(0);
-            }
+            // Every subsystem observes every sample: the sample's index is each one's
+            // measurement index. One that leaves any subsystem's bound is pinned in the
+            // window until that subsystem's level is released.
+            let index = measured;
+            measured += 1;
             for (i, part) in parts.iter_mut().enumerate() {
+                debug_assert_eq!(part.contraction.observed(), index);
                 let xs: Vec<f64> = part.sub.states.iter().map(|&s| mid[s]).collect();
                 let ds: Vec<f64> = part.sub.disturbances.iter().map(|&j| d_meas[j]).collect();
                 let bound = part.live.problem.disturbance.at_point(&part.live.problem.grid, &xs);
                 if part.contraction.observe(value[i], &xs, &ds, &bound, 1e-9) {
                     part.contractions += 1;
                     contracted = true;
+                    outside[i] = true;
                 }
             }
+            let sample = ([mid[0], mid[4], mid[8]], [d_meas[0], d_meas[1], d_meas[2]]);
+            samples.push(index, sample, |i| parts.iter().any(|p| p.contraction.awaits_release(i)));
         }
         let scheduled = k > 0 && k % refit_stride == 0;
         let idle = parts.iter().all(|p| p.pending.is_none() && !p.online.busy());
         if (contracted || scheduled) && idle && samples.len() >= 2 {
             let trigger = if contracted { "contraction" } else { "schedule" };
             let mut slowest: f64 = 0.0;
+            let snapshot = samples.snapshot();
             // Every subsystem's update starts before any is waited for: they run in parallel.
             for part in parts.iter_mut() {
-                let (snapshot, settings, options, seed, sub, ranges) =
-                    (samples.clone(), learning.clone(), config.gp.clone(), run.seed, part.sub.clone(), ranges.clone());
+                let (data, settings, options, seed, sub, ranges) = (
+                    snapshot.samples.clone(),
+                    learning.clone(),
+                    config.gp.clone(),
+                    run.seed,
+                    part.sub.clone(),
+                    ranges.clone(),
+                );
                 part.online.request(trigger, move |p: &Problem| {
-                    learned_bound(&snapshot, &settings, &options, seed, &sub, &ranges, p)
+                    learned_bound(&data, &settings, &options, seed, &sub, &ranges, p)
                 });
             }
             for part in parts.iter_mut() {
-                let learned_from = part.contraction.observed();
                 for event in part.online.wait() {
                     match event {
                         Event::Swapped(r) => {
@@ -696,8 +858,16 @@ pub fn run(config: &Quad10DConfig, progress: &mut dyn FnMut(f64, f64)) -> Result
                                 safe_fraction: r.safe_fraction,
                                 failed: false,
                                 why: String::new(),
+                                data: snapshot.indices.clone(),
+                                pinned: snapshot.pinned,
+                                released: false,
                             });
-                            part.pending = Some((lands_at, part.online.live(), learned_from));
+                            part.pending = Some(Pending {
+                                lands_at,
+                                live: part.online.live(),
+                                data: snapshot.indices.clone(),
+                                row: rows.len() - 1,
+                            });
                         }
                         Event::Failed { trigger, error } => {
                             rows.push(UpdateRow {
@@ -711,6 +881,9 @@ pub fn run(config: &Quad10DConfig, progress: &mut dyn FnMut(f64, f64)) -> Result
                                 safe_fraction: f64::NAN,
                                 failed: true,
                                 why: error.to_string(),
+                                data: Vec::new(),
+                                pinned: 0,
+                                released: false,
                             });
                         }
                         Event::Cold(_) => {}
@@ -729,6 +902,7 @@ pub fn run(config: &Quad10DConfig, progress: &mut dyn FnMut(f64, f64)) -> Result
             value,
             level,
             overridden,
+            outside,
             safe_lo,
             safe_hi,
         });
@@ -775,6 +949,7 @@ pub fn run(config: &Quad10DConfig, progress: &mut dyn FnMut(f64, f64)) -> Result
         unmoved_updates: rows.iter().filter(|r| !r.failed && r.steps == 0).count(),
         landed_per_subsystem: per(&|p| p.landed),
         clock: run.clock,
+        pinned_samples_max: samples.pinned_most(),
         rmse_before_wind: rmse(&mut log.iter().filter(|s| s.t < wind.start_time)),
         rmse_after_wind: rmse(&mut log.iter().filter(|s| s.t >= wind.start_time)),
         steps: log.len(),

@@ -93,6 +93,121 @@ fn sac_learns_under_the_filter_and_a_seed_fixes_its_run() {
     assert!(proposals.iter().all(|u| (0.0..=1.0).contains(u)));
 }
 
+/// The GP samples of a 2-D run, from its log (a sample every `sample_every`, from the
+/// `window`-th step on): `(step, left the live bound)`, by measurement index.
+fn samples_of(out: &hjr_learn::experiment::Outcome, c: &LearnConfig) -> Vec<(usize, bool)> {
+    let stride = ((c.learning.sample_every / c.run.control_period).round() as usize).max(1);
+    (0..out.steps.len())
+        .filter(|&k| k % stride == 0 && k >= c.learning.window)
+        .map(|k| {
+            let s = &out.steps[k];
+            (k, !(s.d_lo - 1e-9..=s.d_hi + 1e-9).contains(&s.d_meas))
+        })
+        .collect()
+}
+
+/// Issue 25, case 6: with a window of 40 samples (2 s) the update requested at 20 s had lost
+/// the measurements of 14.95–15.05 s that contracted the level, its bound there was still the
+/// calm one, and it released the level all the same. A release must come from an update whose
+/// GP data held every measurement that left the bound; the window keeps (pins) those until
+/// then, so releases still happen.
+#[test]
+fn a_release_comes_from_an_update_fitted_to_every_measurement_that_left_the_bound() {
+    let c = config(&[PD, "learning.max_samples=40"]);
+    let out = run(&c, &mut |_, _| {}).unwrap();
+    let samples = samples_of(&out, &c);
+    let warm: Vec<_> = out.updates.iter().filter(|u| u.method == "warm").collect();
+    // An update lands at the first step at or after `t_end`, before that step's sample.
+    let landing_step = |t_end: f64| (0..out.steps.len()).find(|&k| k as f64 * c.run.control_period >= t_end);
+    let released: Vec<_> = warm.iter().filter(|u| u.released).collect();
+    let mut from = 0;
+    for u in &released {
+        let k = landing_step(u.t_end).expect("it landed in the run");
+        assert!(out.steps[k - 1].level < 0.0, "released at {:.2} s, but the level was not contracted", u.t_end);
+        let left: Vec<usize> =
+            (0..samples.len()).filter(|&i| samples[i].1 && (from..k).contains(&samples[i].0)).collect();
+        assert!(!left.is_empty(), "a release at {:.2} s with nothing outside", u.t_end);
+        for i in left {
+            assert!(
+                u.data.contains(&i),
+                "the update requested at {:.2} s released the level at {:.2} s, but its data did not hold \
+                 measurement {i} ({:.2} s), which had left the bound",
+                u.t_start,
+                out.steps[k].t,
+                out.steps[samples[i].0].t
+            );
+        }
+        from = k;
+    }
+    // Every return of the level to 0 in the log is one of those landings.
+    for k in 1..out.steps.len() {
+        if out.steps[k - 1].level < 0.0 && out.steps[k].level == 0.0 {
+            assert!(released.iter().any(|u| landing_step(u.t_end) == Some(k)), "an unlisted release at step {k}");
+        }
+    }
+    assert!(!released.is_empty(), "the level must come back: {:?}", out.summary);
+    // Each update's GP data are its window: the newest 40, and besides them only pinned
+    // samples, counted in the update and the summary.
+    for u in &warm {
+        let newest = *u.data.last().unwrap();
+        assert_eq!(u.data.iter().filter(|&&i| i + 40 <= newest).count(), u.pinned, "{:?}", u.data);
+        assert!(u.data.len() <= 40 + u.pinned);
+    }
+    // The situation of the issue: a release that needed a measurement a window of the newest
+    // 40 had dropped.
+    assert!(warm.iter().any(|u| u.released && u.pinned > 0), "no release needed a pinned sample");
+    assert!(out.summary.pinned_samples_max > 0, "{:?}", out.summary);
+    assert_eq!(out.summary.violations, 0);
+}
+
+/// Issue 25, case 7: the 2-D loop flew the double integrator's safe set as if its states were
+/// the quadrotor's altitude and speed (500 violations in 500 steps). A safety config the loop
+/// cannot fly, a start outside its constraint or its safe set, and a reference its constraint
+/// forbids are refused, naming the key.
+#[test]
+fn the_2d_loop_refuses_a_safety_config_it_cannot_fly() {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
+    let other = format!("safety=\"{}\"", root.join("examples/configs/double_integrator.toml").display());
+    let cases: [(&[&str], &str, &str); 6] = [
+        (&[&other, "run.duration=5.0", "wind.shift_time=4.0"], "safety", "(z, vz)"),
+        (
+            &[r#"safety_set=["grid.shape=[61,61]", 'dynamics.control={ type = "Box", lo = [0.0], hi = [0.8] }']"#],
+            "safety",
+            "thrusts 0 to 1",
+        ),
+        (&["run.start=[0.2, 0.0]"], "run.start", "constraint"),
+        (&["run.start=[1.5, 9.0]"], "run.start", "grid"),
+        // Inside the constraint (vz is free), but falling too fast to stop above the floor.
+        (&["run.start=[0.5, -3.5]"], "run.start", "safe set"),
+        (&["reference.high=3.0"], "reference.high", "constraint"),
+    ];
+    for (set, key, words) in cases {
+        let e = match run(&config(set), &mut |_, _| {}) {
+            Err(e) => e,
+            Ok(out) => panic!("{set:?}: flew ({:?})", out.summary),
+        };
+        assert_eq!((e.exit_code(), e.key.as_str()), (2, key), "{set:?}: {e}");
+        assert!(e.to_string().contains(words), "{set:?}: {e}");
+    }
+}
+
+/// The README's configuration (`learn_quad2d.toml` as it is: SAC, 240 s of training, the fan
+/// to 300 s, the 101² grid), seed 2, meets the README's targets: no violation, overrides in
+/// the last tenth of training at most half the first tenth's, `rmse_late ≤ 0.5 · rmse_early`.
+/// (Seed 2 rather than 0: seed 0 meets the override target by 0.25 points, 21.7 % → 10.6 %,
+/// and SAC's products go through `gemm`, whose kernels differ between CPUs.)
+#[test]
+fn sac_learns_to_the_readmes_targets_on_its_configuration() {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
+    let set = [format!("safety=\"{}\"", root.join("examples/configs/quad2d.toml").display()), "run.seed=2".into()];
+    let c = LearnConfig::from_file(&root.join("examples/configs/learn_quad2d.toml"), &set).unwrap();
+    let s = run(&c, &mut |_, _| {}).unwrap().summary;
+    eprintln!("{s:?}");
+    assert_eq!(s.violations, 0, "{s:?}");
+    assert!(s.override_fraction_last_tenth <= 0.5 * s.override_fraction_first_tenth, "overrides: {s:?}");
+    assert!(s.rmse_late <= 0.5 * s.rmse_early, "tracking: {s:?}");
+}
+
 #[test]
 fn bad_configs_name_their_key() {
     let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
@@ -120,16 +235,20 @@ fn bad_configs_name_their_key() {
 /// The 10-D demo before its wind (the first 12 s on the demo's 17^4, 17^4, 41^2 grids): the
 /// LQR per subsystem flies the figure-eight inside the room, every subsystem's first update
 /// keeps a safe set, and a run is fixed by its seed.
-/// The 10-D demo on its default (small) grid, with `set` overrides.
-fn quad10d(set: &[&str]) -> hjr_learn::quad10d::Outcome {
+/// The 10-D demo's config on its default (small) grid, with `set` overrides.
+fn quad10d_config(set: &[&str]) -> hjr_learn::quad10d::Quad10DConfig {
     let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
     let text = std::fs::read_to_string(root.join("examples/configs/learn_quad10d.toml")).unwrap();
     let mut table = hjr::app::config::parse_table(&text).unwrap();
     table
         .insert("safety".into(), toml::Value::String(root.join("examples/configs/quad10d.toml").display().to_string()));
     let set: Vec<String> = set.iter().map(|s| s.to_string()).collect();
-    let config = hjr_learn::quad10d::Quad10DConfig::from_table(table, &set).unwrap();
-    hjr_learn::quad10d::run(&config, &mut |_, _| {}).unwrap()
+    hjr_learn::quad10d::Quad10DConfig::from_table(table, &set).unwrap()
+}
+
+/// The 10-D demo on its default (small) grid, with `set` overrides.
+fn quad10d(set: &[&str]) -> hjr_learn::quad10d::Outcome {
+    hjr_learn::quad10d::run(&quad10d_config(set), &mut |_, _| {}).unwrap()
 }
 
 #[test]
@@ -241,5 +360,89 @@ fn bad_gp_options_of_the_10d_demo_name_their_key() {
         let table = hjr::app::config::parse_table(&text).unwrap();
         let e = hjr_learn::quad10d::Quad10DConfig::from_table(table, &[set.to_string()]).unwrap_err();
         assert_eq!(e.key, key, "{set}: {e}");
+    }
+}
+
+/// Issue 25, case 6 in the 10-D demo: with a window of 10 samples (2 s), each subsystem's
+/// level comes back only with an update whose GP data held every measurement that left that
+/// subsystem's bound since its last release; pinned samples keep them in the window (the
+/// update of 20 s releases x and z on measurements of about 13 s).
+#[test]
+fn a_10d_release_comes_from_an_update_fitted_to_every_measurement_that_left_the_bound() {
+    let config = quad10d_config(&[
+        "run.duration=24.0",
+        "wind.start_time=10.0",
+        "learning.refit_every=5.0",
+        "learning.max_samples=10",
+    ]);
+    let out = hjr_learn::quad10d::run(&config, &mut |_, _| {}).unwrap();
+    let (dt, learning) = (config.run.control_period, &config.learning);
+    let stride = ((learning.sample_every / dt).round() as usize).max(1);
+    let sampled: Vec<usize> = (0..out.steps.len()).filter(|&k| k % stride == 0 && k >= learning.window).collect();
+    let landing_step = |t_end: f64| (0..out.steps.len()).find(|&k| k as f64 * dt >= t_end);
+    let mut releases = 0;
+    for (i, name) in ["x", "y", "z"].iter().enumerate() {
+        let released: Vec<_> = out.updates.iter().filter(|u| u.subsystem == *name && u.released).collect();
+        let mut from = 0;
+        for u in &released {
+            let k = landing_step(u.t_end).expect("it landed in the run");
+            assert!(out.steps[k - 1].level[i] < 0.0, "{name}: released at {:.2} s, not contracted", u.t_end);
+            let left: Vec<usize> = (0..sampled.len())
+                .filter(|&j| out.steps[sampled[j]].outside[i] && (from..k).contains(&sampled[j]))
+                .collect();
+            assert!(!left.is_empty(), "{name}: a release at {:.2} s with nothing outside", u.t_end);
+            for j in left {
+                assert!(
+                    u.data.contains(&j),
+                    "{name}: the update requested at {:.2} s released the level, but its data did not hold \
+                     measurement {j} ({:.2} s), which had left the bound",
+                    u.t_start,
+                    out.steps[sampled[j]].t
+                );
+            }
+            from = k;
+        }
+        for k in 1..out.steps.len() {
+            if out.steps[k - 1].level[i] < 0.0 && out.steps[k].level[i] == 0.0 {
+                assert!(released.iter().any(|u| landing_step(u.t_end) == Some(k)), "{name}: unlisted release at {k}");
+            }
+        }
+        releases += released.len();
+    }
+    assert!(releases > 0, "a level must come back: {:?}", out.summary);
+    assert!(out.summary.pinned_samples_max > 0, "{:?}", out.summary);
+    assert!(out.updates.iter().any(|u| u.released && u.pinned > 0), "no release needed a pinned sample");
+    assert_eq!(out.summary.violations, 0, "{:?}", out.summary);
+}
+
+/// Issue 25, case 7 in the 10-D demo: a safety config of another model, a start (at rest on
+/// the figure-eight's `p(0)`) outside the room, and a figure-eight that leaves it are refused,
+/// naming the key, before any solve.
+#[test]
+fn the_10d_demo_refuses_a_safety_config_it_cannot_fly() {
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
+    let quad2d = root.join("examples/configs/quad2d.toml").display().to_string();
+    for (set, key, words) in [
+        (vec![], "safety", "10 states"),
+        (vec!["reference.centre=[0.0, 0.0, 0.5]"], "reference", "the start"),
+        // From 0.9 m (inside) up to 2.9 m, above the ceiling; and out through the x walls.
+        (
+            vec!["reference.centre=[0.0, 0.0, 1.9]", "reference.size=[1.6, 1.4, 1.0]"],
+            "reference",
+            "it asks for position",
+        ),
+        (vec!["reference.size=[2.6, 1.4, 0.5]"], "reference", "it asks for position"),
+    ] {
+        let mut config = quad10d_config(&set);
+        if set.is_empty() {
+            config.safety = quad2d.clone().into();
+            config.grid = None;
+        }
+        let e = match hjr_learn::quad10d::run(&config, &mut |_, _| {}) {
+            Err(e) => e,
+            Ok(out) => panic!("{set:?}: flew ({:?})", out.summary),
+        };
+        assert_eq!((e.exit_code(), e.key.as_str()), (2, key), "{set:?}: {e}");
+        assert!(e.to_string().contains(words), "{set:?}: {e}");
     }
 }
