@@ -294,6 +294,12 @@ fn a_time_varying_problem_refuses_a_warm_start_even_from_its_own_solve() {
         assert_eq!((e.key.as_str(), e.exit_code()), ("--warm-start", 2), "{mode}: {e}");
         assert!(e.message.contains("time-varying"), "{mode}: {e}");
     }
+    // A start from another problem is refused too, not silently dropped under `cold`.
+    let still = line_job(Mode::Reach, 0.5);
+    let other = solve_job(&still, None, OnTighter::Cold, &mut Silent).unwrap();
+    let moving_tube = line_job_with(Mode::Reach, 0.5, &[moving]);
+    let e = solve_job(&moving_tube, Some(&warm_from(&other)), OnTighter::Cold, &mut Silent).err().expect("refused");
+    assert_eq!(e.key, "--warm-start", "{e}");
     // The same start of the still tube continues its march.
     let still = line_job(Mode::Reach, 0.5);
     let first = solve_job(&still, None, OnTighter::Cold, &mut Silent).unwrap();

@@ -47,6 +47,14 @@ pub fn solve_job(
 ) -> Result<Solved> {
     let first = job.coarse.first().unwrap_or(&job.fine);
     let (mut start, warm_report) = match warm {
+        // Refused whatever the start (the README's promise), not only when one is used: a
+        // time-varying problem starts from its set at the horizon.
+        Some(_) if first.time_varying.is_some() => {
+            return Err(Error::input(
+                "--warm-start",
+                "a time-varying problem starts from its set at the horizon: it has no warm start",
+            ))
+        }
         Some(w) => {
             let (values, report) = prepare(w, first, policy)?;
             (values, Some(report))

@@ -433,9 +433,12 @@ impl<T: Real> Limits<T> {
             Ok(sample(grid, shape, t, shift, role, key)?.0)
         };
         let set_shape = tv.and_then(|t| t.set.as_deref());
+        // `c` at the step's end is read only at the start (dt = 0) and by the modes that clip
+        // at it; viability and avoid read the set swept over the step instead.
+        let end_read = dt == 0.0 || !matches!(problem.mode, Mode::Viability | Mode::Avoid);
         let moved = match set_shape {
-            Some(shape) => Some(evaluate(shape, problem.mode.set_key(), end, 0.0)?),
-            None => None,
+            Some(shape) if end_read => Some(evaluate(shape, problem.mode.set_key(), end, 0.0)?),
+            _ => None,
         };
         let set = moved.as_deref().unwrap_or(&problem.set_values);
         // `c` over the whole step, widened by `widen` (+1: where it was largest, −1: smallest).

@@ -178,6 +178,13 @@ fn run(cli: Cli) -> hjr::Result<()> {
                         p.name, p.set, p.scheme
                     );
                 }
+                for s in p.sampling.iter().filter(|s| s.margin.is_none()) {
+                    eprintln!(
+                        "warning: {}: the {} shape has no Lipschitz constant, so features thinner than a cell could \
+                         not be checked: a wall no node lies in would be lost",
+                        p.name, s.set
+                    );
+                }
                 if p.covers == "none" {
                     eprintln!(
                         "warning: {}: local (pseudo-time) steps did not converge within solve.horizon, so the {} \
