@@ -9,45 +9,54 @@ fn closed_form_safe(x1: f64, x2: f64, a: f64) -> bool {
     x1.abs() <= 1.0 && x1 + x2.max(0.0).powi(2) / (2.0 * a) <= 1.0 && x1 - x2.min(0.0).powi(2) / (2.0 * a) >= -1.0
 }
 
-fn misclassified_share(overrides: &[&str], a: f64) -> f64 {
+/// Nodes whose label differs from the closed form, and of them the optimistic ones (labelled
+/// safe, truly unsafe).
+fn misclassified(overrides: &[&str], a: f64) -> (usize, usize) {
     let (problem, outcome) = solve(&example("double_integrator.toml"), overrides);
     let v = outcome.values.to_f64();
     let grid = &problem.grid;
     let mut x = [0.0; 2];
-    let wrong = (0..grid.len())
-        .filter(|&n| {
-            grid.node(n, &mut x);
-            (v[n] <= 0.0) != closed_form_safe(x[0], x[1], a)
-        })
-        .count();
-    let share = wrong as f64 / grid.len() as f64;
-    eprintln!("{overrides:?}: {wrong} of {} nodes misclassified ({:.3}%)", grid.len(), 100.0 * share);
-    share
+    let (mut wrong, mut optimistic) = (0, 0);
+    for (n, &value) in v.iter().enumerate() {
+        grid.node(n, &mut x);
+        let truth = closed_form_safe(x[0], x[1], a);
+        if (value <= 0.0) != truth {
+            wrong += 1;
+            optimistic += !truth as usize;
+        }
+    }
+    eprintln!("{overrides:?}: {wrong} of {} nodes misclassified, {optimistic} optimistic", grid.len());
+    (wrong, optimistic)
 }
 
 #[test]
 fn weno5_safe_set_matches_the_closed_form() {
-    let share = misclassified_share(&[], 0.8);
-    assert!(share <= 0.005, "misclassified {:.3}% of nodes", 100.0 * share);
+    // Measured: 7 of 40,401 (0.017 %), none optimistic; a small margin for rounding.
+    let (wrong, optimistic) = misclassified(&[], 0.8);
+    assert!(wrong <= 10 && optimistic == 0, "{wrong} of 40,401 misclassified, {optimistic} optimistic");
 }
 
 #[test]
 fn a_larger_disturbance_shrinks_the_set_as_the_closed_form_says() {
-    let share = misclassified_share(&["disturbance.lo=[-0.5]", "disturbance.hi=[0.5]"], 0.5);
-    assert!(share <= 0.005, "misclassified {:.3}% of nodes", 100.0 * share);
+    // Measured: 15, none optimistic.
+    let (wrong, optimistic) = misclassified(&["disturbance.lo=[-0.5]", "disturbance.hi=[0.5]"], 0.5);
+    assert!(wrong <= 20 && optimistic == 0, "{wrong} of 40,401 misclassified, {optimistic} optimistic");
 }
 
 #[test]
 fn local_dissipation_and_f32_agree_with_the_closed_form() {
-    let share = misclassified_share(&["scheme.dissipation=local", "precision=f32", "grid.shape=[101,101]"], 0.8);
-    assert!(share <= 0.01, "misclassified {:.3}% of nodes", 100.0 * share);
+    let (wrong, optimistic) =
+        misclassified(&["scheme.dissipation=local", "precision=f32", "grid.shape=[101,101]"], 0.8);
+    // Measured: 3 of 10,201, none optimistic.
+    assert!(wrong <= 5 && optimistic == 0, "{wrong} of 10,201 misclassified, {optimistic} optimistic");
 }
 
 #[test]
 fn local_time_steps_reach_the_same_set_in_fewer_steps() {
     let local = ["scheme.dissipation=local", "solve.time_steps=local", "grid.shape=[101,101]"];
-    let share = misclassified_share(&local, 0.8);
-    assert!(share <= 0.01, "misclassified {:.3}% of nodes", 100.0 * share);
+    let (wrong, optimistic) = misclassified(&local, 0.8);
+    // Measured: 3 of 10,201, none optimistic.
+    assert!(wrong <= 5 && optimistic == 0, "{wrong} of 10,201 misclassified, {optimistic} optimistic");
     // The rate |x2|/Δx1 + (u_max + d_max)/Δx2 varies across the grid: nodes with small |x2|
     // take larger steps, so the march converges in fewer (uniform-clock) steps.
     let (_, uniform) =
@@ -71,4 +80,19 @@ fn a_horizon_too_short_to_converge_is_reported_not_converged() {
     let (_, outcome) = solve(&example("double_integrator.toml"), &["grid.shape=[61,61]", "solve.horizon=0.3"]);
     assert!(!outcome.converged);
     assert!((outcome.horizon - 0.3).abs() < 1e-12);
+}
+
+#[test]
+fn every_time_integrator_and_plain_extrapolation_match_the_closed_form() {
+    // Each of these was never run in a solve before: rk1 and rk2 (WENO5), and plain linear
+    // ghost extrapolation (the default extrapolates away from zero; this set stays off the
+    // faces, so it checks the path, not the faces). Measured: 7 each, none optimistic.
+    for (overrides, limit) in [
+        (&["scheme.time=rk1", "scheme.cfl=0.5"][..], 10),
+        (&["scheme.time=rk2"][..], 10),
+        (&["scheme.boundary=extrapolate"][..], 10),
+    ] {
+        let (wrong, optimistic) = misclassified(overrides, 0.8);
+        assert!(wrong <= limit && optimistic == 0, "{overrides:?}: {wrong} misclassified, {optimistic} optimistic");
+    }
 }

@@ -130,9 +130,18 @@ fn quad2d_safe_set_matches_its_braking_closed_form() {
             (v[n] <= 0.0) != safe
         })
         .count();
-    let share = wrong as f64 / grid.len() as f64;
-    eprintln!("quad2d: {wrong} of {} nodes misclassified", grid.len());
-    assert!(share <= 0.005, "{wrong} of {} nodes misclassified", grid.len());
+    let optimistic = (0..grid.len())
+        .filter(|&n| {
+            grid.node(n, &mut x);
+            let (z, vz) = (x[0], x[1]);
+            let safe = (0.35..=2.8).contains(&z)
+                && z - vz.min(0.0).powi(2) / (2.0 * up) >= 0.35
+                && z + vz.max(0.0).powi(2) / (2.0 * down) <= 2.8;
+            v[n] <= 0.0 && !safe
+        })
+        .count();
+    eprintln!("quad2d: {wrong} of {} nodes misclassified, {optimistic} optimistic", grid.len());
+    assert!(wrong == 0 && optimistic == 0, "{wrong} of {} nodes misclassified, {optimistic} optimistic", grid.len());
 }
 
 #[test]
