@@ -120,26 +120,18 @@ fn quad2d_safe_set_matches_its_braking_closed_form() {
     let (grid, v) = (&solved[0].problem.grid, solved[0].outcome.values.to_f64());
     let (up, down) = (7.47 - 9.8 + 6.11 - 0.3, 9.8 - 6.11 - 0.3);
     let mut x = [0.0; 2];
-    let wrong = (0..grid.len())
-        .filter(|&n| {
-            grid.node(n, &mut x);
-            let (z, vz) = (x[0], x[1]);
-            let safe = (0.35..=2.8).contains(&z)
-                && z - vz.min(0.0).powi(2) / (2.0 * up) >= 0.35
-                && z + vz.max(0.0).powi(2) / (2.0 * down) <= 2.8;
-            (v[n] <= 0.0) != safe
-        })
-        .count();
-    let optimistic = (0..grid.len())
-        .filter(|&n| {
-            grid.node(n, &mut x);
-            let (z, vz) = (x[0], x[1]);
-            let safe = (0.35..=2.8).contains(&z)
-                && z - vz.min(0.0).powi(2) / (2.0 * up) >= 0.35
-                && z + vz.max(0.0).powi(2) / (2.0 * down) <= 2.8;
-            v[n] <= 0.0 && !safe
-        })
-        .count();
+    let (mut wrong, mut optimistic) = (0, 0);
+    for (n, &value) in v.iter().enumerate() {
+        grid.node(n, &mut x);
+        let (z, vz) = (x[0], x[1]);
+        let safe = (0.35..=2.8).contains(&z)
+            && z - vz.min(0.0).powi(2) / (2.0 * up) >= 0.35
+            && z + vz.max(0.0).powi(2) / (2.0 * down) <= 2.8;
+        if (value <= 0.0) != safe {
+            wrong += 1;
+            optimistic += !safe as usize;
+        }
+    }
     eprintln!("quad2d: {wrong} of {} nodes misclassified, {optimistic} optimistic", grid.len());
     assert!(wrong == 0 && optimistic == 0, "{wrong} of {} nodes misclassified, {optimistic} optimistic", grid.len());
 }

@@ -57,21 +57,33 @@ fn wrapped_axes(grid: &Grid, shape: &dyn Shape) -> Vec<usize> {
 }
 
 /// `c(x, t)` on the grid's topology: the minimum over the images of `x` within `reach`
-/// periods on each periodic axis in `axes`.
-fn over_images(grid: &Grid, shape: &dyn Shape, axes: &[usize], x: &[f64], t: f64, reach: i32) -> f64 {
+/// periods on each periodic axis in `axes` whose shift is at most one, and apart the minimum over
+/// images two periods away on some axis, which must change nothing.
+fn images(grid: &Grid, shape: &dyn Shape, axes: &[usize], x: &[f64], t: f64, reach: i32) -> (f64, f64) {
     let mut y = x.to_vec();
     let per = (2 * reach + 1) as usize;
-    let mut best = f64::INFINITY;
+    let (mut near, mut far) = (f64::INFINITY, f64::INFINITY);
     for combo in 0..per.pow(axes.len() as u32) {
-        let mut rest = combo;
+        let (mut rest, mut outer) = (combo, false);
         for &k in axes {
             let shift = (rest % per) as i32 - reach;
             rest /= per;
+            outer |= shift.abs() > 1;
             y[k] = x[k] + shift as f64 * (grid.hi()[k] - grid.lo()[k]);
         }
-        best = best.min(shape.value_at(&y, t));
+        let v = shape.value_at(&y, t);
+        if outer {
+            far = far.min(v);
+        } else {
+            near = near.min(v);
+        }
     }
-    best
+    (near, far)
+}
+
+/// The minimum over the images within one period on each periodic axis in `axes`.
+fn over_images(grid: &Grid, shape: &dyn Shape, axes: &[usize], x: &[f64], t: f64) -> f64 {
+    images(grid, shape, axes, x, t, 1).0
 }
 
 /// `c(x, t)` at any point, on the grid's topology (periodic coordinates wrapped into the
@@ -86,7 +98,7 @@ pub fn value_on_grid(grid: &Grid, shape: &dyn Shape, x: &[f64], t: f64) -> f64 {
         let (lo, period) = (grid.lo()[k], grid.hi()[k] - grid.lo()[k]);
         y[k] = lo + (x[k] - lo).rem_euclid(period);
     }
-    over_images(grid, shape, &axes, &y, t, 1)
+    over_images(grid, shape, &axes, &y, t)
 }
 
 /// `c` at every node at time `t` for a set of `role` named `key`, shifted by `shift` (a
@@ -105,8 +117,7 @@ pub fn sample(
         true => grid.map_nodes(|x| shape.value_at(x, t) + shift),
         false => {
             // Images one period away are folded in; two periods away must change nothing.
-            let near_far = grid
-                .map_nodes(|x| (over_images(grid, shape, &axes, x, t, 1), over_images(grid, shape, &axes, x, t, 2)));
+            let near_far = grid.map_nodes(|x| images(grid, shape, &axes, x, t, 2));
             if let Some(n) = near_far.iter().position(|(near, far)| far < near) {
                 let mut x = vec![0.0; grid.ndim()];
                 grid.node(n, &mut x);
@@ -132,7 +143,7 @@ pub fn sample(
     if let Some(m) = margin {
         let at = |x: &[f64]| match axes.is_empty() {
             true => shape.value_at(x, t) + shift,
-            false => over_images(grid, shape, &axes, x, t, 1) + shift,
+            false => over_images(grid, shape, &axes, x, t) + shift,
         };
         let lipschitz = shape.lipschitz().unwrap_or(f64::INFINITY);
         let found = hidden_feature(grid, &values, role, m)
