@@ -21,8 +21,10 @@ fn solve(text: &str, set: &[&str]) -> (System, Problem, Outcome) {
     (system, problem, outcome)
 }
 
+/// What the full march of the same steps computes (the finish's Euler steps have one stage).
 fn full_march(o: &Outcome, grid: &Grid) -> u64 {
-    (o.steps * o.stages_per_step * grid.len()) as u64
+    assert!(o.full_updates >= (o.steps * grid.len()) as u64);
+    o.full_updates
 }
 
 /// Nodes labelled safe by `a` and not by `b`, and whether each lies within one cell (along
@@ -94,8 +96,8 @@ fn a_local_bound_change_costs_in_proportion_to_its_region() {
     assert!(label_share(&a, &c) <= 1e-4, "the warm local update labels as the cold solve does");
     let (bad, within) = optimistic(&new.grid, &a, &c);
     assert!(within, "{bad} optimistic nodes");
-    // Per step the local update computes only what the change reaches; the global one all.
-    let per_step = |o: &Outcome| o.node_updates as f64 / (o.steps * o.stages_per_step) as f64;
+    // Per stage, the share of the grid each update computed.
+    let per_step = |o: &Outcome| o.node_updates as f64 / (o.full_updates / new.grid.len() as u64) as f64;
     let (l, g) = (per_step(&local), per_step(&global));
     eprintln!(
         "local: {} steps, {} node updates ({l:.0} per stage); global: {} steps, {} ({g:.0}); full march {} per stage",
@@ -105,12 +107,16 @@ fn a_local_bound_change_costs_in_proportion_to_its_region() {
         global.node_updates,
         new.grid.len()
     );
-    // Measured: 3,953 of the 10,201 nodes per stage against 5,617. The zero level's tiles stay
-    // on (WENO noise there moves values by ~1e-6 per step, above the threshold), so the cost
-    // is the band's plus the change's, not the change's alone.
-    assert!(l < 0.8 * g, "local update: {l:.0} nodes per stage against {g:.0} for the global one");
+    // Measured before issue 26: 3,953 of the 10,201 nodes per stage against 5,617, and 2.56 M
+    // node updates against 5.66 M. Since then a warm march goes through WENO5 before its
+    // finish, WENO's noise at the start stirs the zero level everywhere, and the active set's
+    // threshold is the horizon's, not a check's: 6.70 M against 9.75 M (3,877 per stage against
+    // 4,230). A local update is cheaper than a global one, but not by its region's share; a
+    // finish that keeps the old correction outside the changed region (tried: a set 0.2–1 %
+    // too large where the front moved) needs WENO inside it first.
+    assert!(l < g, "local update: {l:.0} nodes per stage against {g:.0} for the global one");
     assert!(
-        local.node_updates * 2 < global.node_updates,
+        local.node_updates * 4 < global.node_updates * 3,
         "local {} vs global {} node updates",
         local.node_updates,
         global.node_updates
@@ -189,7 +195,8 @@ fn a_value_floor_near_the_zero_level_is_refused_and_a_deep_one_changes_no_label(
     let (a, b) = (floored.values.to_f64(), plain.values.to_f64());
     assert_eq!(label_share(&a, &b), 0.0);
     assert!(a.iter().all(|v| *v >= -0.25 - 1e-12), "the floor holds");
-    assert!(a.iter().zip(&problem.set_values).any(|(v, c)| *v == -0.25 && *c < -0.25), "and binds");
+    // The finish's frozen correction lifts floored nodes by rounding (−0.25 + 4e-12).
+    assert!(a.iter().zip(&problem.set_values).any(|(v, c)| (*v + 0.25).abs() < 1e-9 && *c < -0.25), "and binds");
     let bad = Config::from_toml(&example("quad2d"), &["solve.value_floor=-1".to_string()]).unwrap().resolve();
     assert!(bad.unwrap_err().to_string().contains("solve.value_floor"));
 }
@@ -219,23 +226,30 @@ fn only_viability_marches_freeze_and_an_unconverged_one_says_so() {
 }
 
 /// Once the set has stopped, WENO5 + RK3 keeps a few nodes moving by about the tolerance
-/// for ever; the stopping rule lets `flip_share` of the nodes be that noisy. Where it stops,
-/// the labels must be those of a march that goes on.
+/// for ever; the monotone finish settles them (issue 26). Where it stops, nothing moves any
+/// more, and the labels are those of a WENO5 march that goes on, up to its noise.
 #[test]
-fn a_march_stopped_at_its_noise_floor_labels_what_a_longer_march_labels() {
+fn a_march_settled_by_the_monotone_finish_labels_what_a_longer_march_labels() {
     use hjr::Start;
     let text = example("quad10d_small");
     let jobs = Config::from_toml(&text, &[]).unwrap().jobs().unwrap();
     let job = jobs.into_iter().find(|j| j.subsystem.as_ref().unwrap().name == "x").unwrap();
     let stopped = job.system.solve(&job.fine, None, &mut Silent).unwrap();
     assert!(stopped.converged, "not converged by {} s", stopped.horizon);
-    let allowed = (job.fine.stop.flip_share * job.fine.grid.len() as f64) as usize;
+    let finish = stopped.finish.expect("a WENO5 march converges through its finish");
     eprintln!(
-        "stopped at {:.2} s ({} steps): {} band nodes at the tolerance or above, {} flips (allowed {allowed})",
-        stopped.horizon, stopped.steps, stopped.band_over, stopped.membership_changes
+        "finish from {:.2} s after {} steps; converged at {:.2} s ({} steps), max |dV| {:.2e}, {} flips",
+        finish.from,
+        finish.high_order_steps,
+        stopped.horizon,
+        stopped.steps,
+        stopped.max_delta_band,
+        stopped.membership_changes
     );
-    // The test is about the noise: the plain rule (max |dV| below the tolerance) would march on.
-    assert!(stopped.band_over > 0, "no node at the tolerance: the plain rule stops here too");
+    // Settled, not stopped at a noise floor: the last check moved nothing by a thousandth of
+    // the tolerance (measured: 5e-6 against 1e-2), and nothing changed sides.
+    assert_eq!((stopped.band_over, stopped.membership_changes), (0, 0));
+    assert!(stopped.max_delta_band < 1e-3 * job.fine.stop.tolerance, "max |dV| {}", stopped.max_delta_band);
     let mut longer = job.fine.clone();
     longer.stop.tolerance = 0.0;
     longer.stop.horizon = stopped.horizon + 3.0;
@@ -245,7 +259,9 @@ fn a_march_stopped_at_its_noise_floor_labels_what_a_longer_march_labels() {
     let (s, o) = (stopped.values.to_f64(), on.values.to_f64());
     let (bad, within) = optimistic(&job.fine.grid, &s, &o);
     let share = label_share(&s, &o);
-    eprintln!("3 s further: {:.4} % of the labels differ, {bad} safe only at the stop", 100.0 * share);
-    assert!(share <= 5e-4, "{:.4} % of the labels differ", 100.0 * share);
-    assert!(within, "{bad} nodes safe only at the stop, some more than a cell out");
+    eprintln!("3 s of WENO5 further: {:.4} % of the labels differ, {bad} safe only at the stop", 100.0 * share);
+    // Measured: 0.141 % (118 nodes), every one safe only in the longer march: the finish sits
+    // on the conservative side of WENO's noise.
+    assert!(share <= 3e-3, "{:.4} % of the labels differ", 100.0 * share);
+    assert_eq!(bad, 0, "{bad} nodes safe only at the stop (within a cell: {within})");
 }

@@ -68,7 +68,8 @@ fn bad_values_are_named() {
     assert_error(&["grid.shape=\"big\""], "grid.shape", &["invalid type"]);
     assert_error(&["name=\"a/b\""], "name", &["letters"]);
     assert_error(&["solve.time_steps=fast"], "solve.time_steps", &["uniform", "local"]);
-    assert_error(&["solve.flip_share=1.5"], "solve.flip_share", &["[0, 1)"]);
+    assert_error(&["solve.flip_share=1e-4"], "solve.flip_share", &["was removed", "solve.finish"]);
+    assert_error(&["solve.finish=\"sometimes\""], "solve.finish", &["monotone"]);
 }
 
 #[test]

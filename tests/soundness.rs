@@ -822,3 +822,97 @@ fn a_forward_set_of_a_stencil_the_dilation_was_not_validated_for_is_no_outer_bou
         assert_eq!(report["problems"][0]["outer_bound"], outer, "{spatial}: {}", report["problems"][0]);
     }
 }
+
+// Issue 26: stopping rules that passed a set still moving by less than the tolerance per check.
+
+/// `x' = d` with `|d_i| ≤ 0.016` on a disc of radius 0.035 at (0.003, 0.002), 201² on
+/// [−1, 1]², tolerance 10⁻²: the disturbance shrinks the disc by ~0.016–0.023 per second, and
+/// the set is empty from ~2.2 s on. The old rule (max |ΔV| below the tolerance and no flip
+/// since the last check) "converged" at 0.1 s with 35 safe nodes.
+#[test]
+fn a_small_set_shrinking_by_less_than_the_tolerance_per_check_is_not_converged() {
+    let text = r#"
+name = "creep"
+[dynamics]
+type = "Linear"
+a = [[0.0, 0.0], [0.0, 0.0]]
+b = [[0.0], [0.0]]
+e = [[1.0, 0.0], [0.0, 1.0]]
+control = { type = "Box", lo = [-1.0], hi = [1.0] }
+names = ["x", "y"]
+[disturbance]
+type = "Box"
+lo = [-0.016, -0.016]
+hi = [0.016, 0.016]
+[constraint]
+type = "Ball"
+center = [0.003, 0.002]
+radius = 0.035
+[grid]
+lo = [-1.0, -1.0]
+hi = [1.0, 1.0]
+shape = [201, 201]
+[solve]
+mode = "viability"
+horizon = 4.0
+tolerance = 1e-2
+"#;
+    let (_, outcome) = common::solve(text, &[]);
+    let safe = (outcome.safe_fraction * 201.0 * 201.0).round();
+    eprintln!("converged {} at {} s, {safe} safe nodes", outcome.converged, outcome.horizon);
+    assert!(!outcome.converged, "converged at {} s with {safe} safe nodes", outcome.horizon);
+    assert_eq!(outcome.safe_fraction, 0.0, "the disc is gone by 2.2 s");
+    // Asked for the converged answer, it is an error, not a set.
+    let config = Config::from_toml(text, &["solve.infinite_horizon=true".to_string()]).unwrap();
+    let (system, problem) = config.resolve().unwrap();
+    let e = system.solve(&problem, None, &mut Silent).unwrap_err();
+    assert_eq!(e.exit_code(), 2);
+}
+
+/// A slow outward drift `x' = d`, `|d| ≤ 0.008`, on the contiguous axis, `K = {|x| ≤ 1}`,
+/// beside a fast periodic axis `θ' = u`, `|u| ≤ 10`, that makes the CFL step small: the set
+/// shrinks by 8·10⁻⁴ per check (a node flips every ~19 checks) and is empty from 125 s on.
+/// Before the window and the speed bound the active set froze the drift, below its threshold,
+/// and the march "converged" at 0.2 s.
+#[test]
+fn a_slow_drift_beside_a_fast_axis_is_not_frozen_into_convergence() {
+    let text = r#"
+name = "drift"
+[dynamics]
+type = "Linear"
+a = [[0.0, 0.0], [0.0, 0.0]]
+b = [[1.0], [0.0]]
+e = [[0.0], [1.0]]
+control = { type = "Box", lo = [-10.0], hi = [10.0] }
+names = ["theta", "x"]
+[disturbance]
+type = "Box"
+lo = [-0.008]
+hi = [0.008]
+[constraint]
+type = "Box"
+lo = [-inf, -1.0]
+hi = [inf, 1.0]
+[grid]
+lo = [-3.141592653589793, -1.5]
+hi = [3.141592653589793, 1.5]
+shape = [32, 101]
+periodic = [0]
+[solve]
+mode = "viability"
+horizon = 6.0
+tolerance = 1e-2
+"#;
+    for active in ["true", "false"] {
+        let (problem, outcome) = common::solve(text, &[&format!("solve.active_set={active}")]);
+        eprintln!("active set {active}: converged {} at {} s", outcome.converged, outcome.horizon);
+        assert!(!outcome.converged, "active set {active}: converged at {} s", outcome.horizon);
+        // At the horizon the set is |x| <= 1 - 0.008 * 6: no node with |x| > 0.952 is safe.
+        let v = outcome.values.to_f64();
+        let mut x = [0.0; 2];
+        for (n, &value) in v.iter().enumerate() {
+            problem.grid.node(n, &mut x);
+            assert!(value > 0.0 || x[1].abs() <= 0.952 + 1e-9, "x = {x:?} safe at the horizon (V = {value})");
+        }
+    }
+}

@@ -1,5 +1,8 @@
 //! Each upwind scheme's order of accuracy on a smooth periodic function: the max error of
-//! both one-sided derivatives must fall by 2^order when the grid is halved.
+//! both one-sided derivatives must fall by 2^order when the grid is halved. And each
+//! Runge–Kutta scheme's order in time, through whole solves.
+
+mod common;
 
 use hjr::numerics::stencil::{Spatial, Window};
 
@@ -83,5 +86,63 @@ fn f32_stencils_track_f64() {
     Spatial::Weno5.apply(&w32, 10.0, &mut l32, &mut r32);
     for i in 0..n {
         assert!((l[i] - l32[i] as f64).abs() < 1e-4 && (r[i] - r32[i] as f64).abs() < 1e-4);
+    }
+}
+
+/// Max error at the nodes of the reach set of the rotation `x' = −y, y' = x` from the
+/// half-plane `x ≤ 0` after one second, solved with `time` at CFL number `cfl`. The exact
+/// value `x cos 1 − y sin 1` is linear, which every stencil (and plain extrapolation at the
+/// faces) differentiates exactly, and the dissipation vanishes on it: what remains is the time
+/// integration's error alone.
+fn rotation_error(time: &str, cfl: f64) -> f64 {
+    let text = format!(
+        r#"
+name = "rk_order"
+[dynamics]
+type = "Linear"
+a = [[0.0, -1.0], [1.0, 0.0]]
+b = [[0.0], [0.0]]
+control = {{ type = "Box", lo = [-1.0], hi = [1.0] }}
+names = ["x", "y"]
+[target]
+type = "HalfSpace"
+normal = [1.0, 0.0]
+offset = 0.0
+[grid]
+lo = [-1.0, -1.0]
+hi = [1.0, 1.0]
+shape = [21, 21]
+[scheme]
+spatial = "weno5"
+time = "{time}"
+cfl = {cfl}
+boundary = "extrapolate"
+[solve]
+mode = "reach_set"
+horizon = 1.0
+tolerance = 0
+"#
+    );
+    let (problem, outcome) = common::solve(&text, &[]);
+    let v = outcome.values.to_f64();
+    let mut x = [0.0; 2];
+    (0..v.len())
+        .map(|n| {
+            problem.grid.node(n, &mut x);
+            (v[n] - (x[0] * 1f64.cos() - x[1] * 1f64.sin())).abs()
+        })
+        .fold(0.0, f64::max)
+}
+
+#[test]
+fn runge_kutta_schemes_have_their_order_in_time() {
+    for (time, order) in [("rk1", 1.0), ("rk2", 2.0), ("rk3", 3.0)] {
+        // Measured: rk1 1.005, rk2 2.002, rk3 3.002 (at CFL 0.8 against 0.4 the rk1 and rk2
+        // steps are not yet asymptotic: 0.86 and 1.77).
+        let (coarse, fine) = (rotation_error(time, 0.4), rotation_error(time, 0.2));
+        let p = (coarse / fine).log2();
+        eprintln!("{time}: errors {coarse:.3e} (cfl 0.4), {fine:.3e} (cfl 0.2), observed order {p:.3}");
+        assert!(fine > 1e-13, "{time}: error {fine:e} at rounding level, no order to observe");
+        assert!((order - 0.1..order + 0.2).contains(&p), "{time}: observed order {p}, expected {order}");
     }
 }

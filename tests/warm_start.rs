@@ -81,9 +81,11 @@ fn a_warm_start_from_a_smaller_bound_reproduces_the_cold_result() {
             );
             continue;
         }
-        // The full march: the warm start saves steps.
+        // The full march: the warm start takes no more steps (measured before issue 26: 420 and
+        // 390 with active sets, fewer warm without; since then both wait the same 960 steps
+        // for the monotone finish's tail to slow below the speed bound, 5e-7 per check).
         assert!(
-            warm.outcome.steps < cold.outcome.steps,
+            warm.outcome.steps <= cold.outcome.steps,
             "warm {} vs cold {} steps",
             warm.outcome.steps,
             cold.outcome.steps
@@ -114,8 +116,10 @@ fn a_tighter_bound_follows_the_policy() {
 
 #[test]
 fn coarse_to_fine_matches_the_fine_cold_set_up_to_one_cell() {
-    let cold = solve(&[], None, OnTighter::Cold);
-    let staged = solve(&["solve.refine=[[26,26],[51,51]]"], None, OnTighter::Cold);
+    // The levels share one clock: the 26² level settles at 9.6 s, and the 51² level's finish
+    // needs more than the 10.4 s the default horizon of 20 s leaves it.
+    let cold = solve(&["solve.horizon=40"], None, OnTighter::Cold);
+    let staged = solve(&["solve.refine=[[26,26],[51,51]]", "solve.horizon=40"], None, OnTighter::Cold);
     assert_eq!(staged.levels.len(), 3);
     assert_eq!(staged.levels[0].shape, vec![26, 26]);
     assert!(staged.levels.iter().all(|l| l.converged));

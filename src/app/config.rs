@@ -82,9 +82,14 @@ pub struct SolveConfig {
     pub band: Option<f64>,
     #[serde(default = "two")]
     pub band_cells: usize,
-    /// Share of the nodes that may still change sides at a converged check (default 0).
+    /// Removed (it let noisy nodes pass the stopping rule, and with them a set still
+    /// moving): kept only to refuse it with a message that says what replaced it.
     #[serde(default)]
-    pub flip_share: f64,
+    pub flip_share: Option<f64>,
+    /// How a converging march with a non-monotone stencil settles: `"monotone"` (default,
+    /// the defect-corrected monotone finish) or `"none"`.
+    #[serde(default)]
+    pub finish: FinishConfig,
     /// Viability values are clipped at this level: the largest `c` on the grid by default,
     /// and no lower (a higher cap is allowed). In the continuum any cap `M > 0` leaves the
     /// sub-zero level sets alone; the discrete scheme is not cap-invariant, and on the
@@ -125,6 +130,14 @@ pub struct SolveConfig {
     /// in a tube mode need it (pseudo-time answers no finite-horizon question).
     #[serde(default)]
     pub infinite_horizon: bool,
+}
+
+#[derive(Debug, Clone, Copy, Default, Deserialize, PartialEq, Eq)]
+#[serde(rename_all = "lowercase")]
+pub enum FinishConfig {
+    #[default]
+    Monotone,
+    None,
 }
 
 fn two() -> usize {

@@ -105,6 +105,17 @@ pub struct ProblemReport {
     /// active sets compute less).
     #[serde(default)]
     pub node_updates: u64,
+    /// What the full march of the same steps computes: stages × nodes of every step, all
+    /// levels together.
+    #[serde(default)]
+    pub full_updates: u64,
+    /// `node_updates / full_updates`: the share of the node updates the march computed.
+    #[serde(default)]
+    pub node_share: f64,
+    /// Where a converging march with a non-monotone stencil switched to its settling finish
+    /// (`solve.finish`); absent when it did not.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub finish: Option<FinishRecord>,
     /// The active-set threshold, when the march used one (see `solve.active_threshold`).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub active_threshold: Option<f64>,
@@ -127,8 +138,8 @@ pub struct ProblemReport {
     /// Nodes in the convergence band at the last check (an empty band never converges).
     #[serde(default)]
     pub band_nodes: usize,
-    /// Band nodes that moved by `solve.tolerance` or more at the last check (at most
-    /// `flip_share` of the nodes at convergence).
+    /// Band nodes that moved by `solve.tolerance` or more at the last check (none at
+    /// convergence).
     #[serde(default)]
     pub band_over: usize,
     pub membership_changes: usize,
@@ -227,8 +238,29 @@ pub struct FaceContactReport {
     pub first_at: f64,
 }
 
+/// `part / whole`, 0 for an empty whole.
+pub fn share(part: u64, whole: u64) -> f64 {
+    if whole == 0 {
+        0.0
+    } else {
+        part as f64 / whole as f64
+    }
+}
+
 fn is_zero(n: &usize) -> bool {
     *n == 0
+}
+
+/// The settling finish of a march (see `solve.finish`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct FinishRecord {
+    /// `"monotone"`: the first-order monotone scheme plus the high-order correction frozen
+    /// at the switch.
+    pub method: String,
+    /// The (pseudo-)time of the switch.
+    pub from: f64,
+    /// Steps of the configured scheme before it (the rest are forward Euler steps).
+    pub high_order_steps: usize,
 }
 
 /// One level of a coarse-to-fine solve.
@@ -240,6 +272,8 @@ pub struct LevelReport {
     pub steps: usize,
     #[serde(default)]
     pub node_updates: u64,
+    #[serde(default)]
+    pub full_updates: u64,
     pub seconds: f64,
 }
 
@@ -276,6 +310,13 @@ impl ProblemReport {
             steps: outcome.steps,
             stages_per_step: outcome.stages_per_step,
             node_updates: outcome.node_updates,
+            full_updates: outcome.full_updates,
+            node_share: share(outcome.node_updates, outcome.full_updates),
+            finish: outcome.finish.map(|f| FinishRecord {
+                method: problem.stop.finish.name().to_string(),
+                from: f.from,
+                high_order_steps: f.high_order_steps,
+            }),
             active_threshold: outcome.active_threshold,
             seconds: outcome.seconds,
             set: problem.mode.set_words().to_string(),

@@ -306,8 +306,13 @@ impl Config {
         if !(s.tolerance.is_finite() && s.tolerance >= 0.0) {
             return Err(Error::input("solve.tolerance", format!("expected a finite number >= 0, got {}", s.tolerance)));
         }
-        if !(0.0..1.0).contains(&s.flip_share) {
-            return Err(Error::input("solve.flip_share", format!("expected a share in [0, 1), got {}", s.flip_share)));
+        if s.flip_share.is_some() {
+            return Err(Error::input(
+                "solve.flip_share",
+                "was removed: it let noisy nodes pass the stopping rule, and with them a set still moving. \
+                 Delete the key: converging marches with a WENO or ENO stencil now settle through a monotone \
+                 finish (solve.finish = \"monotone\", the default), and convergence allows no noise",
+            ));
         }
         let band = match s.band {
             Some(width) => {
@@ -417,7 +422,10 @@ impl Config {
                 horizon: s.horizon,
                 check_every: s.check_every,
                 tolerance: s.tolerance,
-                flip_share: s.flip_share,
+                finish: match s.finish {
+                    crate::app::config::FinishConfig::Monotone => crate::solve::problem::Finish::Monotone,
+                    crate::app::config::FinishConfig::None => crate::solve::problem::Finish::Off,
+                },
                 band,
                 time_steps: s.time_steps,
                 active_set,

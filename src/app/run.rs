@@ -30,6 +30,8 @@ impl Solved {
         let mut r = ProblemReport::new(&self.problem, self.system.state_names(), &self.outcome);
         r.seconds = self.levels.iter().map(|l| l.seconds).sum();
         r.node_updates = self.levels.iter().map(|l| l.node_updates).sum();
+        r.full_updates = self.levels.iter().map(|l| l.full_updates).sum();
+        r.node_share = crate::app::output::share(r.node_updates, r.full_updates);
         r.levels = self.levels.clone();
         r.warm_start = self.warm_start.clone();
         r.same_as = self.same_as.clone();
@@ -71,6 +73,7 @@ pub fn solve_job(
             horizon: outcome.horizon,
             steps: outcome.steps,
             node_updates: outcome.node_updates,
+            full_updates: outcome.full_updates,
             seconds: outcome.seconds,
         });
         Ok(outcome)
@@ -129,7 +132,7 @@ pub fn solve_config_from(config: &Config, previous: Option<&Path>, observer: &mu
                     levels: source
                         .levels
                         .iter()
-                        .map(|l| LevelReport { seconds: 0.0, node_updates: 0, ..l.clone() })
+                        .map(|l| LevelReport { seconds: 0.0, node_updates: 0, full_updates: 0, ..l.clone() })
                         .collect(),
                     warm_start: source.warm_start.clone(),
                     same_as: Some(source.problem.name.clone()),

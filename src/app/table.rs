@@ -24,6 +24,10 @@ pub struct Row {
     /// Nodes × stages computed (what a full march computes: steps × stages × nodes).
     #[serde(default)]
     pub node_updates: u64,
+    /// The share of a full march's node updates (stages × nodes of every step taken) that
+    /// the solve computed.
+    #[serde(default)]
+    pub node_share: f64,
     pub converged: bool,
     pub safe_fraction: f64,
     /// Share of nodes whose safe/unsafe label differs from the `prior` result of the same
@@ -252,6 +256,10 @@ pub fn computation_table_with(
             seconds: s.levels.iter().map(|l| l.seconds).sum(),
             steps: s.levels.iter().map(|l| l.steps).sum(),
             node_updates: s.levels.iter().map(|l| l.node_updates).sum(),
+            node_share: crate::app::output::share(
+                s.levels.iter().map(|l| l.node_updates).sum(),
+                s.levels.iter().map(|l| l.full_updates).sum(),
+            ),
             converged: s.outcome.converged,
             safe_fraction: s.outcome.safe_fraction,
             label_difference: label_difference(s, reference),
@@ -298,11 +306,12 @@ pub fn computation_table_with(
 }
 
 impl Table {
-    /// Markdown: one row per subsystem and phase, seconds (steps) per method, the node
-    /// updates of `warm` and `new` as shares of `prior`'s, then totals per phase.
+    /// Markdown: one row per subsystem and phase, seconds (steps, the share of a full march's
+    /// node updates computed) per method, the node updates of `warm` and `new` as shares of
+    /// `prior`'s, then totals per phase.
     pub fn markdown(&self) -> String {
         let mut out = String::from(
-            "| subsystem | phase | prior s (steps) | warm s (steps) | new s (steps) | node updates warm / new vs prior | new vs prior labels |\n",
+            "| subsystem | phase | prior s (steps, node share) | warm s (steps, node share) | new s (steps, node share) | node updates warm / new vs prior | new vs prior labels |\n",
         );
         out.push_str("|---|---|---|---|---|---|---|\n");
         let mut keys: Vec<(String, String)> = Vec::new();
@@ -321,7 +330,7 @@ impl Table {
         let cell = |s: &str, p: &str, m: &str| {
             find(s, p, m).map_or("–".to_string(), |r| match &r.same_as {
                 Some(twin) => format!("= {twin}"),
-                None => format!("{:.3} ({})", r.seconds, r.steps),
+                None => format!("{:.3} ({}, {:.0}%)", r.seconds, r.steps, 100.0 * r.node_share),
             })
         };
         let share = |s: &str, p: &str, m: &str| match (find(s, p, m), find(s, p, "prior")) {

@@ -49,6 +49,8 @@ pub(crate) struct Operator<'a, D: Dynamics> {
     pub last_table: Vec<Vec<f64>>,
     /// March the time-reversed model `−f` (forward reachability).
     pub reverse: bool,
+    /// A rate added at every node (the settling finish's frozen correction).
+    pub source: Option<Vec<f64>>,
 }
 
 /// One Runge–Kutta stage in Shu–Osher form:
@@ -395,6 +397,11 @@ impl<D: Dynamics> Operator<'_, D> {
             local_dissipation_row(&s.rows, &self.sparsity, inputs, jump, &mut s.hamiltonian, dissipation);
             for i in 0..n {
                 rate[i] += s.dissipation[i];
+            }
+        }
+        if let Some(source) = &self.source {
+            for i in 0..n {
+                rate[i] += source[start + i];
             }
         }
         if self.clip_nonpositive {

@@ -20,7 +20,12 @@ use crate::solve::problem::{ActiveSet, Mode, Problem};
 use rayon::prelude::*;
 
 /// The per-step threshold `problem` asks for, or `None` for the full march. `time_step` is
-/// the uniform CFL step (the auto threshold spreads a tenth of the tolerance over a check).
+/// the uniform CFL step. The auto threshold spreads a tenth of the tolerance over the whole
+/// horizon: a tile that slow could not move by that much in all the steps the march may take,
+/// so the motion frozen tiles hide stays below a tenth of the tolerance over any window of
+/// checks. (It once spread it over one check: frozen tiles then held 10⁻³ of unseen motion
+/// per check, which no longer settled, and a window of many checks summed it past the
+/// tolerance.)
 pub(crate) fn threshold(problem: &Problem, time_step: f64) -> Option<f64> {
     let stop = &problem.stop;
     // Active sets freeze what stopped moving toward a fixed point: a time-varying problem
@@ -31,7 +36,7 @@ pub(crate) fn threshold(problem: &Problem, time_step: f64) -> Option<f64> {
     match stop.active_set {
         ActiveSet::Off => None,
         ActiveSet::Threshold(t) => Some(t),
-        ActiveSet::Auto => Some(0.1 * stop.tolerance * time_step / stop.check_every),
+        ActiveSet::Auto => Some(0.1 * stop.tolerance * time_step / stop.horizon.max(stop.check_every)),
     }
 }
 

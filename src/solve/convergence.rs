@@ -65,7 +65,7 @@ fn near_sign_change<T: Real>(grid: &Grid, v: &[T], n: usize, index: &[usize], ce
 /// Compares two successive value functions; NaN anywhere is a numerical error.
 ///
 /// `frozen` (active-set marches): per tile, the motion a tile that was not computed would
-/// have shown over the interval; a band node there counts with it instead of its zero change.
+/// have shown over the interval; a band node there counts it on top of its own change.
 pub fn compare<T: Real>(
     grid: &Grid,
     old: &[T],
@@ -103,7 +103,7 @@ pub fn compare<T: Real>(
                 };
                 if in_band {
                     let unseen = frozen.map_or(0.0, |(tiles, motion)| motion[tiles.of_node(n)]);
-                    let moved = (b - a).abs().to_f64_lossy().max(unseen);
+                    let moved = (b - a).abs().to_f64_lossy() + unseen;
                     acc.delta = acc.delta.max(moved);
                     acc.band += 1;
                     acc.over += (moved >= tolerance) as usize;
@@ -135,4 +135,93 @@ pub fn compare<T: Real>(
         membership_changes: acc.changes,
         entered: acc.entered,
     })
+}
+
+/// The window a converged march must have been quiet over: its *anchor* is the value at
+/// the latest check of the sequence 0, 1, 2, 3, 4, 6, 8, 12, 16, 24, … (powers of two and
+/// three times them) at or before half the checks so far, so at check `n` the comparison
+/// reaches back over at least the last half of the march and at most about two thirds of it.
+///
+/// A front creeping by less than the tolerance per check passes any rule that compares
+/// successive checks alone (x′ = d, |d| ≤ 0.016, on a small disc: 0.0016 per check against a
+/// tolerance of 10⁻², "converged" at 0.1 s with 35 safe nodes while the truth is empty). Over
+/// half the march, motion at any constant speed grows with the march and is caught.
+/// At most four snapshots are kept, each with the motion frozen tiles hid from it since it
+/// was taken. (Powers of two alone made a march that settled at check 10 wait for check 32.)
+pub(crate) struct Anchors<T> {
+    /// `(check, values, unseen motion per tile since then)`, older first.
+    kept: Vec<(usize, Vec<T>, Vec<f64>)>,
+}
+
+impl<T: Real> Anchors<T> {
+    /// Anchored at the march's start (check 0).
+    pub fn new(start: &[T], tiles: usize) -> Self {
+        Anchors { kept: vec![(0, start.to_vec(), vec![0.0; tiles])] }
+    }
+
+    /// The check the comparison at check `n ≥ 1` reaches back to.
+    pub fn anchor_of(n: usize) -> usize {
+        let half = n / 2;
+        if half == 0 {
+            return 0;
+        }
+        let p = 1usize << half.ilog2();
+        if p >= 2 && 3 * p / 2 <= half {
+            3 * p / 2
+        } else {
+            p
+        }
+    }
+
+    /// Whether check `n` is in the anchor sequence.
+    fn kept_at(n: usize) -> bool {
+        n.is_power_of_two() || (n % 3 == 0 && (n / 3).is_power_of_two())
+    }
+
+    /// The anchor for check `n`, with the unseen motion since it.
+    pub fn anchor(&self, n: usize) -> (&[T], &[f64]) {
+        let want = Self::anchor_of(n);
+        let (_, v, unseen) = self.kept.iter().find(|(c, _, _)| *c == want).expect("the anchor of every check is kept");
+        (v, unseen)
+    }
+
+    /// After check `n`: adds the motion frozen tiles hid over it, and keeps `v` when `n` is in
+    /// the anchor sequence (what later checks anchor to), dropping what no later check needs.
+    pub fn after(&mut self, n: usize, v: &[T], unseen: Option<&[f64]>) {
+        if let Some(unseen) = unseen {
+            for (_, _, acc) in self.kept.iter_mut() {
+                acc.iter_mut().zip(unseen).for_each(|(a, u)| *a += u);
+            }
+        }
+        let tiles = self.kept[0].2.len();
+        let next = Self::anchor_of(n + 1);
+        self.kept.retain(|(c, _, _)| *c >= next);
+        if Self::kept_at(n) {
+            self.kept.push((n, v.to_vec(), vec![0.0; tiles]));
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_anchor_covers_the_last_half_of_the_march_and_is_always_kept() {
+        let mut anchors = Anchors::<f64>::new(&[0.0], 1);
+        for n in 1..=300usize {
+            let a = Anchors::<f64>::anchor_of(n);
+            assert!(n - a >= n.div_ceil(2) && 3 * (n - a) <= 2 * n + 2, "check {n}: anchor {a}");
+            assert!(Anchors::<f64>::anchor_of(n + 1) >= a, "check {n}: the anchor went back");
+            let (v, _) = anchors.anchor(n);
+            assert_eq!(v[0], a as f64, "check {n}");
+            anchors.after(n, &[n as f64], Some(&[1.0]));
+            assert!(anchors.kept.len() <= 4, "check {n}: {} snapshots", anchors.kept.len());
+        }
+        // The unseen motion accumulates from the snapshot on: the anchor of check 301 (128)
+        // was taken at check 128 and has seen checks 129..=300.
+        assert_eq!(anchors.anchor(301).0[0], 128.0);
+        assert_eq!(anchors.anchor(301).1[0], 172.0);
+        assert_eq!(Anchors::<f64>::anchor_of(24), 12);
+    }
 }

@@ -13,10 +13,14 @@ use crate::numerics::sampling::{sample, Role};
 use crate::numerics::scalar::Real;
 use crate::numerics::scalar::Values;
 use crate::numerics::scheme::DissipationKind;
+use crate::numerics::stencil::Spatial;
 use crate::numerics::tiles::Tiles;
+use crate::numerics::time_integration::Integrator;
 use crate::solve::active::ActiveTiles;
-use crate::solve::convergence::{compare, Comparison};
-use crate::solve::problem::{FaceContact, Mode, Observer, Outcome, Problem, Progress, Start, TimeSteps};
+use crate::solve::convergence::{compare, Anchors, Comparison};
+use crate::solve::problem::{
+    FaceContact, Finish, FinishReport, Mode, Observer, Outcome, Problem, Progress, Start, TimeSteps,
+};
 use rayon::prelude::*;
 use std::time::Instant;
 
@@ -194,6 +198,7 @@ pub(crate) fn solve<D: Dynamics, T: Real>(
         last_axis: grid.axis_coordinates(grid.ndim() - 1),
         last_table: model.last_axis_table(&grid.axis_coordinates(grid.ndim() - 1)),
         reverse: problem.mode.forward(),
+        source: None,
     };
     let limits = Limits::<T>::at(problem, 0.0, 0.0, !op.clip_nonpositive && !running_min)?;
     let elapsed = start.map_or(0.0, |s| s.elapsed);
@@ -309,6 +314,8 @@ pub(crate) fn solve<D: Dynamics, T: Real>(
         membership_changes: end.last.membership_changes,
         time_step,
         node_updates: end.node_updates,
+        full_updates: end.full_updates,
+        finish: end.finish,
         active_threshold: threshold,
         touches_boundary,
         face_contacts: end.faces.contacts,
@@ -525,6 +532,55 @@ struct End {
     last: Comparison,
     stage_seconds: f64,
     node_updates: u64,
+    full_updates: u64,
+    finish: Option<FinishReport>,
+}
+
+/// `L(v)` per node with the operator's current stencil: no source, no clip at zero, no
+/// floor or ceiling (one stage of `v + 1·L(v)`).
+fn rate_at<D: Dynamics, T: Real>(
+    op: &mut Operator<D>,
+    tiles: &Tiles,
+    pool: &ScratchPool<T>,
+    v: &[T],
+    time: f64,
+) -> Vec<f64> {
+    let (source, clip) = (op.source.take(), op.clip_nonpositive);
+    op.clip_nonpositive = false;
+    let stage = Stage {
+        src: v,
+        base: v,
+        keep: T::zero(),
+        dt: T::one(),
+        time,
+        ratios: None,
+        floor: None,
+        ceiling: None,
+        cap: T::from_f64(f64::INFINITY),
+    };
+    let mut out = vec![T::zero(); v.len()];
+    op.stage(&stage, &mut out, pool, Active { tiles, on: None, change: None });
+    (op.source, op.clip_nonpositive) = (source, clip);
+    out.iter().zip(v).map(|(o, x)| (*o - *x).to_f64_lossy()).collect()
+}
+
+/// The settling finish ([`crate::solve::problem::Finish::Monotone`]) from the state `w`: the
+/// operator becomes the monotone first-order one plus the frozen correction
+/// `L_high(w) − L_first(w)`, so at `w` it computes the high-order rate and its fixed point
+/// lies where the high-order march's noise is.
+fn freeze_correction<D: Dynamics, T: Real>(
+    op: &mut Operator<D>,
+    high: Spatial,
+    tiles: &Tiles,
+    pool: &ScratchPool<T>,
+    w: &[T],
+    time: f64,
+) {
+    op.spatial = high;
+    let high_rate = rate_at(op, tiles, pool, w, time);
+    op.spatial = Spatial::First;
+    let first_rate = rate_at(op, tiles, pool, w, time);
+    op.source = Some(high_rate.iter().zip(&first_rate).map(|(h, l)| h - l).collect());
 }
 
 impl<D: Dynamics, T: Real> March<'_, D, T> {
@@ -533,8 +589,13 @@ impl<D: Dynamics, T: Real> March<'_, D, T> {
     fn run(&mut self, v: &mut Vec<T>, elapsed: f64, cap: Option<f64>, observer: &mut dyn Observer) -> Result<End> {
         let (problem, grid) = (self.problem, &self.problem.grid);
         let cap = T::from_f64(cap.unwrap_or(f64::INFINITY));
-        let (stop, keeps) = (problem.stop, problem.scheme.time.keeps());
-        let stage_times = problem.scheme.time.stage_times();
+        let stop = problem.stop;
+        let (mut keeps, mut stage_times) = (problem.scheme.time.keeps(), problem.scheme.time.stage_times());
+        let high = self.op.spatial;
+        let finishes =
+            problem.converges() && stop.tolerance > 0.0 && stop.finish == Finish::Monotone && high != Spatial::First;
+        let mut finish: Option<FinishReport> = None;
+        let mut full_updates = 0u64;
         let ratios = self.ratios;
         self.snapshot.copy_from_slice(v);
         // The clock starts where the start left off: a continued march (a finer level, a warm
@@ -547,6 +608,7 @@ impl<D: Dynamics, T: Real> March<'_, D, T> {
         let tiles = &self.tiles;
         let mut faces = Faces::new(grid);
         faces.see(grid, v, tau);
+        let mut anchors = (problem.converges() && stop.tolerance > 0.0).then(|| Anchors::new(v, tiles.len()));
         while tau < stop.horizon * (1.0 - 1e-12) {
             if let Some(prober) = &self.prober {
                 let (probe, dt) = prober.over_step(tau, false);
@@ -576,6 +638,7 @@ impl<D: Dynamics, T: Real> March<'_, D, T> {
             };
             let computed = on.map_or(grid.len(), |on| tiles.nodes_in(on));
             node_updates += (computed * keeps.len()) as u64;
+            full_updates += (grid.len() * keeps.len()) as u64;
             for (s, &keep) in keeps.iter().enumerate() {
                 let last_stage = s + 1 == keeps.len();
                 let (floor, ceiling) = match last_stage {
@@ -609,10 +672,21 @@ impl<D: Dynamics, T: Real> March<'_, D, T> {
             tau = if dt == next_check - tau { next_check } else { tau + dt };
             faces.see(grid, v, tau);
             if tau >= next_check {
+                let n = checks;
                 checks += 1;
-                let frozen = self.active.as_ref().and_then(ActiveTiles::unseen_motion).map(|m| (tiles, m));
-                last = compare(grid, &self.snapshot, v, stop.band, stop.tolerance, frozen)?;
+                let unseen = self.active.as_ref().and_then(ActiveTiles::unseen_motion);
+                last = compare(grid, &self.snapshot, v, stop.band, stop.tolerance, unseen.map(|m| (tiles, m)))?;
                 self.snapshot.copy_from_slice(v);
+                let window = match anchors.as_mut() {
+                    Some(anchors) => {
+                        let (at, hidden) = anchors.anchor(n);
+                        let frozen = self.active.is_some().then_some((tiles, hidden));
+                        let window = compare(grid, at, v, stop.band, stop.tolerance, frozen)?;
+                        anchors.after(n, v, unseen);
+                        Some((Anchors::<T>::anchor_of(n), window))
+                    }
+                    None => None,
+                };
                 observer.progress(&Progress {
                     horizon_reached: tau,
                     horizon: stop.horizon,
@@ -621,13 +695,38 @@ impl<D: Dynamics, T: Real> March<'_, D, T> {
                     band_over: last.band_over,
                     membership_changes: last.membership_changes,
                     entered: last.entered,
+                    window: window.map(|(anchor, w)| (anchor, w.max_delta_band, w.membership_changes)),
+                    finishing: finish.is_some(),
                 });
-                if problem.converges() && stop.settled(&last, grid.len()) {
-                    return Ok(End { faces, tau, steps, converged: true, last, stage_seconds, node_updates });
+                let time = problem.time_at(tau);
+                let quiet = last.band_nodes > 0 && last.band_over == 0;
+                // The high-order march has come as close as its noise lets it: finish.
+                if finishes && finish.is_none() && quiet {
+                    freeze_correction(&mut self.op, high, tiles, &self.pool, v, time);
+                    // Forward Euler: a monotone scheme needs no more stages to settle, and
+                    // settles three times cheaper (measured: the same decades per step).
+                    (keeps, stage_times) = (Integrator::Rk1.keeps(), Integrator::Rk1.stage_times());
+                    finish = Some(FinishReport { from: tau, high_order_steps: steps });
+                    continue;
+                }
+                let settled = window.is_some_and(|(_, w)| stop.settled(&last, &w));
+                if problem.converges() && settled && (finish.is_some() || !finishes) {
+                    let end = End {
+                        faces,
+                        tau,
+                        steps,
+                        converged: true,
+                        last,
+                        stage_seconds,
+                        node_updates,
+                        full_updates,
+                        finish,
+                    };
+                    return Ok(end);
                 }
             }
         }
-        Ok(End { faces, tau, steps, converged: false, last, stage_seconds, node_updates })
+        Ok(End { faces, tau, steps, converged: false, last, stage_seconds, node_updates, full_updates, finish })
     }
 }
 

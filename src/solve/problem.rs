@@ -5,6 +5,7 @@ use crate::numerics::grid::Grid;
 use crate::numerics::hamiltonian::{Goal, Players};
 use crate::numerics::scalar::{Precision, Values};
 use crate::numerics::scheme::SchemeSettings;
+use crate::solve::convergence::Comparison;
 use serde::{Deserialize, Serialize};
 
 /// What is being computed. Sign conventions: `V ≤ 0` is the computed set in every mode.
@@ -152,13 +153,11 @@ pub struct StopRule {
     pub horizon: f64,
     /// Convergence is tested every `check_every` seconds of horizon.
     pub check_every: f64,
-    /// Converged when every band node moved by less than this since the last check and no
-    /// node changed sides, up to `flip_share` (see [`StopRule::settled`]); 0 disables.
+    /// Converged when no band node moved by this much, and no node changed sides, since the
+    /// last check and since the window's anchor (see [`StopRule::settled`]); 0 disables.
     pub tolerance: f64,
-    /// The share of the grid's nodes that may still be noisy at a converged check (default
-    /// 0: none): as many nodes may change sides, and as many band nodes may move by
-    /// `tolerance` or more. Fine grids with WENO noise need a little slack.
-    pub flip_share: f64,
+    /// How a converging march with a non-monotone stencil reaches a fixed point.
+    pub finish: Finish,
     /// The nodes near the zero level set where ΔV is measured.
     pub band: crate::solve::convergence::Band,
     /// Uniform or per-node steps; the horizon and the checks count the uniform (smallest) step.
@@ -170,20 +169,51 @@ pub struct StopRule {
     pub infinite_horizon: bool,
 }
 
+/// How a converging march with a non-monotone stencil (ENO, WENO) reaches a fixed point.
+///
+/// WENO5 + RK3 never settles at kinks of `V`: once the set has stopped, a few nodes keep
+/// moving back and forth by ~10⁻² per check and flip at the zero level for as long as the
+/// march runs (the quadrotor's x subsystem, 17⁴ to 97⁴), with uniform or local steps and at
+/// any CFL number. No stopping rule without a noise allowance ever fires on it, and an
+/// allowance also lets a set that is still moving slowly pass.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Finish {
+    /// Once no band node moves by the tolerance in a check, the march continues with the
+    /// monotone first-order scheme plus the high-order correction `L_A(W) − L_M(W)` frozen
+    /// at that state `W` (a defect correction). A monotone scheme with a fixed source settles
+    /// geometrically (measured: ×10⁻³ per 0.3 s of pseudo-time), and its fixed point differs
+    /// from `W` by the noise only (the finish marches with forward Euler steps).
+    #[default]
+    Monotone,
+    /// March the configured scheme to the end (it must settle on its own).
+    Off,
+}
+
+impl Finish {
+    pub fn name(self) -> &'static str {
+        match self {
+            Finish::Monotone => "monotone",
+            Finish::Off => "none",
+        }
+    }
+}
+
 impl StopRule {
-    /// Whether a check's comparison says the set has stopped moving, on a grid of `nodes`.
+    /// Whether the comparisons with the last check and with the window's anchor say the set
+    /// has stopped:
+    /// - in both, no band node moved by `tolerance` or more and no node changed sides;
+    /// - at the last check's speed, the band would move by less than `tolerance` over the
+    ///   whole horizon (`horizon / check_every` checks): a front creeping by a small fraction
+    ///   of the tolerance per check is caught before it has flipped a node or summed to the
+    ///   tolerance over the window (a drift of 0.008 per second, 8·10⁻⁴ per check, passes the
+    ///   first two tests at the second check).
     ///
-    /// WENO5 + RK3 never settles exactly: once the set has stopped, a few nodes near kinks of
-    /// `V` keep moving back and forth (on the quadrotor's x subsystem at 33⁴, 12–37 band
-    /// nodes by 10⁻² or more per check, and 20–40 flips, half of them into the set, for as
-    /// long as it runs), while a set still moving shows hundreds to hundreds of thousands.
-    /// The largest `|ΔV|` alone is decided by the noisiest node, and stopping became a
-    /// matter of chance; so `flip_share` of the nodes may be noisy, counted twice: that many
-    /// may change sides, and that many band nodes may move by `tolerance` or more. With
-    /// `flip_share = 0` this is the plain rule: max `|ΔV|` below `tolerance`, no flip.
-    pub fn settled(&self, last: &crate::solve::convergence::Comparison, nodes: usize) -> bool {
-        let allowed = (self.flip_share * nodes as f64).floor() as usize;
-        self.tolerance > 0.0 && last.band_nodes > 0 && last.band_over <= allowed && last.membership_changes <= allowed
+    /// No noise is allowed: a scheme that never settles never converges (see [`Finish`]). An
+    /// empty band, or a tolerance of 0, never settles.
+    pub fn settled(&self, last: &Comparison, anchor: &Comparison) -> bool {
+        let quiet = |c: &Comparison| c.band_nodes > 0 && c.band_over == 0 && c.membership_changes == 0;
+        let checks = (self.horizon / self.check_every).max(1.0);
+        self.tolerance > 0.0 && quiet(last) && quiet(anchor) && last.max_delta_band * checks < self.tolerance
     }
 }
 
@@ -309,9 +339,24 @@ pub struct Outcome {
     /// Every face the set `{V ≤ 0}` reached at some step of the march, with when it first did:
     /// a forward set that leaves through a face is lost (nothing flows back in).
     pub face_contacts: Vec<FaceContact>,
+    /// What the march computed at full cost: stages × nodes of every step (the share
+    /// `node_updates / full_updates` is what an active set saved; the finish's steps have one
+    /// stage).
+    pub full_updates: u64,
+    /// Where a converging march switched to the settling finish ([`Finish::Monotone`]).
+    pub finish: Option<FinishReport>,
     /// Forward modes: cells the result was dilated by (the scheme's front error, measured at
     /// under half a cell, would otherwise leave reachable nodes out). 0 elsewhere.
     pub dilated_cells: usize,
+}
+
+/// Where and how often a march switched to its settling finish.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FinishReport {
+    /// Backward (pseudo-)time at the switch.
+    pub from: f64,
+    /// Steps of the configured scheme before it.
+    pub high_order_steps: usize,
 }
 
 /// A face of the grid that the computed set reached during the march.
@@ -337,6 +382,11 @@ pub struct Progress {
     pub membership_changes: usize,
     /// Of the changes, how many entered the set.
     pub entered: usize,
+    /// The comparison with the window's anchor (converging marches): the anchor's check
+    /// number, the largest band motion since it and the nodes that changed sides since it.
+    pub window: Option<(usize, f64, usize)>,
+    /// The march is in its settling finish.
+    pub finishing: bool,
 }
 
 /// Watches a solve (progress bars, logs). The default does nothing.
@@ -351,14 +401,14 @@ impl Observer for Silent {}
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::solve::convergence::{Band, Comparison};
+    use crate::solve::convergence::Band;
 
-    fn rule(tolerance: f64, flip_share: f64) -> StopRule {
+    fn rule(tolerance: f64) -> StopRule {
         StopRule {
             horizon: 1.0,
             check_every: 0.1,
             tolerance,
-            flip_share,
+            finish: Finish::Monotone,
             band: Band::Cells(2),
             time_steps: TimeSteps::Uniform,
             active_set: ActiveSet::Off,
@@ -367,23 +417,28 @@ mod tests {
     }
 
     fn check(band_over: usize, flips: usize) -> Comparison {
-        Comparison { max_delta_band: 0.5, band_nodes: 100, band_over, membership_changes: flips, entered: 0 }
+        Comparison { max_delta_band: 1e-5, band_nodes: 100, band_over, membership_changes: flips, entered: 0 }
     }
 
     #[test]
-    fn a_check_settles_with_at_most_the_noisy_share_of_nodes_moving_or_flipping() {
-        // 1e-3 of 10,000 nodes: 10 may be noisy, counted for motion and flips separately.
-        let noisy = rule(1e-2, 1e-3);
-        assert!(noisy.settled(&check(10, 10), 10_000));
-        assert!(!noisy.settled(&check(11, 0), 10_000));
-        assert!(!noisy.settled(&check(0, 11), 10_000));
-        // Without slack a single node at the tolerance, or a single flip, keeps it marching.
-        let plain = rule(1e-2, 0.0);
-        assert!(plain.settled(&check(0, 0), 10_000));
-        assert!(!plain.settled(&check(1, 0), 10_000));
-        assert!(!plain.settled(&check(0, 1), 10_000));
+    fn a_check_settles_only_when_nothing_moved_or_flipped_since_the_last_check_and_the_anchor() {
+        let rule = rule(1e-2);
+        assert!(rule.settled(&check(0, 0), &check(0, 0)));
+        // A single node at the tolerance, or a single flip, in either comparison keeps it marching.
+        assert!(!rule.settled(&check(1, 0), &check(0, 0)));
+        assert!(!rule.settled(&check(0, 1), &check(0, 0)));
+        assert!(!rule.settled(&check(0, 0), &check(1, 0)));
+        assert!(!rule.settled(&check(0, 0), &check(0, 1)));
         // An empty band, or a tolerance of 0, never settles.
-        assert!(!noisy.settled(&Comparison { band_nodes: 0, ..check(0, 0) }, 10_000));
-        assert!(!rule(0.0, 1e-3).settled(&check(0, 0), 10_000));
+        let empty = Comparison { band_nodes: 0, ..check(0, 0) };
+        assert!(!rule.settled(&empty, &check(0, 0)));
+        assert!(!rule.settled(&check(0, 0), &empty));
+        assert!(!super::tests::rule(0.0).settled(&check(0, 0), &check(0, 0)));
+        // Ten checks in the horizon: a speed of a tenth of the tolerance per check could still
+        // move the band by the tolerance; a little less could not.
+        let creeping = Comparison { max_delta_band: 1e-3, ..check(0, 0) };
+        assert!(!rule.settled(&creeping, &check(0, 0)));
+        let slower = Comparison { max_delta_band: 0.9e-3, ..check(0, 0) };
+        assert!(rule.settled(&slower, &check(0, 0)));
     }
 }

@@ -225,8 +225,12 @@ fn run(cli: Cli) -> hjr::Result<()> {
                         (false, "none") => format!("pseudo-time {:.3} s: no horizon", p.horizon),
                         (false, _) => format!("horizon {:.3} s", p.horizon),
                     };
+                    let clock = match &p.finish {
+                        Some(f) => format!("{clock} (monotone finish from {:.3} s)", f.from),
+                        None => clock,
+                    };
                     println!(
-                        "{}: {} {}, {clock}, {} steps, {} {:.4} of the nodes, max |dV| in band {delta}, {:.2} s -> {}",
+                        "{}: {} {}, {clock}, {} steps, {} {:.4} of the nodes, max |dV| in band {delta}, {:.0} % of the node updates, {:.2} s -> {}",
                         p.name,
                         p.mode,
                         match (p.converged, p.time_varying.is_empty()) {
@@ -237,6 +241,7 @@ fn run(cli: Cli) -> hjr::Result<()> {
                         p.steps,
                         p.set,
                         p.set_fraction,
+                        100.0 * p.node_share,
                         p.seconds,
                         out.join(&p.value_file).display()
                     );

@@ -37,9 +37,20 @@ impl Bar {
 impl Observer for Bar {
     fn progress(&mut self, p: &Progress) {
         if self.log {
+            let window = match p.window {
+                Some((anchor, delta, flips)) => format!("; since check {anchor}: max |dV| {delta:.3e}, flips {flips}"),
+                None => String::new(),
+            };
             eprintln!(
-                "t {:.3} s, {} steps, max |dV| in band {:.3e} ({} nodes at the tolerance or above), flips {} ({} into the set)",
-                p.horizon_reached, p.steps, p.max_delta_band, p.band_over, p.membership_changes, p.entered
+                "t {:.3} s, {} steps{}, max |dV| in band {:.3e} ({} nodes at the tolerance or above), flips {} ({} into the set){}",
+                p.horizon_reached,
+                p.steps,
+                if p.finishing { " (monotone finish)" } else { "" },
+                p.max_delta_band,
+                p.band_over,
+                p.membership_changes,
+                p.entered,
+                window
             );
         }
         if let Some(b) = &self.bar {
