@@ -101,8 +101,8 @@ pub struct ProblemReport {
     pub horizon: f64,
     pub steps: usize,
     pub stages_per_step: usize,
-    /// Nodes × stages computed, all levels together (a full march: steps × stages × nodes;
-    /// active sets compute less).
+    /// Nodes × stages computed, all levels together (`full_updates` for a full march; active
+    /// sets compute less).
     #[serde(default)]
     pub node_updates: u64,
     /// What the full march of the same steps computes: stages × nodes of every step, all
@@ -294,11 +294,14 @@ impl ProblemReport {
         // One cell of dilation covers the front's lag with WENO5 on every closed form measured;
         // more dissipative stencils lag further (x' = 2 + u + d over 6 s, 161 nodes: first
         // missed 16 reachable nodes, eno2 2), so they are no outer bound.
-        let validated_outer = s.spatial.name() == "weno5";
-        let covers = match (outcome.converged, problem.stop.time_steps) {
-            (true, _) => "infinite horizon",
-            (false, crate::solve::problem::TimeSteps::Local) => "none",
-            (false, _) => "horizon",
+        // A forward tube that finished marched its last front with the first-order stencil.
+        let validated_outer = s.spatial.name() == "weno5" && outcome.finish.is_none();
+        // After the finish began, an unconverged march is no march of the configured scheme
+        // to its horizon: its values answer neither question.
+        let covers = match (outcome.converged, problem.stop.time_steps, outcome.finish.is_some()) {
+            (true, _, _) => "infinite horizon",
+            (false, crate::solve::problem::TimeSteps::Local, _) | (false, _, true) => "none",
+            (false, _, false) => "horizon",
         };
         ProblemReport {
             name: problem.name.clone(),

@@ -243,6 +243,7 @@ pub fn computation_table_with(
                     seconds: 0.0,
                     steps: 0,
                     node_updates: 0,
+                    node_share: 0.0,
                     same_as: Some(names[j].clone()),
                     ..r
                 };

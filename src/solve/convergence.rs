@@ -185,14 +185,19 @@ impl<T: Real> Anchors<T> {
         (v, unseen)
     }
 
-    /// After check `n`: adds the motion frozen tiles hid over it, and keeps `v` when `n` is in
-    /// the anchor sequence (what later checks anchor to), dropping what no later check needs.
-    pub fn after(&mut self, n: usize, v: &[T], unseen: Option<&[f64]>) {
+    /// At a check, before its comparison: adds the motion frozen tiles hid over it to every
+    /// kept snapshot.
+    pub fn hide(&mut self, unseen: Option<&[f64]>) {
         if let Some(unseen) = unseen {
             for (_, _, acc) in self.kept.iter_mut() {
                 acc.iter_mut().zip(unseen).for_each(|(a, u)| *a += u);
             }
         }
+    }
+
+    /// After check `n`'s comparison: keeps `v` when `n` is in the anchor sequence (what later
+    /// checks anchor to), dropping what no later check needs.
+    pub fn keep(&mut self, n: usize, v: &[T]) {
         let tiles = self.kept[0].2.len();
         let next = Self::anchor_of(n + 1);
         self.kept.retain(|(c, _, _)| *c >= next);
@@ -213,15 +218,17 @@ mod tests {
             let a = Anchors::<f64>::anchor_of(n);
             assert!(n - a >= n.div_ceil(2) && 3 * (n - a) <= 2 * n + 2, "check {n}: anchor {a}");
             assert!(Anchors::<f64>::anchor_of(n + 1) >= a, "check {n}: the anchor went back");
+            anchors.hide(Some(&[1.0]));
             let (v, _) = anchors.anchor(n);
             assert_eq!(v[0], a as f64, "check {n}");
-            anchors.after(n, &[n as f64], Some(&[1.0]));
+            anchors.keep(n, &[n as f64]);
             assert!(anchors.kept.len() <= 4, "check {n}: {} snapshots", anchors.kept.len());
         }
-        // The unseen motion accumulates from the snapshot on: the anchor of check 301 (128)
-        // was taken at check 128 and has seen checks 129..=300.
+        // The unseen motion accumulates from the snapshot on, the current check included: the
+        // anchor of check 301 (128) was taken at check 128 and has seen checks 129..=301.
+        anchors.hide(Some(&[1.0]));
         assert_eq!(anchors.anchor(301).0[0], 128.0);
-        assert_eq!(anchors.anchor(301).1[0], 172.0);
+        assert_eq!(anchors.anchor(301).1[0], 173.0);
         assert_eq!(Anchors::<f64>::anchor_of(24), 12);
     }
 }

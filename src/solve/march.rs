@@ -595,6 +595,7 @@ impl<D: Dynamics, T: Real> March<'_, D, T> {
         let finishes =
             problem.converges() && stop.tolerance > 0.0 && stop.finish == Finish::Monotone && high != Spatial::First;
         let mut finish: Option<FinishReport> = None;
+        let mut last_check = elapsed;
         let mut full_updates = 0u64;
         let ratios = self.ratios;
         self.snapshot.copy_from_slice(v);
@@ -679,14 +680,17 @@ impl<D: Dynamics, T: Real> March<'_, D, T> {
                 self.snapshot.copy_from_slice(v);
                 let window = match anchors.as_mut() {
                     Some(anchors) => {
+                        anchors.hide(unseen);
                         let (at, hidden) = anchors.anchor(n);
                         let frozen = self.active.is_some().then_some((tiles, hidden));
                         let window = compare(grid, at, v, stop.band, stop.tolerance, frozen)?;
-                        anchors.after(n, v, unseen);
+                        anchors.keep(n, v);
                         Some((Anchors::<T>::anchor_of(n), window))
                     }
                     None => None,
                 };
+                let interval = tau - last_check;
+                last_check = tau;
                 observer.progress(&Progress {
                     horizon_reached: tau,
                     horizon: stop.horizon,
@@ -709,7 +713,7 @@ impl<D: Dynamics, T: Real> March<'_, D, T> {
                     finish = Some(FinishReport { from: tau, high_order_steps: steps });
                     continue;
                 }
-                let settled = window.is_some_and(|(_, w)| stop.settled(&last, &w));
+                let settled = window.is_some_and(|(_, w)| stop.settled(&last, &w, interval));
                 if problem.converges() && settled && (finish.is_some() || !finishes) {
                     let end = End {
                         faces,

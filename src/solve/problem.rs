@@ -210,9 +210,12 @@ impl StopRule {
     ///
     /// No noise is allowed: a scheme that never settles never converges (see [`Finish`]). An
     /// empty band, or a tolerance of 0, never settles.
-    pub fn settled(&self, last: &Comparison, anchor: &Comparison) -> bool {
+    ///
+    /// `interval`: the backward time the last comparison spans (a check cut short by the
+    /// horizon spans less than `check_every`).
+    pub fn settled(&self, last: &Comparison, anchor: &Comparison, interval: f64) -> bool {
         let quiet = |c: &Comparison| c.band_nodes > 0 && c.band_over == 0 && c.membership_changes == 0;
-        let checks = (self.horizon / self.check_every).max(1.0);
+        let checks = (self.horizon / interval.min(self.check_every).max(1e-12)).max(1.0);
         self.tolerance > 0.0 && quiet(last) && quiet(anchor) && last.max_delta_band * checks < self.tolerance
     }
 }
@@ -311,6 +314,8 @@ pub struct Outcome {
     /// Backward time reached.
     pub horizon: f64,
     pub steps: usize,
+    /// The configured integrator's stages (the finish's Euler steps have one: see
+    /// `full_updates`).
     pub stages_per_step: usize,
     pub seconds: f64,
     /// Seconds spent in Runge–Kutta stages alone (what `hjr bench` divides by node-stages).
@@ -423,22 +428,24 @@ mod tests {
     #[test]
     fn a_check_settles_only_when_nothing_moved_or_flipped_since_the_last_check_and_the_anchor() {
         let rule = rule(1e-2);
-        assert!(rule.settled(&check(0, 0), &check(0, 0)));
+        assert!(rule.settled(&check(0, 0), &check(0, 0), 0.1));
         // A single node at the tolerance, or a single flip, in either comparison keeps it marching.
-        assert!(!rule.settled(&check(1, 0), &check(0, 0)));
-        assert!(!rule.settled(&check(0, 1), &check(0, 0)));
-        assert!(!rule.settled(&check(0, 0), &check(1, 0)));
-        assert!(!rule.settled(&check(0, 0), &check(0, 1)));
+        assert!(!rule.settled(&check(1, 0), &check(0, 0), 0.1));
+        assert!(!rule.settled(&check(0, 1), &check(0, 0), 0.1));
+        assert!(!rule.settled(&check(0, 0), &check(1, 0), 0.1));
+        assert!(!rule.settled(&check(0, 0), &check(0, 1), 0.1));
         // An empty band, or a tolerance of 0, never settles.
         let empty = Comparison { band_nodes: 0, ..check(0, 0) };
-        assert!(!rule.settled(&empty, &check(0, 0)));
-        assert!(!rule.settled(&check(0, 0), &empty));
-        assert!(!super::tests::rule(0.0).settled(&check(0, 0), &check(0, 0)));
+        assert!(!rule.settled(&empty, &check(0, 0), 0.1));
+        assert!(!rule.settled(&check(0, 0), &empty, 0.1));
+        assert!(!super::tests::rule(0.0).settled(&check(0, 0), &check(0, 0), 0.1));
         // Ten checks in the horizon: a speed of a tenth of the tolerance per check could still
         // move the band by the tolerance; a little less could not.
         let creeping = Comparison { max_delta_band: 1e-3, ..check(0, 0) };
-        assert!(!rule.settled(&creeping, &check(0, 0)));
+        assert!(!rule.settled(&creeping, &check(0, 0), 0.1));
         let slower = Comparison { max_delta_band: 0.9e-3, ..check(0, 0) };
-        assert!(rule.settled(&slower, &check(0, 0)));
+        assert!(rule.settled(&slower, &check(0, 0), 0.1));
+        // The same motion over a check cut to a tenth by the horizon is ten times the speed.
+        assert!(!rule.settled(&slower, &check(0, 0), 0.01));
     }
 }

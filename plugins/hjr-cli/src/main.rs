@@ -186,9 +186,17 @@ fn run(cli: Cli) -> hjr::Result<()> {
                     );
                 }
                 if p.covers == "none" {
+                    let why = match &p.finish {
+                        Some(f) => format!(
+                            "the march switched to its monotone finish at {:.3} s and did not converge within \
+                             solve.horizon",
+                            f.from
+                        ),
+                        None => "local (pseudo-time) steps did not converge within solve.horizon".to_string(),
+                    };
                     eprintln!(
-                        "warning: {}: local (pseudo-time) steps did not converge within solve.horizon, so the {} \
-                         answers no horizon at all: raise solve.horizon, or use uniform steps",
+                        "warning: {}: {why}, so the {} answers no horizon at all: raise solve.horizon, or for the answer at the horizon use \
+                         uniform steps and solve.tolerance = 0",
                         p.name, p.set
                     );
                 }
