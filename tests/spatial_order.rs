@@ -136,12 +136,14 @@ tolerance = 0
 
 #[test]
 fn runge_kutta_schemes_have_their_order_in_time() {
-    for (time, order) in [("rk1", 1.0), ("rk2", 2.0), ("rk3", 3.0)] {
-        // Measured: rk1 1.005, rk2 2.002, rk3 3.002 (at CFL 0.8 against 0.4 the rk1 and rk2
-        // steps are not yet asymptotic: 0.86 and 1.77).
-        let (coarse, fine) = (rotation_error(time, 0.4), rotation_error(time, 0.2));
+    // ssprk43's step is two Euler substeps: at half the CFL number it takes the others' steps
+    // (at CFL 0.4 against 0.2 its steps are not yet asymptotic: 2.73).
+    for (time, order, cfl) in [("rk1", 1.0, 0.4), ("rk2", 2.0, 0.4), ("rk3", 3.0, 0.4), ("ssprk43", 3.0, 0.2)] {
+        // Measured: rk1 1.005, rk2 2.002, rk3 3.002, ssprk43 3.002 (at CFL 0.8 against 0.4 the
+        // rk1 and rk2 steps are not yet asymptotic: 0.86 and 1.77).
+        let (coarse, fine) = (rotation_error(time, cfl), rotation_error(time, cfl / 2.0));
         let p = (coarse / fine).log2();
-        eprintln!("{time}: errors {coarse:.3e} (cfl 0.4), {fine:.3e} (cfl 0.2), observed order {p:.3}");
+        eprintln!("{time}: errors {coarse:.3e} (cfl {cfl}), {fine:.3e} (cfl {}), observed order {p:.3}", cfl / 2.0);
         assert!(fine > 1e-13, "{time}: error {fine:e} at rounding level, no order to observe");
         assert!((order - 0.1..order + 0.2).contains(&p), "{time}: observed order {p}, expected {order}");
     }

@@ -261,6 +261,11 @@ pub struct FinishRecord {
     pub from: f64,
     /// Steps of the configured scheme before it (the rest are forward Euler steps).
     pub high_order_steps: usize,
+    /// Max |ΔV| of a band node from the switch to the end (the frozen correction is exact
+    /// at the switch and grows stale with this).
+    pub moved: f64,
+    /// Nodes that changed sides from the switch to the end.
+    pub flips: usize,
 }
 
 /// One level of a coarse-to-fine solve.
@@ -319,6 +324,8 @@ impl ProblemReport {
                 method: problem.stop.finish.name().to_string(),
                 from: f.from,
                 high_order_steps: f.high_order_steps,
+                moved: f.moved,
+                flips: f.flips,
             }),
             active_threshold: outcome.active_threshold,
             seconds: outcome.seconds,

@@ -1,4 +1,7 @@
-//! Total-variation-diminishing Runge–Kutta schemes (Shu–Osher), as stage weights.
+//! Total-variation-diminishing (strong-stability-preserving) Runge–Kutta schemes in Shu–Osher
+//! form, as stage weights: every stage is a convex combination of the step's start and one
+//! forward-Euler substep, so a scheme that is monotone under forward Euler at a CFL number
+//! stays so at that CFL number per substep.
 
 use serde::{Deserialize, Serialize};
 
@@ -8,6 +11,10 @@ pub enum Integrator {
     Rk1,
     Rk2,
     Rk3,
+    /// SSPRK(4,3) (Spiteri–Ruuth): four stages, third order, and a step twice the Euler
+    /// substep (SSP coefficient 2), so a unit of time costs 2 stages per substep-length
+    /// instead of TVD-RK3's 3: 1.5× fewer kernel evaluations at the same CFL number.
+    Ssprk43,
 }
 
 impl Integrator {
@@ -17,6 +24,18 @@ impl Integrator {
             Integrator::Rk1 => &[0.0],
             Integrator::Rk2 => &[0.0, 0.5],
             Integrator::Rk3 => &[0.0, 0.75, 1.0 / 3.0],
+            // u¹ = u⁰ + h/2·L(u⁰), u² = u¹ + h/2·L(u¹), u³ = ⅔u⁰ + ⅓(u² + h/2·L(u²)),
+            // uⁿ⁺¹ = u³ + h/2·L(u³): every substep is h/2.
+            Integrator::Ssprk43 => &[0.0, 0.0, 2.0 / 3.0, 0.0],
+        }
+    }
+
+    /// How many Euler substeps of time one step covers (the SSP coefficient): each stage's
+    /// `dt` is the step divided by this.
+    pub fn substeps(self) -> f64 {
+        match self {
+            Integrator::Ssprk43 => 2.0,
+            _ => 1.0,
         }
     }
 
@@ -28,6 +47,7 @@ impl Integrator {
             Integrator::Rk1 => &[0.0],
             Integrator::Rk2 => &[0.0, 1.0],
             Integrator::Rk3 => &[0.0, 1.0, 0.5],
+            Integrator::Ssprk43 => &[0.0, 0.5, 1.0, 0.5],
         }
     }
 
@@ -40,6 +60,7 @@ impl Integrator {
             Integrator::Rk1 => "rk1",
             Integrator::Rk2 => "rk2",
             Integrator::Rk3 => "rk3",
+            Integrator::Ssprk43 => "ssprk43",
         }
     }
 }

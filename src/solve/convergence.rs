@@ -148,15 +148,36 @@ pub fn compare<T: Real>(
 /// half the march, motion at any constant speed grows with the march and is caught.
 /// At most four snapshots are kept, each with the motion frozen tiles hid from it since it
 /// was taken. (Powers of two alone made a march that settled at check 10 wait for check 32.)
+///
+/// The window can be restarted ([`Anchors::restart`]): checks are then counted from the
+/// restart. The settling finish restarts it where it switches operators, so the high-order
+/// march's noise before the switch (which the finish exists to stop) does not hold a settled
+/// finish for as long again as the whole march before it.
 pub(crate) struct Anchors<T> {
-    /// `(check, values, unseen motion per tile since then)`, older first.
+    /// `(check, values, unseen motion per tile since then)`, older first; checks counted
+    /// from `base`.
     kept: Vec<(usize, Vec<T>, Vec<f64>)>,
+    /// The check the window was (re)started at.
+    base: usize,
 }
 
 impl<T: Real> Anchors<T> {
     /// Anchored at the march's start (check 0).
     pub fn new(start: &[T], tiles: usize) -> Self {
-        Anchors { kept: vec![(0, start.to_vec(), vec![0.0; tiles])] }
+        Anchors { kept: vec![(0, start.to_vec(), vec![0.0; tiles])], base: 0 }
+    }
+
+    /// Restarts the window at check `n` with the values `v` there: later checks reach back
+    /// over the last half of the checks since `n`, never before it.
+    pub fn restart(&mut self, n: usize, v: &[T]) {
+        let tiles = self.kept[0].2.len();
+        self.kept = vec![(0, v.to_vec(), vec![0.0; tiles])];
+        self.base = n;
+    }
+
+    /// The (absolute) check the comparison at check `n` reaches back to.
+    pub fn anchor_check(&self, n: usize) -> usize {
+        self.base + Self::anchor_of(n - self.base)
     }
 
     /// The check the comparison at check `n ≥ 1` reaches back to.
@@ -180,7 +201,7 @@ impl<T: Real> Anchors<T> {
 
     /// The anchor for check `n`, with the unseen motion since it.
     pub fn anchor(&self, n: usize) -> (&[T], &[f64]) {
-        let want = Self::anchor_of(n);
+        let want = Self::anchor_of(n - self.base);
         let (_, v, unseen) = self.kept.iter().find(|(c, _, _)| *c == want).expect("the anchor of every check is kept");
         (v, unseen)
     }
@@ -199,6 +220,7 @@ impl<T: Real> Anchors<T> {
     /// checks anchor to), dropping what no later check needs.
     pub fn keep(&mut self, n: usize, v: &[T]) {
         let tiles = self.kept[0].2.len();
+        let n = n - self.base;
         let next = Self::anchor_of(n + 1);
         self.kept.retain(|(c, _, _)| *c >= next);
         if Self::kept_at(n) {
@@ -230,5 +252,25 @@ mod tests {
         assert_eq!(anchors.anchor(301).0[0], 128.0);
         assert_eq!(anchors.anchor(301).1[0], 173.0);
         assert_eq!(Anchors::<f64>::anchor_of(24), 12);
+    }
+
+    #[test]
+    fn a_restarted_window_never_reaches_back_past_the_restart() {
+        let mut anchors = Anchors::<f64>::new(&[0.0], 1);
+        for n in 1..=20usize {
+            anchors.hide(Some(&[1.0]));
+            anchors.keep(n, &[n as f64]);
+        }
+        anchors.restart(20, &[20.0]);
+        for n in 21..=60usize {
+            anchors.hide(Some(&[1.0]));
+            let a = anchors.anchor_check(n);
+            assert!(a >= 20 && n - a >= (n - 20).div_ceil(2), "check {n}: anchor {a}");
+            assert_eq!(anchors.anchor(n).0[0], a as f64, "check {n}");
+            assert_eq!(anchors.anchor(n).1[0], (n - a) as f64, "check {n}: unseen motion");
+            anchors.keep(n, &[n as f64]);
+        }
+        assert_eq!(anchors.anchor_check(21), 20);
+        assert_eq!(anchors.anchor_check(44), 32);
     }
 }

@@ -19,7 +19,7 @@ use crate::numerics::time_integration::Integrator;
 use crate::solve::active::ActiveTiles;
 use crate::solve::convergence::{compare, Anchors, Comparison};
 use crate::solve::problem::{
-    FaceContact, Finish, FinishReport, Mode, Observer, Outcome, Problem, Progress, Start, TimeSteps,
+    FaceContact, Finish, FinishReport, Mode, Observer, Outcome, Problem, Progress, Start, StopRule, TimeSteps,
 };
 use rayon::prelude::*;
 use std::time::Instant;
@@ -383,6 +383,8 @@ impl<D: Dynamics> Prober<'_, D> {
         if !self.model.time_varying() {
             return (first, dt);
         }
+        // `dt` is the Euler substep; the step covers `substeps` of them.
+        let substeps = self.problem.scheme.time.substeps();
         let merge = |a: Probe, b: Probe| Probe {
             alpha: a.alpha.iter().zip(&b.alpha).map(|(x, y)| x.max(*y)).collect(),
             max_rate: a.max_rate.max(b.max_rate),
@@ -391,11 +393,11 @@ impl<D: Dynamics> Prober<'_, D> {
         };
         // The model is read at tau + s·dt for each stage's share s; the step found from the
         // first probe bounds the interval, and a shorter final step stays inside it.
-        let (t0, t1) = (self.problem.time_at(tau), self.problem.time_at(tau + dt));
+        let (t0, t1) = (self.problem.time_at(tau), self.problem.time_at(tau + substeps * dt));
         let (lo, hi) = (t0.min(t1), t0.max(t1));
         let mut merged = first;
         for &s in self.problem.scheme.time.stage_times().iter().filter(|&&s| s > 0.0) {
-            merged = merge(merged, probe_at(tau + s * dt));
+            merged = merge(merged, probe_at(tau + s * substeps * dt));
         }
         for knot in self.model.time_knots().into_iter().filter(|k| *k > lo && *k < hi) {
             merged = merge(merged, probe_at_time(knot));
@@ -564,6 +566,10 @@ fn rate_at<D: Dynamics, T: Real>(
     out.iter().zip(v).map(|(o, x)| (*o - *x).to_f64_lossy()).collect()
 }
 
+/// The CFL number of the settling finish's forward-Euler steps: below the monotone first-order
+/// scheme's limit of 1 by a margin for rounding.
+const FINISH_CFL: f64 = 0.9;
+
 /// The settling finish ([`crate::solve::problem::Finish::Monotone`]) from the state `w`: the
 /// operator becomes the monotone first-order one plus the frozen correction
 /// `L_high(w) − L_first(w)`, so at `w` it computes the high-order rate and its fixed point
@@ -591,10 +597,15 @@ impl<D: Dynamics, T: Real> March<'_, D, T> {
         let cap = T::from_f64(cap.unwrap_or(f64::INFINITY));
         let stop = problem.stop;
         let (mut keeps, mut stage_times) = (problem.scheme.time.keeps(), problem.scheme.time.stage_times());
+        let mut substeps = problem.scheme.time.substeps();
         let high = self.op.spatial;
         let finishes =
             problem.converges() && stop.tolerance > 0.0 && stop.finish == Finish::Monotone && high != Spatial::First;
         let mut finish: Option<FinishReport> = None;
+        // The state the finish froze its correction at, to report how far it moved from it.
+        let mut frozen_at: Option<Vec<T>> = None;
+        // The finish's steps are the CFL step times this (1 before it).
+        let mut step_scale = 1.0;
         let mut last_check = elapsed;
         let mut full_updates = 0u64;
         let ratios = self.ratios;
@@ -620,8 +631,9 @@ impl<D: Dynamics, T: Real> March<'_, D, T> {
                 self.time_step = dt;
             }
             let next_check = (elapsed + checks as f64 * stop.check_every).min(stop.horizon);
-            let dt = self.time_step.min(next_check - tau);
-            let dt_t = T::from_f64(dt);
+            // `dt` is the step (the time it covers); each stage's Euler substep is `dt / substeps`.
+            let dt = (self.time_step * step_scale * substeps).min(next_check - tau);
+            let dt_t = T::from_f64(dt / substeps);
             if let Some(next) = self.limits.next(problem, tau, dt)? {
                 self.limits = next;
             }
@@ -650,15 +662,16 @@ impl<D: Dynamics, T: Real> March<'_, D, T> {
                 let time = problem.time_at(tau + stage_times[s] * dt);
                 let active = Active { tiles, on, change: if last_stage { change.as_deref_mut() } else { None } };
                 let stage = |src, base| Stage { src, base, keep, dt: dt_t, time, ratios, floor, ceiling, cap };
-                // Stage sources and targets alternate between the two scratch buffers.
+                // Stage sources and targets alternate between the two scratch buffers: stage 0
+                // writes s1, odd stages read s1 and write s2, even ones read s2 and write s1.
                 match s {
                     0 => self.op.stage(&stage(v, v), s1, pool, active),
-                    1 => self.op.stage(&stage(s1, v), s2, pool, active),
+                    _ if s % 2 == 1 => self.op.stage(&stage(s1, v), s2, pool, active),
                     _ => self.op.stage(&stage(s2, v), s1, pool, active),
                 }
             }
             stage_seconds += stage_clock.elapsed().as_secs_f64();
-            if keeps.len() == 2 {
+            if keeps.len() % 2 == 0 {
                 std::mem::swap(v, s2);
             } else {
                 std::mem::swap(v, s1);
@@ -667,7 +680,7 @@ impl<D: Dynamics, T: Real> March<'_, D, T> {
                 tube.iter_mut().zip(v.iter()).for_each(|(m, &x)| *m = m.min(x));
             }
             if let Some(a) = self.active.as_mut() {
-                a.end(tiles, sweep, stop.check_every / self.time_step);
+                a.end(tiles, sweep, stop.check_every / (self.time_step * step_scale * substeps));
             }
             steps += 1;
             tau = if dt == next_check - tau { next_check } else { tau + dt };
@@ -685,7 +698,7 @@ impl<D: Dynamics, T: Real> March<'_, D, T> {
                         let frozen = self.active.is_some().then_some((tiles, hidden));
                         let window = compare(grid, at, v, stop.band, stop.tolerance, frozen)?;
                         anchors.keep(n, v);
-                        Some((Anchors::<T>::anchor_of(n), window))
+                        Some((anchors.anchor_check(n), window))
                     }
                     None => None,
                 };
@@ -710,11 +723,22 @@ impl<D: Dynamics, T: Real> March<'_, D, T> {
                     // Forward Euler: a monotone scheme needs no more stages to settle, and
                     // settles three times cheaper (measured: the same decades per step).
                     (keeps, stage_times) = (Integrator::Rk1.keeps(), Integrator::Rk1.stage_times());
-                    finish = Some(FinishReport { from: tau, high_order_steps: steps });
+                    substeps = Integrator::Rk1.substeps();
+                    // Its fixed point does not depend on the step, and forward Euler on the
+                    // first-order Lax–Friedrichs scheme is monotone up to a CFL number of 1
+                    // (the centre's weight is 1 − dt·Σ αᵢ/hᵢ): take the longest step with a
+                    // margin, which settles in proportionally fewer steps.
+                    step_scale = (FINISH_CFL / problem.scheme.cfl).max(1.0);
+                    finish = Some(FinishReport { from: tau, high_order_steps: steps, moved: 0.0, flips: 0 });
+                    frozen_at = Some(v.clone());
+                    if let Some(anchors) = anchors.as_mut() {
+                        anchors.restart(n, v);
+                    }
                     continue;
                 }
                 let settled = window.is_some_and(|(_, w)| stop.settled(&last, &w, interval));
                 if problem.converges() && settled && (finish.is_some() || !finishes) {
+                    let finish = finish.map(|f| f.since(grid, frozen_at.as_deref(), v, stop)).transpose()?;
                     let end = End {
                         faces,
                         tau,
@@ -730,7 +754,18 @@ impl<D: Dynamics, T: Real> March<'_, D, T> {
                 }
             }
         }
+        let finish = finish.map(|f| f.since(grid, frozen_at.as_deref(), v, stop)).transpose()?;
         Ok(End { faces, tau, steps, converged: false, last, stage_seconds, node_updates, full_updates, finish })
+    }
+}
+
+impl FinishReport {
+    /// With how far the band moved, and how many nodes changed sides, between the state the
+    /// correction was frozen at and `v`.
+    fn since<T: Real>(self, grid: &Grid, frozen_at: Option<&[T]>, v: &[T], stop: StopRule) -> Result<FinishReport> {
+        let Some(w) = frozen_at else { return Ok(self) };
+        let c = compare(grid, w, v, stop.band, stop.tolerance, None)?;
+        Ok(FinishReport { moved: c.max_delta_band, flips: c.membership_changes, ..self })
     }
 }
 

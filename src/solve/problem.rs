@@ -362,6 +362,12 @@ pub struct FinishReport {
     pub from: f64,
     /// Steps of the configured scheme before it.
     pub high_order_steps: usize,
+    /// The largest change of a band node's value from the state the correction was frozen
+    /// at to the march's end: far from that state the frozen correction is stale, and the
+    /// answer drifts toward the first-order scheme's (more dissipative) one.
+    pub moved: f64,
+    /// Nodes that changed sides over the finish.
+    pub flips: usize,
 }
 
 /// A face of the grid that the computed set reached during the march.

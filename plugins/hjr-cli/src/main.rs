@@ -234,7 +234,10 @@ fn run(cli: Cli) -> hjr::Result<()> {
                         (false, _) => format!("horizon {:.3} s", p.horizon),
                     };
                     let clock = match &p.finish {
-                        Some(f) => format!("{clock} (monotone finish from {:.3} s)", f.from),
+                        Some(f) => format!(
+                            "{clock} (monotone finish from {:.3} s, which moved the band by {:.1e} and flipped {} nodes)",
+                            f.from, f.moved, f.flips
+                        ),
                         None => clock,
                     };
                     println!(
