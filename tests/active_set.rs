@@ -266,3 +266,41 @@ fn a_march_settled_by_the_monotone_finish_labels_what_a_longer_march_labels() {
     assert!(share <= 3e-3, "{:.4} % of the labels differ", 100.0 * share);
     assert_eq!(bad, 0, "{bad} nodes safe only at the stop (within a cell: {within})");
 }
+
+/// Noise above the tolerance: at `tolerance = 1e-3` WENO5's noise on the 17⁴ lateral
+/// subsystem (~10⁻² per check) never lets a check be quiet, so the finish begins on the noise
+/// test (the band moved no further over a window of at least four checks than 1.5 times one
+/// check's motion). Its answer settles, and labels what the finish begun at a quiet check
+/// labels (`tolerance = 1e-2`) up to WENO's noise.
+#[test]
+fn a_march_whose_noise_stays_above_the_tolerance_finishes_on_the_noise_and_settles() {
+    let text = example("quad10d_small");
+    let x_of = |over: &[&str]| {
+        let over: Vec<String> = over.iter().map(|s| s.to_string()).collect();
+        let jobs = Config::from_toml(&text, &over).unwrap().jobs().unwrap();
+        let job = jobs.into_iter().find(|j| j.subsystem.as_ref().unwrap().name == "x").unwrap();
+        let outcome = job.system.solve(&job.fine, None, &mut Silent).unwrap();
+        (job, outcome)
+    };
+    let (job, strict) = x_of(&["solve.tolerance=1e-3"]);
+    let (_, usual) = x_of(&[]);
+    assert!(strict.converged && usual.converged, "converged: {} / {}", strict.converged, usual.converged);
+    let (f, u) = (strict.finish.unwrap(), usual.finish.unwrap());
+    eprintln!(
+        "tolerance 1e-3: finish from {:.2} s (on noise: {}), moved {:.2e}, {} flips; 1e-2: from {:.2} s (on noise: {})",
+        f.from, f.on_noise, f.moved, f.flips, u.from, u.on_noise
+    );
+    assert!(f.on_noise && !u.on_noise, "on noise: {} at 1e-3, {} at 1e-2", f.on_noise, u.on_noise);
+    // The window the noise test reads spans at least four checks (from check 8 on).
+    assert!(f.from >= 0.8 - 1e-9, "finish from {} s", f.from);
+    assert!(strict.max_delta_band < 1e-2 * 1e-3 && strict.membership_changes == 0);
+    let (a, b) = (strict.values.to_f64(), usual.values.to_f64());
+    let share = label_share(&a, &b);
+    let (bad, within) = optimistic(&job.fine.grid, &a, &b);
+    eprintln!("labels: {:.4} % differ, {bad} safe only at tolerance 1e-3 (within a cell: {within})", 100.0 * share);
+    // Measured: the finish from 1.2 s on noise (from 0.8 s at a quiet check at 1e-2), which
+    // moved the band by 1.1e-2; 0.019 % of the labels differ (16 nodes, 12 of them safe only
+    // at 1e-3, every one within a cell of the other set).
+    assert!(share <= 1e-3, "{:.4} % of the labels differ", 100.0 * share);
+    assert!(within, "{bad} nodes safe only at tolerance 1e-3, some more than a cell out");
+}

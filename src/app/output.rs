@@ -261,10 +261,17 @@ pub struct FinishRecord {
     pub from: f64,
     /// Steps of the configured scheme before it (the rest are forward Euler steps).
     pub high_order_steps: usize,
+    /// What began it: `"quiet"` (no band node moved by the tolerance over a check) or
+    /// `"noise"` (the band moved back and forth by more, but no further over a window of
+    /// checks than over one).
+    #[serde(default)]
+    pub trigger: String,
     /// Max |ΔV| of a band node from the switch to the end (the frozen correction is exact
     /// at the switch and grows stale with this).
+    #[serde(default)]
     pub moved: f64,
     /// Nodes that changed sides from the switch to the end.
+    #[serde(default)]
     pub flips: usize,
 }
 
@@ -324,6 +331,7 @@ impl ProblemReport {
                 method: problem.stop.finish.name().to_string(),
                 from: f.from,
                 high_order_steps: f.high_order_steps,
+                trigger: if f.on_noise { "noise" } else { "quiet" }.to_string(),
                 moved: f.moved,
                 flips: f.flips,
             }),

@@ -566,6 +566,14 @@ fn rate_at<D: Dynamics, T: Real>(
     out.iter().zip(v).map(|(o, x)| (*o - *x).to_f64_lossy()).collect()
 }
 
+/// The finish also begins where the high-order march's noise stays above the tolerance
+/// (measured: x at 49⁴ under the corner-wind bound, 1.4–2·10⁻² per check and ~230 flips at
+/// every check from 1.2 s to 2.8 s, where it was stopped): over a window of at least this
+/// many checks …
+const NOISE_SPAN: usize = 4;
+/// … the band moved by at most this times its last check's motion.
+const NOISE_RATIO: f64 = 1.5;
+
 /// The CFL number of the settling finish's forward-Euler steps: below the monotone first-order
 /// scheme's limit of 1 by a margin for rounding.
 const FINISH_CFL: f64 = 0.9;
@@ -717,8 +725,17 @@ impl<D: Dynamics, T: Real> March<'_, D, T> {
                 });
                 let time = problem.time_at(tau);
                 let quiet = last.band_nodes > 0 && last.band_over == 0;
+                // Noise above the tolerance: over a window of at least NOISE_SPAN checks the band
+                // moved no more than NOISE_RATIO times what it moved in the last one. A front
+                // still moving keeps adding up over the window (four checks at a constant speed:
+                // four times one check's motion); nodes going back and forth do not.
+                let noisy = window.is_some_and(|(anchor, w)| {
+                    last.band_nodes > 0
+                        && n - anchor >= NOISE_SPAN
+                        && w.max_delta_band <= NOISE_RATIO * last.max_delta_band
+                });
                 // The high-order march has come as close as its noise lets it: finish.
-                if finishes && finish.is_none() && quiet {
+                if finishes && finish.is_none() && (quiet || noisy) {
                     freeze_correction(&mut self.op, high, tiles, &self.pool, v, time);
                     // Forward Euler: a monotone scheme needs no more stages to settle, and
                     // settles three times cheaper (measured: the same decades per step).
@@ -729,7 +746,13 @@ impl<D: Dynamics, T: Real> March<'_, D, T> {
                     // (the centre's weight is 1 − dt·Σ αᵢ/hᵢ): take the longest step with a
                     // margin, which settles in proportionally fewer steps.
                     step_scale = (FINISH_CFL / problem.scheme.cfl).max(1.0);
-                    finish = Some(FinishReport { from: tau, high_order_steps: steps, moved: 0.0, flips: 0 });
+                    finish = Some(FinishReport {
+                        from: tau,
+                        high_order_steps: steps,
+                        on_noise: !quiet,
+                        moved: 0.0,
+                        flips: 0,
+                    });
                     frozen_at = Some(v.clone());
                     if let Some(anchors) = anchors.as_mut() {
                         anchors.restart(n, v);

@@ -178,7 +178,9 @@ pub struct StopRule {
 /// allowance also lets a set that is still moving slowly pass.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum Finish {
-    /// Once no band node moves by the tolerance in a check, the march continues with the
+    /// Once no band node moves by the tolerance in a check — or the band moves back and forth
+    /// by more but, over a window of at least four checks, no further than in one check
+    /// (noise, not a moving front) — the march continues with the
     /// monotone first-order scheme plus the high-order correction `L_A(W) − L_M(W)` frozen
     /// at that state `W` (a defect correction). A monotone scheme with a fixed source settles
     /// geometrically (measured: ×10⁻³ per 0.3 s of pseudo-time), and its fixed point differs
@@ -362,6 +364,9 @@ pub struct FinishReport {
     pub from: f64,
     /// Steps of the configured scheme before it.
     pub high_order_steps: usize,
+    /// Whether it began on noise (the band moving back and forth by the tolerance or more,
+    /// no further over a window than in one check) rather than at a quiet check.
+    pub on_noise: bool,
     /// The largest change of a band node's value from the state the correction was frozen
     /// at to the march's end: far from that state the frozen correction is stale, and the
     /// answer drifts toward the first-order scheme's (more dissipative) one.

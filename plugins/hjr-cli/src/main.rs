@@ -235,8 +235,11 @@ fn run(cli: Cli) -> hjr::Result<()> {
                     };
                     let clock = match &p.finish {
                         Some(f) => format!(
-                            "{clock} (monotone finish from {:.3} s, which moved the band by {:.1e} and flipped {} nodes)",
-                            f.from, f.moved, f.flips
+                            "{clock} (monotone finish from {:.3} s{}, which moved the band by {:.1e} and flipped {} nodes)",
+                            f.from,
+                            if f.trigger == "noise" { ", begun on noise above the tolerance" } else { "" },
+                            f.moved,
+                            f.flips
                         ),
                         None => clock,
                     };
