@@ -574,6 +574,10 @@ const NOISE_SPAN: usize = 4;
 /// … the band moved by at most this times its last check's motion.
 const NOISE_RATIO: f64 = 1.5;
 
+/// Checks of the finish before it may converge: from the fourth on, its window (the last
+/// half of its checks) spans at least two.
+const FINISH_MIN_CHECKS: usize = 4;
+
 /// The CFL number of the settling finish's forward-Euler steps: below the monotone first-order
 /// scheme's limit of 1 by a margin for rounding.
 const FINISH_CFL: f64 = 0.9;
@@ -612,6 +616,8 @@ impl<D: Dynamics, T: Real> March<'_, D, T> {
         let mut finish: Option<FinishReport> = None;
         // The state the finish froze its correction at, to report how far it moved from it.
         let mut frozen_at: Option<Vec<T>> = None;
+        // The check the finish began at (the window restarts there).
+        let mut switched_at: Option<usize> = None;
         // The finish's steps are the CFL step times this (1 before it).
         let mut step_scale = 1.0;
         let mut last_check = elapsed;
@@ -756,10 +762,15 @@ impl<D: Dynamics, T: Real> March<'_, D, T> {
                     frozen_at = Some(v.clone());
                     if let Some(anchors) = anchors.as_mut() {
                         anchors.restart(n, v);
+                        switched_at = Some(n);
                     }
                     continue;
                 }
-                let settled = window.is_some_and(|(_, w)| stop.settled(&last, &w, interval));
+                // A restarted window is short at first (at the finish's first check it is the
+                // last check itself): the finish converges only once its window reaches back
+                // over at least two of its checks.
+                let long_enough = switched_at.is_none_or(|s| n - s >= FINISH_MIN_CHECKS);
+                let settled = long_enough && window.is_some_and(|(_, w)| stop.settled(&last, &w, interval));
                 if problem.converges() && settled && (finish.is_some() || !finishes) {
                     let finish = finish.map(|f| f.since(grid, frozen_at.as_deref(), v, stop)).transpose()?;
                     let end = End {
