@@ -307,7 +307,10 @@ impl ProblemReport {
         // more dissipative stencils lag further (x' = 2 + u + d over 6 s, 161 nodes: first
         // missed 16 reachable nodes, eno2 2), so they are no outer bound.
         // A forward tube that finished marched its last front with the first-order stencil.
-        let validated_outer = s.spatial.name() == "weno5" && outcome.finish.is_none();
+        // The closed forms were measured with TVD-RK3: other integrators are not validated.
+        let validated_outer = s.spatial.name() == "weno5"
+            && s.time == crate::numerics::time_integration::Integrator::Rk3
+            && outcome.finish.is_none();
         // After the finish began, an unconverged march is no march of the configured scheme
         // to its horizon: its values answer neither question.
         let covers = match (outcome.converged, problem.stop.time_steps, outcome.finish.is_some()) {

@@ -595,10 +595,11 @@ fn freeze_correction<D: Dynamics, T: Real>(
     time: f64,
 ) {
     op.spatial = high;
-    let high_rate = rate_at(op, tiles, pool, w, time);
+    let mut correction = rate_at(op, tiles, pool, w, time);
     op.spatial = Spatial::First;
     let first_rate = rate_at(op, tiles, pool, w, time);
-    op.source = Some(high_rate.iter().zip(&first_rate).map(|(h, l)| h - l).collect());
+    correction.iter_mut().zip(&first_rate).for_each(|(c, l)| *c -= l);
+    op.source = Some(correction);
 }
 
 impl<D: Dynamics, T: Real> March<'_, D, T> {
@@ -769,7 +770,7 @@ impl<D: Dynamics, T: Real> March<'_, D, T> {
                 // A restarted window is short at first (at the finish's first check it is the
                 // last check itself): the finish converges only once its window reaches back
                 // over at least two of its checks.
-                let long_enough = switched_at.is_none_or(|s| n - s >= FINISH_MIN_CHECKS);
+                let long_enough = switched_at.map_or(true, |s| n - s >= FINISH_MIN_CHECKS);
                 let settled = long_enough && window.is_some_and(|(_, w)| stop.settled(&last, &w, interval));
                 if problem.converges() && settled && (finish.is_some() || !finishes) {
                     let finish = finish.map(|f| f.since(grid, frozen_at.as_deref(), v, stop)).transpose()?;
