@@ -1,6 +1,7 @@
 //! Each upwind scheme's order of accuracy on a smooth periodic function: the max error of
 //! both one-sided derivatives must fall by 2^order when the grid is halved. And each
-//! Runge–Kutta scheme's order in time, through whole solves.
+//! Runge–Kutta scheme's order in time, through whole solves. And every build of the fused
+//! kernel, with either combine, gives the same values bit for bit.
 
 mod common;
 
@@ -147,4 +148,60 @@ fn runge_kutta_schemes_have_their_order_in_time() {
         assert!(fine > 1e-13, "{time}: error {fine:e} at rounding level, no order to observe");
         assert!((order - 0.1..order + 0.2).contains(&p), "{time}: observed order {p}, expected {order}");
     }
+}
+
+/// The kernel's builds (AVX-512, AVX2, portable: whichever this CPU runs) and its two
+/// combines for box sets (fused, general row passes) compute the same operations in the same
+/// order, so their values must be equal bit for bit: per-node disturbance boxes (the corner
+/// wind's GP bound) with local and global dissipation, f64 and f32, and a converging solve
+/// through the monotone finish (its frozen correction is the kernel's source term).
+#[test]
+fn every_kernel_build_and_combine_gives_the_same_values_bit_for_bit() {
+    use hjr::numerics::{set_kernel, KernelBuild, KernelChoice};
+    let text = common::example("quad10d_small.toml");
+    // The x subsystem of the quadrotor, under its config's corner wind: a GP bound, per node.
+    let declared = hjr::app::config::parse_table(&text).unwrap();
+    let wind = hjr::app::table::updates(&declared, vec![], vec![]).unwrap().local;
+    let short = ["solve.horizon=0.3", "solve.tolerance=0", "solve.time_steps=\"uniform\""];
+    let cases: Vec<Vec<String>> = vec![
+        wind.iter().cloned().chain(short.map(String::from)).collect(),
+        wind.iter()
+            .cloned()
+            .chain(short.map(String::from))
+            .chain(["scheme.dissipation=\"global\"".into(), "precision=\"f32\"".into()])
+            .collect(),
+        vec!["solve.horizon=1.5".into()],
+    ];
+    let builds: Vec<KernelBuild> =
+        [KernelBuild::Avx512, KernelBuild::Avx2, KernelBuild::Portable].into_iter().filter(|b| b.supported()).collect();
+    for (c, overrides) in cases.iter().enumerate() {
+        let jobs = hjr::app::config::Config::from_toml(&text, overrides).unwrap().jobs().unwrap();
+        let x = jobs.into_iter().find(|j| j.subsystem.as_ref().unwrap().name == "x").unwrap();
+        let mut first: Option<(KernelChoice, Vec<f64>, bool)> = None;
+        // Every build with the fused combine, and the widest with the general passes.
+        let choices = builds
+            .iter()
+            .map(|&build| KernelChoice { build, fused: true })
+            .chain([KernelChoice { build: builds[0], fused: false }]);
+        for choice in choices {
+            {
+                set_kernel(Some(choice)).unwrap();
+                let outcome = x.system.solve(&x.fine, None, &mut hjr::Silent).unwrap();
+                let v = outcome.values.to_f64();
+                match &first {
+                    None => first = Some((choice, v, outcome.converged)),
+                    Some((base, w, converged)) => {
+                        let differ = v.iter().zip(w).filter(|(a, b)| a.to_bits() != b.to_bits()).count();
+                        assert_eq!(differ, 0, "case {c}: {choice:?} differs from {base:?} at {differ} nodes");
+                        assert_eq!(outcome.converged, *converged, "case {c}: {choice:?}");
+                    }
+                }
+            }
+        }
+        // The converging case reaches the finish, where the kernel reads its source term.
+        if c == 2 {
+            assert!(first.as_ref().is_some_and(|f| f.2), "case 2 must converge (through the finish)");
+        }
+    }
+    set_kernel(None).unwrap();
 }

@@ -3,6 +3,7 @@
 //! fused Runge–Kutta stage kernel, per-node fields over a grid, and a seeded generator.
 
 pub mod boundary;
+pub(crate) mod box_combine;
 pub mod field;
 pub mod grid;
 pub mod hamiltonian;
@@ -15,3 +16,5 @@ pub mod scheme;
 pub mod stencil;
 pub mod tiles;
 pub mod time_integration;
+
+pub use kernel::{kernel_in_use, set_kernel, KernelBuild, KernelChoice};

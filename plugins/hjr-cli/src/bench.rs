@@ -2,6 +2,7 @@
 //! 4-D linearized near-hover quadrotor subsystem (px, vx, θx, ωx) in viability mode.
 
 use hjr::app::config::Config;
+use hjr::numerics::{set_kernel, KernelBuild, KernelChoice};
 use hjr::{Error, Result, Silent};
 
 #[derive(clap::Args)]
@@ -24,6 +25,13 @@ pub struct BenchArgs {
     /// Measurements per case (the median is reported).
     #[arg(long, default_value_t = 5, allow_negative_numbers = true)]
     repeats: usize,
+    /// Kernel builds to time, comma separated: avx512, avx2, portable, or `all` (every build
+    /// this CPU runs); default: the widest.
+    #[arg(long, default_value = "")]
+    kernel: String,
+    /// Combines to time for box sets, comma separated: fused (default), rows (the general passes).
+    #[arg(long, default_value = "fused")]
+    combine: String,
 }
 
 const SUBSYSTEM: &str = r#"
@@ -69,6 +77,34 @@ pub fn run(args: &BenchArgs) -> Result<()> {
         return Err(Error::input("--steps", "expected --steps and --repeats >= 1"));
     }
     let nodes: usize = shape.iter().product();
+    let all = [KernelBuild::Avx512, KernelBuild::Avx2, KernelBuild::Portable];
+    let builds: Vec<KernelBuild> = match args.kernel.trim() {
+        "" => vec![KernelBuild::widest()],
+        "all" => all.into_iter().filter(|b| b.supported()).collect(),
+        text => list(text)
+            .iter()
+            .map(|name| {
+                let build = all.into_iter().find(|b| b.name() == name).ok_or_else(|| {
+                    Error::input("--kernel", format!("expected avx512, avx2, portable or all, got `{name}`"))
+                })?;
+                match build.supported() {
+                    true => Ok(build),
+                    false => Err(Error::input("--kernel", format!("this CPU does not run the {name} build"))),
+                }
+            })
+            .collect::<Result<_>>()?,
+    };
+    let combines: Vec<bool> = list(&args.combine)
+        .iter()
+        .map(|c| match c.as_str() {
+            "fused" => Ok(true),
+            "rows" => Ok(false),
+            other => Err(Error::input("--combine", format!("expected fused or rows, got `{other}`"))),
+        })
+        .collect::<Result<_>>()?;
+    if builds.is_empty() || combines.is_empty() {
+        return Err(Error::input("--kernel", "expected at least one build and one combine"));
+    }
     let settings = |spatial: &str, precision: &str| {
         vec![
             format!("grid.shape={shape:?}"),
@@ -98,39 +134,47 @@ pub fn run(args: &BenchArgs) -> Result<()> {
         args.steps,
         args.repeats
     );
-    println!("| spatial | time | dissipation | precision | ns / node-stage (median) | min | max |");
-    println!("|---|---|---|---|---|---|---|");
+    println!("| spatial | time | dissipation | precision | kernel | combine | ns / node-stage (median) | min | max |");
+    println!("|---|---|---|---|---|---|---|---|---|");
+    let choices: Vec<KernelChoice> =
+        builds.iter().flat_map(|&build| combines.iter().map(move |&fused| KernelChoice { build, fused })).collect();
     for precision in list(&args.precision) {
         for spatial in list(&args.spatial) {
-            let base = settings(&spatial, &precision);
-            let config = |horizon: f64| {
-                let mut set = base.clone();
-                set.push(format!("solve.horizon={horizon:e}"));
-                set.push(format!("solve.check_every={horizon:e}"));
-                Config::from_toml(SUBSYSTEM, &set)
-            };
-            // One step to learn the time step (and warm the thread pool and caches).
-            let (system, problem) = config(1e-9)?.resolve()?;
-            let probe = system.solve(&problem, None, &mut Silent)?;
-            let horizon = probe.time_step * args.steps as f64;
-            let (system, problem) = config(horizon)?.resolve()?;
-            let mut samples: Vec<f64> = (0..args.repeats)
-                .map(|_| {
-                    system
-                        .solve(&problem, None, &mut Silent)
-                        .map(|o| o.stage_seconds * 1e9 / (o.steps * o.stages_per_step * nodes) as f64)
-                })
-                .collect::<Result<_>>()?;
-            samples.sort_by(f64::total_cmp);
-            let median = samples[samples.len() / 2];
-            println!(
-                "| {spatial} | {} | {} | {precision} | {median:.2} | {:.2} | {:.2} |",
-                problem.scheme.time.name(),
-                args.dissipation,
-                samples[0],
-                samples[samples.len() - 1]
-            );
+            for &choice in &choices {
+                set_kernel(Some(choice))?;
+                let base = settings(&spatial, &precision);
+                let config = |horizon: f64| {
+                    let mut set = base.clone();
+                    set.push(format!("solve.horizon={horizon:e}"));
+                    set.push(format!("solve.check_every={horizon:e}"));
+                    Config::from_toml(SUBSYSTEM, &set)
+                };
+                // One step to learn the time step (and warm the thread pool and caches).
+                let (system, problem) = config(1e-9)?.resolve()?;
+                let probe = system.solve(&problem, None, &mut Silent)?;
+                let horizon = probe.time_step * args.steps as f64;
+                let (system, problem) = config(horizon)?.resolve()?;
+                let mut samples: Vec<f64> = (0..args.repeats)
+                    .map(|_| {
+                        system
+                            .solve(&problem, None, &mut Silent)
+                            .map(|o| o.stage_seconds * 1e9 / (o.steps * o.stages_per_step * nodes) as f64)
+                    })
+                    .collect::<Result<_>>()?;
+                samples.sort_by(f64::total_cmp);
+                let median = samples[samples.len() / 2];
+                println!(
+                    "| {spatial} | {} | {} | {precision} | {} | {} | {median:.2} | {:.2} | {:.2} |",
+                    problem.scheme.time.name(),
+                    args.dissipation,
+                    choice.build.name(),
+                    if choice.fused { "fused" } else { "rows" },
+                    samples[0],
+                    samples[samples.len() - 1]
+                );
+            }
         }
     }
+    set_kernel(None)?;
     Ok(())
 }

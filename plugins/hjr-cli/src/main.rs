@@ -141,6 +141,9 @@ enum Command {
 }
 
 fn run(cli: Cli) -> hjr::Result<()> {
+    // `HJR_KERNEL` / `HJR_COMBINE` pick the kernel build (for comparisons): a mistake there
+    // is an error here, not a silent fallback.
+    hjr::numerics::set_kernel(None)?;
     match cli.command {
         Command::Solve { config, out, set, quiet, log, warm_start } => {
             let out = out_dir(out, &config);
