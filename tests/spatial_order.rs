@@ -1,7 +1,7 @@
 //! Each upwind scheme's order of accuracy on a smooth periodic function: the max error of
 //! both one-sided derivatives must fall by 2^order when the grid is halved. And each
 //! Runge–Kutta scheme's order in time, through whole solves. And every build of the fused
-//! kernel, with either combine, gives the same values bit for bit.
+//! kernel gives the same values bit for bit.
 
 mod common;
 
@@ -150,14 +150,14 @@ fn runge_kutta_schemes_have_their_order_in_time() {
     }
 }
 
-/// The kernel's builds (AVX-512, AVX2, portable: whichever this CPU runs) and its two
-/// combines for box sets (fused, general row passes) compute the same operations in the same
-/// order, so their values must be equal bit for bit: per-node disturbance boxes (the corner
+/// The kernel's builds (AVX-512, AVX2, portable: whichever this CPU runs) compute the same
+/// operations in the same order, so their values must be equal bit for bit: per-node
+/// disturbance boxes (the corner
 /// wind's GP bound) with local and global dissipation, f64 and f32, and a converging solve
 /// through the monotone finish (its frozen correction is the kernel's source term).
 #[test]
-fn every_kernel_build_and_combine_gives_the_same_values_bit_for_bit() {
-    use hjr::numerics::{set_kernel, KernelBuild, KernelChoice};
+fn every_kernel_build_gives_the_same_values_bit_for_bit() {
+    use hjr::numerics::{set_kernel, KernelBuild};
     let text = common::example("quad10d_small.toml");
     // The x subsystem of the quadrotor, under its config's corner wind: a GP bound, per node.
     let declared = hjr::app::config::parse_table(&text).unwrap();
@@ -172,18 +172,12 @@ fn every_kernel_build_and_combine_gives_the_same_values_bit_for_bit() {
             .collect(),
         vec!["solve.horizon=1.5".into()],
     ];
-    let builds: Vec<KernelBuild> =
-        [KernelBuild::Avx512, KernelBuild::Avx2, KernelBuild::Portable].into_iter().filter(|b| b.supported()).collect();
+    let builds: Vec<KernelBuild> = KernelBuild::ALL.into_iter().filter(|b| b.supported()).collect();
     for (c, overrides) in cases.iter().enumerate() {
         let jobs = hjr::app::config::Config::from_toml(&text, overrides).unwrap().jobs().unwrap();
         let x = jobs.into_iter().find(|j| j.subsystem.as_ref().unwrap().name == "x").unwrap();
-        let mut first: Option<(KernelChoice, Vec<f64>, bool)> = None;
-        // Every build with the fused combine, and the widest with the general passes.
-        let choices = builds
-            .iter()
-            .map(|&build| KernelChoice { build, fused: true })
-            .chain([KernelChoice { build: builds[0], fused: false }]);
-        for choice in choices {
+        let mut first: Option<(KernelBuild, Vec<f64>, bool)> = None;
+        for &choice in &builds {
             {
                 set_kernel(Some(choice)).unwrap();
                 let outcome = x.system.solve(&x.fine, None, &mut hjr::Silent).unwrap();

@@ -9,7 +9,6 @@
 use crate::model::dynamics::{Dynamics, LastAxisTable, RowTerms};
 use crate::model::sets::SetShape;
 use crate::numerics::boundary::Boundary;
-use crate::numerics::box_combine::BoxCombine;
 use crate::numerics::grid::{Grid, MAX_DIM};
 use crate::numerics::hamiltonian::Players;
 use crate::numerics::hamiltonian_row::{add_input_terms_row, local_dissipation_row, Inputs, RowScratch, Sparsity};
@@ -75,7 +74,7 @@ pub(crate) struct Stage<'b, T> {
 
 /// A build of the row kernel: the same code compiled for three instruction sets. Their
 /// values are equal bit for bit (no build contracts `a·b + c` into a fused multiply-add, and
-/// every per-node operation runs in the same order), which `tests/kernel_builds.rs` checks.
+/// every per-node operation runs in the same order), which `tests/spatial_order.rs` checks.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum KernelBuild {
     /// AVX-512F/VL with AVX2 and FMA: eight f64 lanes and 32 vector registers.
@@ -87,6 +86,9 @@ pub enum KernelBuild {
 }
 
 impl KernelBuild {
+    /// Widest first.
+    pub const ALL: [KernelBuild; 3] = [KernelBuild::Avx512, KernelBuild::Avx2, KernelBuild::Portable];
+
     pub fn name(self) -> &'static str {
         match self {
             KernelBuild::Avx512 => "avx512",
@@ -116,92 +118,66 @@ impl KernelBuild {
 
     /// The widest build this CPU runs.
     pub fn widest() -> KernelBuild {
-        [KernelBuild::Avx512, KernelBuild::Avx2].into_iter().find(|b| b.supported()).unwrap_or(KernelBuild::Portable)
+        KernelBuild::ALL.into_iter().find(|b| b.supported()).unwrap_or(KernelBuild::Portable)
     }
 }
 
-/// Which kernel a stage runs: a build, and whether box input sets take the fused combine
-/// ([`crate::numerics::box_combine`]) or the general row passes.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub struct KernelChoice {
-    pub build: KernelBuild,
-    pub fused: bool,
-}
-
-/// 0: not decided yet; else `1 + build index + 3·fused`.
+/// 0: not decided yet; else `1 +` the build's index in [`KernelBuild::ALL`].
 static CHOICE: std::sync::atomic::AtomicU8 = std::sync::atomic::AtomicU8::new(0);
 
-fn encode(c: KernelChoice) -> u8 {
-    let build = match c.build {
-        KernelBuild::Avx512 => 0,
-        KernelBuild::Avx2 => 1,
-        KernelBuild::Portable => 2,
-    };
-    1 + build + 3 * u8::from(c.fused)
-}
-
-/// The kernel every stage runs from now on, for comparisons and benchmarks (process-wide;
-/// the builds' values are equal, so a change never changes an answer). `None`: the default,
-/// the widest build with the fused combine, unless `HJR_KERNEL` (`avx512`, `avx2`,
-/// `portable`), `HJR_NO_AVX512` or `HJR_COMBINE=rows` says otherwise.
-pub fn set_kernel(choice: Option<KernelChoice>) -> crate::error::Result<()> {
-    let choice = match choice {
-        Some(c) if !c.build.supported() => {
-            return Err(crate::error::Error::input(
-                "kernel",
-                format!("this CPU does not run the {} build", c.build.name()),
-            ))
+/// The build every stage runs from now on, for comparisons and benchmarks (process-wide; the
+/// builds' values are equal, so a change never changes an answer). `None`: the default, the
+/// widest build, unless `HJR_KERNEL` (`avx512`, `avx2`, `portable`) or `HJR_NO_AVX512` says
+/// otherwise.
+pub fn set_kernel(build: Option<KernelBuild>) -> crate::error::Result<()> {
+    let build = match build {
+        Some(b) if !b.supported() => {
+            return Err(crate::error::Error::input("kernel", format!("this CPU does not run the {} build", b.name())))
         }
-        Some(c) => c,
+        Some(b) => b,
         None => default_kernel()?,
     };
-    CHOICE.store(encode(choice), std::sync::atomic::Ordering::Relaxed);
+    CHOICE.store(encode(build), std::sync::atomic::Ordering::Relaxed);
     Ok(())
 }
 
-/// The kernel stages run now.
-pub fn kernel_in_use() -> KernelChoice {
+fn encode(build: KernelBuild) -> u8 {
+    1 + KernelBuild::ALL.iter().position(|b| *b == build).unwrap_or(0) as u8
+}
+
+/// The build stages run now.
+pub fn kernel_in_use() -> KernelBuild {
     let code = match CHOICE.load(std::sync::atomic::Ordering::Relaxed) {
         0 => {
             // An unknown or unsupported `HJR_KERNEL` falls back to the widest build here (a
             // library cannot fail a stage); the `hjr` command refuses it at its start.
-            let c = default_kernel().unwrap_or(KernelChoice { build: KernelBuild::widest(), fused: true });
-            CHOICE.store(encode(c), std::sync::atomic::Ordering::Relaxed);
-            encode(c)
+            let code = encode(default_kernel().unwrap_or(KernelBuild::widest()));
+            CHOICE.store(code, std::sync::atomic::Ordering::Relaxed);
+            code
         }
         c => c,
-    } - 1;
-    let build = [KernelBuild::Avx512, KernelBuild::Avx2, KernelBuild::Portable][usize::from(code % 3)];
-    KernelChoice { build, fused: code >= 3 }
+    };
+    KernelBuild::ALL[usize::from(code - 1)]
 }
 
-/// The kernel the environment asks for.
-fn default_kernel() -> crate::error::Result<KernelChoice> {
+/// The build the environment asks for.
+fn default_kernel() -> crate::error::Result<KernelBuild> {
     use crate::error::Error;
-    let build = match std::env::var("HJR_KERNEL").ok().as_deref() {
+    match std::env::var("HJR_KERNEL").ok().as_deref() {
         None | Some("") if std::env::var_os("HJR_NO_AVX512").is_some() && KernelBuild::Avx2.supported() => {
-            KernelBuild::Avx2
+            Ok(KernelBuild::Avx2)
         }
-        None | Some("") => KernelBuild::widest(),
+        None | Some("") => Ok(KernelBuild::widest()),
         Some(name) => {
-            let build = [KernelBuild::Avx512, KernelBuild::Avx2, KernelBuild::Portable]
-                .into_iter()
-                .find(|b| b.name() == name)
-                .ok_or_else(|| {
-                    Error::input("HJR_KERNEL", format!("expected avx512, avx2 or portable, got `{name}`"))
-                })?;
-            if !build.supported() {
-                return Err(Error::input("HJR_KERNEL", format!("this CPU does not run the {name} build")));
+            let build = KernelBuild::ALL.into_iter().find(|b| b.name() == name).ok_or_else(|| {
+                Error::input("HJR_KERNEL", format!("expected avx512, avx2 or portable, got `{name}`"))
+            })?;
+            match build.supported() {
+                true => Ok(build),
+                false => Err(Error::input("HJR_KERNEL", format!("this CPU does not run the {name} build"))),
             }
-            build
         }
-    };
-    let fused = match std::env::var("HJR_COMBINE").ok().as_deref() {
-        None | Some("") | Some("fused") => true,
-        Some("rows") => false,
-        Some(other) => return Err(Error::input("HJR_COMBINE", format!("expected fused or rows, got `{other}`"))),
-    };
-    Ok(KernelChoice { build, fused })
+    }
 }
 
 /// Nodes `[a, b)` of row `row`: what one call of the row kernel computes.
@@ -257,7 +233,7 @@ impl<D: Dynamics> Operator<'_, D> {
         let (row_len, per_row) = (tiles.row_len, tiles.per_row);
         let blocks = rayon::current_num_threads() * 16;
         let rows_per_block = tiles.rows.div_ceil(blocks).max(1);
-        let kernel = kernel_in_use();
+        let build = kernel_in_use();
         let block = |b: usize, block: &mut [T], mut change: Option<&mut [f64]>| {
             // One scratch per worker thread, reused across blocks and stages. `try_lock`: a
             // model that itself uses rayon can make this thread steal another block while it
@@ -288,7 +264,7 @@ impl<D: Dynamics> Operator<'_, D> {
                         s += 1;
                     }
                     let span = Span { row, a: tiles.segment(first).0, b: tiles.segment(s - 1).1 };
-                    self.span(span, stage, scratch, out_row, kernel);
+                    self.span(span, stage, scratch, out_row, build);
                     if let Some(m) = moved.as_deref_mut() {
                         let base = &stage.base[row * row_len..][..row_len];
                         for t in first..s {
@@ -316,31 +292,30 @@ impl<D: Dynamics> Operator<'_, D> {
 
     /// One span through the chosen build.
     #[inline(always)]
-    fn span<T: Real>(&self, span: Span, stage: &Stage<T>, s: &mut Scratch<T>, out: &mut [T], kernel: KernelChoice) {
-        let fused = kernel.fused;
-        match kernel.build {
-            // SAFETY: `KernelChoice` holds only builds the CPU supports (`set_kernel`).
+    fn span<T: Real>(&self, span: Span, stage: &Stage<T>, s: &mut Scratch<T>, out: &mut [T], build: KernelBuild) {
+        match build {
+            // SAFETY: `set_kernel` and the default choose only builds the CPU supports.
             #[cfg(target_arch = "x86_64")]
-            KernelBuild::Avx512 => unsafe { self.row_avx512(span, stage, s, out, fused) },
+            KernelBuild::Avx512 => unsafe { self.row_avx512(span, stage, s, out) },
             // SAFETY: as above.
             #[cfg(target_arch = "x86_64")]
-            KernelBuild::Avx2 => unsafe { self.row_avx2(span, stage, s, out, fused) },
-            _ => self.row(span, stage, s, out, fused),
+            KernelBuild::Avx2 => unsafe { self.row_avx2(span, stage, s, out) },
+            _ => self.row(span, stage, s, out),
         }
     }
 
     /// The row code compiled for AVX-512: eight f64 lanes and 32 vector registers.
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx512f,avx512vl,avx2,fma")]
-    unsafe fn row_avx512<T: Real>(&self, span: Span, stage: &Stage<T>, s: &mut Scratch<T>, out: &mut [T], fused: bool) {
-        self.row(span, stage, s, out, fused)
+    unsafe fn row_avx512<T: Real>(&self, span: Span, stage: &Stage<T>, s: &mut Scratch<T>, out: &mut [T]) {
+        self.row(span, stage, s, out)
     }
 
     /// The row code compiled for AVX2 + FMA: the stencils vectorize four f64 wide.
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2,fma")]
-    unsafe fn row_avx2<T: Real>(&self, span: Span, stage: &Stage<T>, s: &mut Scratch<T>, out: &mut [T], fused: bool) {
-        self.row(span, stage, s, out, fused)
+    unsafe fn row_avx2<T: Real>(&self, span: Span, stage: &Stage<T>, s: &mut Scratch<T>, out: &mut [T]) {
+        self.row(span, stage, s, out)
     }
 
     fn scratch<T: Real>(&self, row_len: usize) -> Scratch<T> {
@@ -365,7 +340,7 @@ impl<D: Dynamics> Operator<'_, D> {
     ///
     /// [`combine`]: Self::combine
     #[inline(always)]
-    fn row<T: Real>(&self, span: Span, stage: &Stage<T>, s: &mut Scratch<T>, out: &mut [T], fused: bool) {
+    fn row<T: Real>(&self, span: Span, stage: &Stage<T>, s: &mut Scratch<T>, out: &mut [T]) {
         let Span { row: r, a, b } = span;
         let g = self.grid;
         let d = g.ndim();
@@ -434,21 +409,13 @@ impl<D: Dynamics> Operator<'_, D> {
             let inv_dx = T::from_f64(1.0 / g.spacing()[k]);
             self.spatial.apply(&w, inv_dx, &mut s.left[k][..m], &mut s.right[k][..m]);
         }
-        self.combine(start, a, stage, s, &mut out[a..b], fused);
+        self.combine(start, a, stage, s, &mut out[a..b]);
     }
 
     /// Hamiltonian, dissipation and the stage update for every node of a row, as
     /// elementwise loops over structure-of-arrays row buffers.
     #[inline(always)]
-    fn combine<T: Real>(
-        &self,
-        row_start: usize,
-        a: usize,
-        stage: &Stage<T>,
-        s: &mut Scratch<T>,
-        out: &mut [T],
-        fused: bool,
-    ) {
+    fn combine<T: Real>(&self, row_start: usize, a: usize, stage: &Stage<T>, s: &mut Scratch<T>, out: &mut [T]) {
         let d = self.grid.ndim();
         let n = out.len();
         let start = row_start + a;
@@ -464,34 +431,14 @@ impl<D: Dynamics> Operator<'_, D> {
             rows.g[..used * rows.dims.control].iter_mut().for_each(|v| *v = -*v);
             rows.h[..used * rows.dims.disturbance].iter_mut().for_each(|v| *v = -*v);
         }
-        let global = match &self.dissipation {
-            Dissipation::Global(alpha) => Some(alpha.as_slice()),
-            Dissipation::Local => None,
-        };
-        if let (true, SetShape::Box { lo: ul, hi: uh }, SetShape::Box { lo: dl, hi: dh }) =
-            (fused, self.control, self.disturbance)
-        {
-            let combine = BoxCombine {
-                rows: &s.rows,
-                left: &s.left,
-                right: &s.right,
-                sparsity: &self.sparsity,
-                players: self.players,
-                control: (ul, uh),
-                disturbance: (dl, dh),
-                node_boxes: self.node_boxes,
-                alpha: global,
-                source: self.source.as_deref(),
-                clip_nonpositive: self.clip_nonpositive,
-                start,
-                stage,
-            };
-            return combine.run(out);
-        }
         // One pass per axis: p̄_k, the half jump, the drift term p̄_k·f0_k and (global LF) the
         // dissipation α_k·(p⁺_k − p⁻_k)/2, accumulated straight into the rate.
         let rate = &mut s.rate[..n];
         rate.fill(0.0);
+        let global = match &self.dissipation {
+            Dissipation::Global(alpha) => Some(alpha),
+            Dissipation::Local => None,
+        };
         for k in 0..d {
             let (l, r) = (&s.left[k][..n], &s.right[k][..n]);
             let (pk, jk) = (&mut s.p[k * n..][..n], &mut s.jump[k * n..][..n]);

@@ -3,7 +3,6 @@
 //! fused Runge–Kutta stage kernel, per-node fields over a grid, and a seeded generator.
 
 pub mod boundary;
-pub(crate) mod box_combine;
 pub mod field;
 pub mod grid;
 pub mod hamiltonian;
@@ -17,4 +16,4 @@ pub mod stencil;
 pub mod tiles;
 pub mod time_integration;
 
-pub use kernel::{kernel_in_use, set_kernel, KernelBuild, KernelChoice};
+pub use kernel::{kernel_in_use, set_kernel, KernelBuild};

@@ -2,7 +2,7 @@
 //! 4-D linearized near-hover quadrotor subsystem (px, vx, θx, ωx) in viability mode.
 
 use hjr::app::config::Config;
-use hjr::numerics::{set_kernel, KernelBuild, KernelChoice};
+use hjr::numerics::{set_kernel, KernelBuild};
 use hjr::{Error, Result, Silent};
 
 #[derive(clap::Args)]
@@ -29,9 +29,6 @@ pub struct BenchArgs {
     /// this CPU runs); default: the widest.
     #[arg(long, default_value = "")]
     kernel: String,
-    /// Combines to time for box sets, comma separated: fused (default), rows (the general passes).
-    #[arg(long, default_value = "fused")]
-    combine: String,
 }
 
 const SUBSYSTEM: &str = r#"
@@ -77,7 +74,7 @@ pub fn run(args: &BenchArgs) -> Result<()> {
         return Err(Error::input("--steps", "expected --steps and --repeats >= 1"));
     }
     let nodes: usize = shape.iter().product();
-    let all = [KernelBuild::Avx512, KernelBuild::Avx2, KernelBuild::Portable];
+    let all = KernelBuild::ALL;
     let builds: Vec<KernelBuild> = match args.kernel.trim() {
         "" => vec![KernelBuild::widest()],
         "all" => all.into_iter().filter(|b| b.supported()).collect(),
@@ -94,16 +91,8 @@ pub fn run(args: &BenchArgs) -> Result<()> {
             })
             .collect::<Result<_>>()?,
     };
-    let combines: Vec<bool> = list(&args.combine)
-        .iter()
-        .map(|c| match c.as_str() {
-            "fused" => Ok(true),
-            "rows" => Ok(false),
-            other => Err(Error::input("--combine", format!("expected fused or rows, got `{other}`"))),
-        })
-        .collect::<Result<_>>()?;
-    if builds.is_empty() || combines.is_empty() {
-        return Err(Error::input("--kernel", "expected at least one build and one combine"));
+    if builds.is_empty() {
+        return Err(Error::input("--kernel", "expected at least one build"));
     }
     let settings = |spatial: &str, precision: &str| {
         vec![
@@ -134,14 +123,12 @@ pub fn run(args: &BenchArgs) -> Result<()> {
         args.steps,
         args.repeats
     );
-    println!("| spatial | time | dissipation | precision | kernel | combine | ns / node-stage (median) | min | max |");
-    println!("|---|---|---|---|---|---|---|---|---|");
-    let choices: Vec<KernelChoice> =
-        builds.iter().flat_map(|&build| combines.iter().map(move |&fused| KernelChoice { build, fused })).collect();
+    println!("| spatial | time | dissipation | precision | kernel | ns / node-stage (median) | min | max |");
+    println!("|---|---|---|---|---|---|---|---|");
     for precision in list(&args.precision) {
         for spatial in list(&args.spatial) {
-            for &choice in &choices {
-                set_kernel(Some(choice))?;
+            for &build in &builds {
+                set_kernel(Some(build))?;
                 let base = settings(&spatial, &precision);
                 let config = |horizon: f64| {
                     let mut set = base.clone();
@@ -164,11 +151,10 @@ pub fn run(args: &BenchArgs) -> Result<()> {
                 samples.sort_by(f64::total_cmp);
                 let median = samples[samples.len() / 2];
                 println!(
-                    "| {spatial} | {} | {} | {precision} | {} | {} | {median:.2} | {:.2} | {:.2} |",
+                    "| {spatial} | {} | {} | {precision} | {} | {median:.2} | {:.2} | {:.2} |",
                     problem.scheme.time.name(),
                     args.dissipation,
-                    choice.build.name(),
-                    if choice.fused { "fused" } else { "rows" },
+                    build.name(),
                     samples[0],
                     samples[samples.len() - 1]
                 );
