@@ -173,6 +173,8 @@ fn every_kernel_build_gives_the_same_values_bit_for_bit() {
         vec!["solve.horizon=1.5".into()],
     ];
     let builds: Vec<KernelBuild> = KernelBuild::ALL.into_iter().filter(|b| b.supported()).collect();
+    // `set_kernel` is process-wide: the other tests of this binary run beside this one on
+    // whichever build is set, which changes nothing for as long as the builds agree.
     for (c, overrides) in cases.iter().enumerate() {
         let jobs = hjr::app::config::Config::from_toml(&text, overrides).unwrap().jobs().unwrap();
         let x = jobs.into_iter().find(|j| j.subsystem.as_ref().unwrap().name == "x").unwrap();

@@ -141,7 +141,7 @@ enum Command {
 }
 
 fn run(cli: Cli) -> hjr::Result<()> {
-    // `HJR_KERNEL` / `HJR_COMBINE` pick the kernel build (for comparisons): a mistake there
+    // `HJR_KERNEL` picks the kernel build (for comparisons): a mistake there
     // is an error here, not a silent fallback.
     hjr::numerics::set_kernel(None)?;
     match cli.command {
