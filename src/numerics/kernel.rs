@@ -97,6 +97,11 @@ impl KernelBuild {
         }
     }
 
+    /// The build of this [`name`](Self::name).
+    pub fn from_name(name: &str) -> Option<KernelBuild> {
+        KernelBuild::ALL.into_iter().find(|b| b.name() == name)
+    }
+
     /// Whether this CPU runs the build.
     pub fn supported(self) -> bool {
         #[cfg(target_arch = "x86_64")]
@@ -169,7 +174,7 @@ fn default_kernel() -> crate::error::Result<KernelBuild> {
         }
         None | Some("") => Ok(KernelBuild::widest()),
         Some(name) => {
-            let build = KernelBuild::ALL.into_iter().find(|b| b.name() == name).ok_or_else(|| {
+            let build = KernelBuild::from_name(name).ok_or_else(|| {
                 Error::input("HJR_KERNEL", format!("expected avx512, avx2 or portable, got `{name}`"))
             })?;
             match build.supported() {

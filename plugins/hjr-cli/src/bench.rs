@@ -74,14 +74,13 @@ pub fn run(args: &BenchArgs) -> Result<()> {
         return Err(Error::input("--steps", "expected --steps and --repeats >= 1"));
     }
     let nodes: usize = shape.iter().product();
-    let all = KernelBuild::ALL;
     let builds: Vec<KernelBuild> = match args.kernel.trim() {
         "" => vec![KernelBuild::widest()],
-        "all" => all.into_iter().filter(|b| b.supported()).collect(),
+        "all" => KernelBuild::ALL.into_iter().filter(|b| b.supported()).collect(),
         text => list(text)
             .iter()
             .map(|name| {
-                let build = all.into_iter().find(|b| b.name() == name).ok_or_else(|| {
+                let build = KernelBuild::from_name(name).ok_or_else(|| {
                     Error::input("--kernel", format!("expected avx512, avx2, portable or all, got `{name}`"))
                 })?;
                 match build.supported() {
