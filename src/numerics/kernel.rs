@@ -97,9 +97,17 @@ impl KernelBuild {
         }
     }
 
-    /// The build of this [`name`](Self::name).
-    pub fn from_name(name: &str) -> Option<KernelBuild> {
-        KernelBuild::ALL.into_iter().find(|b| b.name() == name)
+    /// The build of this [`name`](Self::name), if this CPU runs it; errors name `key`.
+    pub fn parse(name: &str, key: &str) -> crate::error::Result<KernelBuild> {
+        use crate::error::Error;
+        let build = KernelBuild::ALL
+            .into_iter()
+            .find(|b| b.name() == name)
+            .ok_or_else(|| Error::input(key, format!("expected avx512, avx2 or portable, got `{name}`")))?;
+        match build.supported() {
+            true => Ok(build),
+            false => Err(Error::input(key, format!("this CPU does not run the {name} build"))),
+        }
     }
 
     /// Whether this CPU runs the build.
@@ -167,21 +175,12 @@ pub fn kernel_in_use() -> KernelBuild {
 
 /// The build the environment asks for.
 fn default_kernel() -> crate::error::Result<KernelBuild> {
-    use crate::error::Error;
     match std::env::var("HJR_KERNEL").ok().as_deref() {
         None | Some("") if std::env::var_os("HJR_NO_AVX512").is_some() && KernelBuild::Avx2.supported() => {
             Ok(KernelBuild::Avx2)
         }
         None | Some("") => Ok(KernelBuild::widest()),
-        Some(name) => {
-            let build = KernelBuild::from_name(name).ok_or_else(|| {
-                Error::input("HJR_KERNEL", format!("expected avx512, avx2 or portable, got `{name}`"))
-            })?;
-            match build.supported() {
-                true => Ok(build),
-                false => Err(Error::input("HJR_KERNEL", format!("this CPU does not run the {name} build"))),
-            }
-        }
+        Some(name) => KernelBuild::parse(name, "HJR_KERNEL"),
     }
 }
 

@@ -77,18 +77,7 @@ pub fn run(args: &BenchArgs) -> Result<()> {
     let builds: Vec<KernelBuild> = match args.kernel.trim() {
         "" => vec![KernelBuild::widest()],
         "all" => KernelBuild::ALL.into_iter().filter(|b| b.supported()).collect(),
-        text => list(text)
-            .iter()
-            .map(|name| {
-                let build = KernelBuild::from_name(name).ok_or_else(|| {
-                    Error::input("--kernel", format!("expected avx512, avx2, portable or all, got `{name}`"))
-                })?;
-                match build.supported() {
-                    true => Ok(build),
-                    false => Err(Error::input("--kernel", format!("this CPU does not run the {name} build"))),
-                }
-            })
-            .collect::<Result<_>>()?,
+        text => list(text).iter().map(|name| KernelBuild::parse(name, "--kernel")).collect::<Result<_>>()?,
     };
     if builds.is_empty() {
         return Err(Error::input("--kernel", "expected at least one build"));
