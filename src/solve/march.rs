@@ -571,8 +571,23 @@ fn rate_at<D: Dynamics, T: Real>(
 /// every check from 1.2 s to 2.8 s, where it was stopped): over a window of at least this
 /// many checks …
 const NOISE_SPAN: usize = 4;
-/// … the band moved by at most this times its last check's motion.
+/// … the band moved by at most this times its last check's motion, and the last check moved
+/// by at most this times the check before it.
 const NOISE_RATIO: f64 = 1.5;
+
+/// Whether the band's motion looks like noise the high-order march cannot wait out: over a
+/// window of at least [`NOISE_SPAN`] checks it moved no more than [`NOISE_RATIO`] times its
+/// last check (a front still moving at a constant speed adds up: four checks, four times one
+/// check's motion; nodes going back and forth do not), and the last check moved no more than
+/// [`NOISE_RATIO`] times the one before. The second condition keeps a front that accelerates
+/// from passing for noise: checks growing by 3× each also sum to under 1.5× the last
+/// (1 + 1/3 + 1/9 + 1/27), but each one exceeds the one before by 3×, where noise fluctuates
+/// around one level. `previous` is `None` before the second check (no trigger then).
+fn looks_like_noise(window_checks: usize, window_motion: f64, last: f64, previous: Option<f64>) -> bool {
+    window_checks >= NOISE_SPAN
+        && window_motion <= NOISE_RATIO * last
+        && previous.is_some_and(|p| last <= NOISE_RATIO * p)
+}
 
 /// Checks of the finish before it may converge: from the fourth on, its window (the last
 /// half of its checks) spans at least two.
@@ -630,6 +645,8 @@ impl<D: Dynamics, T: Real> March<'_, D, T> {
         let (mut tau, mut steps, mut checks) = (elapsed, 0usize, 1usize);
         let mut last =
             Comparison { max_delta_band: f64::NAN, band_nodes: 0, band_over: 0, membership_changes: 0, entered: 0 };
+        // The band's motion at the check before `last` (the noise trigger's second condition).
+        let mut previous_motion: Option<f64> = None;
         let mut stage_seconds = 0.0;
         let mut node_updates = 0u64;
         let tiles = &self.tiles;
@@ -732,15 +749,12 @@ impl<D: Dynamics, T: Real> March<'_, D, T> {
                 });
                 let time = problem.time_at(tau);
                 let quiet = last.band_nodes > 0 && last.band_over == 0;
-                // Noise above the tolerance: over a window of at least NOISE_SPAN checks the band
-                // moved no more than NOISE_RATIO times what it moved in the last one. A front
-                // still moving keeps adding up over the window (four checks at a constant speed:
-                // four times one check's motion); nodes going back and forth do not.
+                // Noise above the tolerance (see `looks_like_noise`).
                 let noisy = window.is_some_and(|(anchor, w)| {
                     last.band_nodes > 0
-                        && n - anchor >= NOISE_SPAN
-                        && w.max_delta_band <= NOISE_RATIO * last.max_delta_band
+                        && looks_like_noise(n - anchor, w.max_delta_band, last.max_delta_band, previous_motion)
                 });
+                previous_motion = (last.band_nodes > 0).then_some(last.max_delta_band);
                 // The high-order march has come as close as its noise lets it: finish.
                 if finishes && finish.is_none() && (quiet || noisy) {
                     freeze_correction(&mut self.op, high, tiles, &self.pool, v, time);
@@ -859,5 +873,42 @@ fn check_rows<D: Dynamics>(grid: &Grid, model: &D, time: f64) -> Result<()> {
     match first_bad {
         None => Ok(()),
         Some(why) => Err(Error::input("dynamics", format!("model {name}: {why}"))),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The trigger on sequences of per-check motions: each case gives the motions of the
+    /// window's checks, oldest first; the window's motion is taken as their sum (the most a
+    /// front moving one way can move), and the trigger is asked at the last check.
+    fn fires(motions: &[f64]) -> bool {
+        let n = motions.len();
+        let window: f64 = motions.iter().sum();
+        looks_like_noise(n, window, motions[n - 1], n.checked_sub(2).map(|i| motions[i]))
+    }
+
+    #[test]
+    fn the_noise_trigger_fires_on_noise_and_not_on_a_front_that_moves_or_accelerates() {
+        // Noise: the nodes go back and forth, so the window moved about as far as one check.
+        let noise = [0.014, 0.019, 0.016, 0.015];
+        let window = 0.02;
+        assert!(looks_like_noise(4, window, noise[3], Some(noise[2])));
+        // Too short a window, or no check before the last: no trigger.
+        assert!(!looks_like_noise(3, window, noise[3], Some(noise[2])));
+        assert!(!looks_like_noise(4, window, noise[3], None));
+        // A front at a constant speed: four checks add up to four times one.
+        assert!(!fires(&[0.01, 0.01, 0.01, 0.01]));
+        // A front that accelerates 3x per check sums to 1.48x its last check, under the
+        // window's ratio: the second condition refuses it, at any length of window.
+        for len in 4..12 {
+            let accelerating: Vec<f64> = (0..len).map(|i| 1e-4 * 3f64.powi(i)).collect();
+            let sum: f64 = accelerating.iter().sum();
+            assert!(sum <= NOISE_RATIO * accelerating[len as usize - 1], "the window alone would pass it");
+            assert!(!fires(&accelerating), "a front accelerating 3x per check, {len} checks");
+        }
+        // Faster acceleration too.
+        assert!(!fires(&[1e-5, 1e-4, 1e-3, 1e-2]));
     }
 }
