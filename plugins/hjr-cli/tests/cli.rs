@@ -157,6 +157,23 @@ fn bench_reports_ns_per_node_stage() {
 }
 
 #[test]
+fn bench_measures_several_shapes_in_turn_with_their_ratio_to_the_first_row() {
+    let o = hjr(&["bench", "--shape", "8,8,8,8;4,4,4,32", "--steps", "1", "--repeats", "3", "--spatial", "first"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let text = String::from_utf8_lossy(&o.stdout);
+    let rows: Vec<&str> = text.lines().filter(|l| l.starts_with("| 8x8x8x8") || l.starts_with("| 4x4x4x32")).collect();
+    assert_eq!(rows.len(), 2, "{text}");
+    // The first row is its own reference; the other's ratio is a positive number.
+    assert!(rows[0].trim_end().ends_with("| 1.000 |"), "{text}");
+    let ratio: f64 = rows[1].trim_end().trim_end_matches('|').rsplit('|').next().unwrap().trim().parse().unwrap();
+    assert!(ratio > 0.0 && ratio.is_finite(), "{text}");
+    // A bad shape anywhere in the list names the flag.
+    let o = hjr(&["bench", "--shape", "8,8,8,8;8,8,8"]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(stderr(&o).contains("--shape") && stderr(&o).contains("4 axes"), "{}", stderr(&o));
+}
+
+#[test]
 fn warm_start_reads_an_earlier_output_directory() {
     let first = scratch("warm_first");
     let second = scratch("warm_second");
