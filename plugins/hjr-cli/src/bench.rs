@@ -31,32 +31,8 @@ pub struct BenchArgs {
     kernel: String,
 }
 
-const SUBSYSTEM: &str = r#"
-name = "bench"
-[dynamics]
-type = "Linear"
-a = [[0.0, 1.0, 0.0, 0.0], [0.0, 0.0, 9.81, 0.0], [0.0, 0.0, -8.0, 1.0], [0.0, 0.0, -10.0, 0.0]]
-b = [[0.0], [0.0], [0.0], [10.0]]
-e = [[0.0], [1.0], [0.0], [0.0]]
-control = { type = "Box", lo = [-0.2443], hi = [0.2443] }
-names = ["px", "vx", "theta", "omega"]
-[disturbance]
-type = "Box"
-lo = [-0.3]
-hi = [0.3]
-[constraint]
-type = "Box"
-lo = [-2.5, -3.5, -0.3927, -inf]
-hi = [2.5, 3.5, 0.3927, inf]
-[grid]
-lo = [-3.0, -4.0, -0.5, -4.0]
-hi = [3.0, 4.0, 0.5, 4.0]
-shape = [32, 32, 32, 32]
-[solve]
-mode = "viability"
-horizon = 1.0
-tolerance = 0.0
-"#;
+/// The subsystem timed (shared with the divan benchmark, `benches/kernel.rs`).
+const SUBSYSTEM: &str = include_str!("bench_subsystem.toml");
 
 fn list(text: &str) -> Vec<String> {
     text.split(',').map(|s| s.trim().to_string()).filter(|s| !s.is_empty()).collect()
