@@ -86,20 +86,30 @@ pub fn run(args: &BenchArgs) -> Result<()> {
             format!("scheme.dissipation={}", args.dissipation),
         ]
     };
-    // Every combination is checked before the table starts, each mistake named by its flag.
-    for (shape, precision) in shapes.iter().flat_map(|s| list(&args.precision).into_iter().map(move |p| (s, p))) {
-        for spatial in list(&args.spatial) {
-            Config::from_toml(SUBSYSTEM, &settings(shape, &spatial, &precision)).map_err(|e| {
-                let flag = match e.key.as_str() {
-                    "scheme.spatial" => "--spatial",
-                    "precision" => "--precision",
-                    "scheme.dissipation" => "--dissipation",
-                    "grid.shape" => "--shape",
-                    other => return Error { key: other.to_string(), ..e },
-                };
-                Error { key: flag.to_string(), ..e }
-            })?;
+    // Shape, precision, spatial: the table's order.
+    let combinations = || {
+        let mut all = Vec::new();
+        for shape in &shapes {
+            for precision in list(&args.precision) {
+                for spatial in list(&args.spatial) {
+                    all.push((shape, precision.clone(), spatial));
+                }
+            }
         }
+        all
+    };
+    // Every combination is checked before the table starts, each mistake named by its flag.
+    for (shape, precision, spatial) in combinations() {
+        Config::from_toml(SUBSYSTEM, &settings(shape, &spatial, &precision)).map_err(|e| {
+            let flag = match e.key.as_str() {
+                "scheme.spatial" => "--spatial",
+                "precision" => "--precision",
+                "scheme.dissipation" => "--dissipation",
+                "grid.shape" => "--shape",
+                other => return Error { key: other.to_string(), ..e },
+            };
+            Error { key: flag.to_string(), ..e }
+        })?;
     }
     let shown: Vec<String> = shapes.iter().map(|s| format!("{s:?}")).collect();
     println!(
@@ -110,37 +120,33 @@ pub fn run(args: &BenchArgs) -> Result<()> {
         args.repeats
     );
     let mut cases = Vec::new();
-    for shape in &shapes {
-        for precision in list(&args.precision) {
-            for spatial in list(&args.spatial) {
-                for &build in &builds {
-                    set_kernel(Some(build))?;
-                    let base = settings(shape, &spatial, &precision);
-                    let config = |horizon: f64| {
-                        let mut set = base.clone();
-                        set.push(format!("solve.horizon={horizon:e}"));
-                        set.push(format!("solve.check_every={horizon:e}"));
-                        Config::from_toml(SUBSYSTEM, &set)
-                    };
-                    // One step to learn the time step (and warm the thread pool and caches).
-                    let (system, problem) = config(1e-9)?.resolve()?;
-                    let probe = system.solve(&problem, None, &mut Silent)?;
-                    let horizon = probe.time_step * args.steps as f64;
-                    let (system, problem) = config(horizon)?.resolve()?;
-                    let time = problem.scheme.time.name();
-                    let (shape, samples) = (shape.clone(), Vec::new());
-                    cases.push(Case {
-                        shape,
-                        spatial: spatial.clone(),
-                        precision: precision.clone(),
-                        build,
-                        system,
-                        problem,
-                        time,
-                        samples,
-                    });
-                }
-            }
+    for (shape, precision, spatial) in combinations() {
+        for &build in &builds {
+            set_kernel(Some(build))?;
+            let base = settings(shape, &spatial, &precision);
+            let config = |horizon: f64| {
+                let mut set = base.clone();
+                set.push(format!("solve.horizon={horizon:e}"));
+                set.push(format!("solve.check_every={horizon:e}"));
+                Config::from_toml(SUBSYSTEM, &set)
+            };
+            // One step to learn the time step (and warm the thread pool and caches).
+            let (system, problem) = config(1e-9)?.resolve()?;
+            let probe = system.solve(&problem, None, &mut Silent)?;
+            let horizon = probe.time_step * args.steps as f64;
+            let (system, problem) = config(horizon)?.resolve()?;
+            let time = problem.scheme.time.name();
+            let (shape, samples) = (shape.clone(), Vec::new());
+            cases.push(Case {
+                shape,
+                spatial: spatial.clone(),
+                precision: precision.clone(),
+                build,
+                system,
+                problem,
+                time,
+                samples,
+            });
         }
     }
     // The cases take turns, one measurement each per round, so a machine that speeds up or
