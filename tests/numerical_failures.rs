@@ -1,4 +1,6 @@
-//! A model that produces NaN is reported as a numerical error, not a silent "converged".
+//! A NaN is never a silent "converged": a model whose terms are not finite at a grid node is
+//! named before the solve (the user can mend it), and a NaN that reaches the march anyway is
+//! a numerical error.
 
 mod common;
 use common::example;
@@ -24,10 +26,21 @@ impl Dynamics for Broken {
 }
 
 #[test]
-fn nan_in_the_dynamics_is_a_numerical_error() {
+fn nan_in_the_dynamics_is_named_with_its_node_before_the_solve() {
     let config = Config::from_toml(&example("double_integrator.toml"), &["grid.shape=[31,31]".into()]).unwrap();
     let (_, problem) = config.resolve().unwrap();
     let system = System::new(Broken(BoxSet::boxed(&[-1.0], &[1.0]))).unwrap();
+    let e = system.solve(&problem, None, &mut Silent).unwrap_err();
+    assert_eq!((e.kind, e.exit_code(), e.key.as_str()), (ErrorKind::Input, 2, "dynamics"), "{e}");
+    assert!(e.message.contains("f0[0] is NaN") && e.message.contains("finite at every grid node"), "{e}");
+}
+
+#[test]
+fn a_nan_that_reaches_the_march_is_a_numerical_error() {
+    let config = Config::from_toml(&example("double_integrator.toml"), &["grid.shape=[31,31]".into()]).unwrap();
+    let (system, mut problem) = config.resolve().unwrap();
+    let middle = problem.set_values.len() / 2;
+    problem.set_values[middle] = f64::NAN;
     let e = system.solve(&problem, None, &mut Silent).unwrap_err();
     assert_eq!(e.kind, ErrorKind::Numerical, "{e}");
     assert!(e.message.contains("NaN"));

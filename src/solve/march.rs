@@ -828,7 +828,7 @@ fn check_rows<D: Dynamics>(grid: &Grid, model: &D, time: f64) -> Result<()> {
     let last = grid.axis_coordinates(d - 1);
     let table = model.last_axis_table(&last);
     let name = std::any::type_name::<D>();
-    let close = |a: f64, b: f64| (a - b).abs() <= 1e-9 * (1.0 + a.abs().max(b.abs())) || (a.is_nan() && b.is_nan());
+    let close = |a: f64, b: f64| a == b || (a - b).abs() <= 1e-9 * (1.0 + a.abs().max(b.abs()));
     let first_bad = (0..grid.len() / n).into_par_iter().find_map_first(|r| {
         let mut x = vec![0.0; d];
         grid.node(r * n, &mut x);
@@ -849,7 +849,17 @@ fn check_rows<D: Dynamics>(grid: &Grid, model: &D, time: f64) -> Result<()> {
             }
             // The term's name is formatted only for the mismatch reported (this runs at every
             // node of every solve).
+            // A term that is not finite at a node (a NaN or an infinity: a division by zero,
+            // the root of a negative) would poison the march there: the model is wrong on this
+            // grid, which the user can mend, so it is named now rather than as a NaN later.
             let differ = |term: &dyn Fn() -> String, from_row: f64, from_point: f64| {
+                if !from_point.is_finite() {
+                    return Some(format!(
+                        "at x = {x:?}, {} is {from_point}: a model's terms must be finite at every grid node \
+                         (shrink the grid or mend the model where it is undefined)",
+                        term()
+                    ));
+                }
                 (!close(from_row, from_point)).then(|| {
                     format!("at x = {x:?}, {} is {from_row} from the row path (`affine_row`, `affine_row_tabled`) but {from_point} from `affine`", term())
                 })
