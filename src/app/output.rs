@@ -182,6 +182,9 @@ pub struct ProblemReport {
     /// pseudo-time steps short of convergence: no horizon at all).
     #[serde(default)]
     pub covers: String,
+    /// `solve.tolerance`: 0 asks for the set at the horizon, not for convergence.
+    #[serde(default)]
+    pub tolerance: f64,
     /// `uniform` or `local` (pseudo-time) steps.
     #[serde(default)]
     pub time_steps: crate::solve::problem::TimeSteps,
@@ -375,6 +378,7 @@ impl ProblemReport {
             face_contacts,
             dilated_cells: outcome.dilated_cells,
             covers: covers.to_string(),
+            tolerance: problem.stop.tolerance,
             time_steps: problem.stop.time_steps,
             sampling: problem.sampled.clone(),
             value_cap: problem.value_cap,

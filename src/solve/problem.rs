@@ -121,7 +121,8 @@ impl Mode {
     pub fn set_meaning(self) -> &'static str {
         match self {
             Mode::Viability => "safe set: the control keeps the state in the constraint set forever",
-            Mode::Avoid => "capture tube: the disturbance can force the state into the target within the horizon",
+            // Not "the disturbance forces it": a model without a disturbance has capture tubes too.
+            Mode::Avoid => "capture tube: no control keeps the state out of the target for the whole horizon",
             Mode::Reach => "reach tube: the control can bring the state into the target within the horizon",
             Mode::ReachSet => "reach set: the control can bring the state into the target at the horizon",
             Mode::ReachAvoid => {

@@ -252,6 +252,13 @@ fn run(cli: Cli) -> hjr::Result<()> {
                         p.mode,
                         match (p.converged, p.time_varying.is_empty()) {
                             (true, _) => "converged (infinite horizon)".to_string(),
+                            // A finite-horizon set asked for no fixed point: it is done, not failed.
+                            (false, true) if p.covers == "horizon" && p.tolerance == 0.0 => {
+                                "for a finite horizon (solve.tolerance = 0)".to_string()
+                            }
+                            (false, true) if p.covers == "horizon" => {
+                                "not converged by the horizon (the set is for the horizon)".to_string()
+                            }
                             (false, true) => "not converged".to_string(),
                             (false, false) => format!("time-varying ({}; set at t = 0)", p.time_varying.join(", ")),
                         },
