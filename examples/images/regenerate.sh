@@ -21,6 +21,17 @@ for c in reach_avoid moving_target time_varying forward; do
 done
 $hjr verify $out/reach_avoid --horizon 3 --plot $img/verify_reach_avoid.png
 
+# The model library (examples/models/), one slice each.
+for m in dubins_avoid:theta=3.14 dubins_reach:theta=3.14 air3d:psi=3.14 car4d:theta=3.14,v=1.0 pendulum: quad_vertical:; do
+  name=${m%%:*}; at=${m#*:}
+  $hjr solve examples/models/$name.toml --out $out/models/$name --quiet
+  if [ -n "$at" ]; then
+    $hjr plot $out/models/$name --axes 0,1 --at $at --out $img/model_$name.png
+  else
+    $hjr plot $out/models/$name --out $img/model_$name.png
+  fi
+done
+
 $hjr learn examples/configs/learn_quad2d.toml --out $out/learn2d --quiet
 for f in training training_closeup wind_shift; do cp $out/learn2d/$f.png $img/learn2d_$f.png; done
 

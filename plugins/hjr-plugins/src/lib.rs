@@ -6,10 +6,12 @@
 
 pub mod air3d;
 pub mod double_integrator;
+pub mod expr;
 pub mod linear;
 pub mod quadrotor;
 
 pub use air3d::Air3D;
 pub use double_integrator::DoubleIntegrator;
+pub use expr::Expr;
 pub use linear::Linear;
 pub use quadrotor::{NearHoverQuad10D, QuadVertical2D};
