@@ -189,3 +189,11 @@ fn time_varying_problems_refuse_what_needs_a_fixed_point() {
     let e = error(&text, &["solve.value_floor=1.0"]);
     assert_eq!(e.key, "solve.value_floor", "{e}");
 }
+
+#[test]
+fn save_times_name_what_a_finite_horizon_march_can_keep() {
+    let finite = "solve.tolerance=0";
+    assert_error(&["solve.save_times=[0.5]"], "solve.save_times", &["solve.tolerance = 0"]);
+    assert_error(&[finite, "solve.save_times=[0.5, 0.2]"], "solve.save_times[1]", &["increasing"]);
+    assert_error(&[finite, "solve.save_times=[-1.0]"], "solve.save_times[0]", &["[0, solve.horizon"]);
+}

@@ -83,3 +83,19 @@ fn reach_set_moves_while_the_reach_tube_accumulates() {
     assert_near(&crossings(&config("reach_set", (1.0, 1.0), None, 0.5)), &[-1.5, 0.5]);
     assert_near(&crossings(&config("reach", (1.0, 1.0), None, 0.5)), &[-1.5, 1.0]);
 }
+
+#[test]
+fn saved_times_hold_the_tube_for_the_time_left() {
+    // The reach tube of the horizon left, 1 − t: the front at ±(1 + 0.5·(1 − t)); at t = 0
+    // the saved value is the solve's answer itself, at t = 1 the target.
+    let text = config("reach", (-1.0, 1.0), Some((-0.5, 0.5)), 1.0);
+    let times = [0.0, 0.25, 0.5, 1.0];
+    let (problem, outcome) = common::solve(&text, &["solve.save_times=[0.0, 0.25, 0.5, 1.0]"]);
+    assert_eq!(outcome.saved.len(), times.len());
+    assert_eq!(outcome.saved[0], outcome.values);
+    let xs = problem.grid.axis_coordinates(0);
+    for (frame, t) in outcome.saved.iter().zip(times) {
+        let front = 1.0 + 0.5 * (1.0 - t);
+        assert_near(&zero_crossings(&xs, &frame.to_f64()), &[-front, front]);
+    }
+}

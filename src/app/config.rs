@@ -130,6 +130,10 @@ pub struct SolveConfig {
     /// in a tube mode need it (pseudo-time answers no finite-horizon question).
     #[serde(default)]
     pub infinite_horizon: bool,
+    /// Times `t` (seconds from the instant the set refers to, `0 ≤ t ≤ horizon`, increasing)
+    /// at which `V` is kept besides the end: written as one `.npy` with a leading time axis.
+    #[serde(default)]
+    pub save_times: Vec<f64>,
 }
 
 #[derive(Debug, Clone, Copy, Default, Deserialize, PartialEq, Eq)]

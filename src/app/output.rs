@@ -74,6 +74,9 @@ pub struct GridReport {
     /// State names, one per axis.
     #[serde(default)]
     pub axes: Vec<String>,
+    /// The nodes' coordinates along each axis (also in `<name>.axis<k>.npy`).
+    #[serde(default)]
+    pub coordinates: Vec<Vec<f64>>,
 }
 
 impl GridReport {
@@ -84,6 +87,7 @@ impl GridReport {
             shape: grid.shape().to_vec(),
             periodic: grid.periodic_axes(),
             axes,
+            coordinates: (0..grid.ndim()).map(|k| grid.axis_coordinates(k)).collect(),
         }
     }
     pub fn grid(&self) -> Result<Grid> {
@@ -162,6 +166,15 @@ pub struct ProblemReport {
     /// (lower, then upper), read back by warm starts and `hjr verify`.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub bounds_file: Option<String>,
+    /// `solve.save_times`, and the file holding `V` at each: `<name>.times.npy`, shape
+    /// `[times, grid...]`, in the order of `save_times`.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub save_times: Vec<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub times_file: Option<String>,
+    /// One coordinate file per axis, `<name>.axis<k>.npy` (the grid's `coordinates`).
+    #[serde(default)]
+    pub axis_files: Vec<String>,
     /// Names of the non-periodic axes on whose faces the computed set has nodes: there the
     /// set depends on the extrapolation beyond the grid, not on the dynamics (grow the grid).
     #[serde(default)]
@@ -373,6 +386,9 @@ impl ProblemReport {
             warm_start: None,
             same_as: None,
             bounds_file: None,
+            save_times: problem.save_times.clone(),
+            times_file: None,
+            axis_files: Vec::new(),
             touches_boundary,
             outer_bound: forward.then_some(face_contacts.is_empty() && outcome.dilated_cells > 0 && validated_outer),
             face_contacts,

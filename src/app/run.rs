@@ -239,6 +239,17 @@ pub fn write_outputs(dir: &Path, solved: &[Solved], seconds: f64) -> Result<Repo
             write_npy(&dir.join(&file), &shape, &Values::F64([b.lo.as_slice(), b.hi.as_slice()].concat()))?;
             report.bounds_file = Some(file);
         }
+        if !s.outcome.saved.is_empty() {
+            let file = format!("{}.times.npy", s.problem.name);
+            let shape: Vec<usize> = [s.outcome.saved.len()].into_iter().chain(grid.shape().iter().copied()).collect();
+            write_npy(&dir.join(&file), &shape, &Values::stacked(&s.outcome.saved))?;
+            report.times_file = Some(file);
+        }
+        for k in 0..grid.ndim() {
+            let file = format!("{}.axis{k}.npy", s.problem.name);
+            write_npy(&dir.join(&file), &[grid.shape()[k]], &Values::F64(grid.axis_coordinates(k)))?;
+            report.axis_files.push(file);
+        }
         problems.push(report);
     }
     let report = Report { problems, seconds };

@@ -171,17 +171,39 @@ fn verify_reach_dir(
     if name.is_some_and(|n| n != problem.name) {
         return Err(Error::input("--name", format!("no problem `{}` in {}", name.unwrap_or(""), dir.display())));
     }
-    let (_, grid, values) = crate::app::output::Report::load(dir, Some(&problem.name))?;
+    let (entry, grid, values) = crate::app::output::Report::load(dir, Some(&problem.name))?;
     if grid != problem.grid {
         return Err(Error::input(problem.name.clone(), "the value file's grid differs from the saved config's"));
     }
     let target = config.target.as_deref().ok_or_else(|| Error::input("target", "the saved config has no target"))?;
+    // The values at the saved times, when the solve kept them: the controller then follows
+    // the value for the time left.
+    let frames = match &entry.times_file {
+        Some(file) => {
+            let path = dir.join(file);
+            let (shape, stacked) = crate::app::output::read_npy(&path)?;
+            let want: Vec<usize> = [entry.save_times.len()].into_iter().chain(grid.shape().iter().copied()).collect();
+            if shape != want {
+                return Err(Error::input(
+                    path.display().to_string(),
+                    format!("expected shape {want:?}, got {shape:?}"),
+                ));
+            }
+            Some(stacked.to_f64())
+        }
+        None => None,
+    };
+    let schedule = frames.as_ref().map(|f| crate::safety::control::Schedule {
+        times: &entry.save_times,
+        frames: f.chunks_exact(grid.len()).collect(),
+    });
     let checked = crate::safety::verify::verify_reach(
         &system,
         &problem,
         target,
         config.obstacle.as_deref(),
         &values.to_f64(),
+        schedule,
         settings,
     )?;
     let report = Report { solve: report_digest(dir)?, problems: vec![checked] };

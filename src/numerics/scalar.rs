@@ -72,6 +72,21 @@ impl Values {
             Values::F32(v) => v.len(),
         }
     }
+    /// Frames of one precision, one after another (a leading axis); mixed precisions (which
+    /// one march never produces) are widened to f64.
+    pub fn stacked(frames: &[Values]) -> Values {
+        if let Some(all) = frames
+            .iter()
+            .map(|f| match f {
+                Values::F32(v) => Some(v.as_slice()),
+                _ => None,
+            })
+            .collect::<Option<Vec<_>>>()
+        {
+            return Values::F32(all.concat());
+        }
+        Values::F64(frames.iter().flat_map(|f| f.to_f64()).collect())
+    }
     pub fn is_empty(&self) -> bool {
         self.len() == 0
     }

@@ -68,6 +68,32 @@ pub struct SafetyController<'a> {
     /// time-invariant viability value).
     pub mode: crate::solve::problem::Mode,
     pub time_varying: bool,
+    /// `V` at chosen times (`solve.save_times`): a rollout at time `s` then follows the value
+    /// for the time left, interpolated linearly between the saved times, instead of `values`.
+    pub schedule: Option<Schedule<'a>>,
+}
+
+/// Value functions at increasing times `t` (seconds from the instant the set refers to).
+#[derive(Debug, Clone)]
+pub struct Schedule<'a> {
+    pub times: &'a [f64],
+    pub frames: Vec<&'a [f64]>,
+}
+
+impl Schedule<'_> {
+    /// The frames around time `s` and the weight of the later one (held at the ends).
+    fn bracket(&self, s: f64) -> (usize, usize, f64) {
+        let last = self.times.len() - 1;
+        if s <= self.times[0] {
+            return (0, 0, 0.0);
+        }
+        if s >= self.times[last] {
+            return (last, last, 0.0);
+        }
+        let j = self.times.partition_point(|&t| t <= s);
+        let (a, b) = (self.times[j - 1], self.times[j]);
+        (j - 1, j, (s - a) / (b - a))
+    }
 }
 
 impl<'a> SafetyController<'a> {
@@ -81,11 +107,33 @@ impl<'a> SafetyController<'a> {
             players: problem.mode.players(),
             mode: problem.mode,
             time_varying: problem.time_varying.is_some(),
+            schedule: None,
         }
+    }
+
+    /// This controller following `frames` (`V` at `times`, increasing) through a rollout.
+    pub fn with_schedule(mut self, times: &'a [f64], frames: Vec<&'a [f64]>) -> Result<Self> {
+        if times.is_empty() || times.len() != frames.len() || (1..times.len()).any(|i| times[i] <= times[i - 1]) {
+            return Err(Error::input("save_times", "expected increasing times, one value function each"));
+        }
+        if let Some(f) = frames.iter().find(|f| f.len() != self.grid.len()) {
+            return Err(Error::input(
+                "save_times",
+                format!("expected {} values per time, got {}", self.grid.len(), f.len()),
+            ));
+        }
+        self.schedule = Some(Schedule { times, frames });
+        Ok(self)
     }
 
     /// The control-affine terms at `x` and the value gradient `∇V(x)` there (interpolated).
     pub fn terms(&self, x: &[f64]) -> Result<(AffineTerms, Vec<f64>)> {
+        self.terms_at(x, None)
+    }
+
+    /// [`terms`](Self::terms) with the gradient of the value at time `s` when the controller
+    /// has a [`Schedule`] (`None`, or no schedule: `values`).
+    fn terms_at(&self, x: &[f64], s: Option<f64>) -> Result<(AffineTerms, Vec<f64>)> {
         let dims = self.system.dims();
         if x.len() != dims.state {
             return Err(Error::input("state", format!("expected {} components, got {}", dims.state, x.len())));
@@ -95,7 +143,18 @@ impl<'a> SafetyController<'a> {
             return Err(Error::input("dynamics", "optimal inputs need the control-affine form"));
         }
         let mut p = vec![0.0; dims.state];
-        self.grid.gradient_at(self.values, x, &mut p);
+        match (&self.schedule, s) {
+            (Some(schedule), Some(s)) => {
+                let (a, b, w) = schedule.bracket(s);
+                self.grid.gradient_at(schedule.frames[a], x, &mut p);
+                if w > 0.0 {
+                    let mut q = vec![0.0; dims.state];
+                    self.grid.gradient_at(schedule.frames[b], x, &mut q);
+                    p.iter_mut().zip(&q).for_each(|(p, q)| *p += w * (q - *p));
+                }
+            }
+            _ => self.grid.gradient_at(self.values, x, &mut p),
+        }
         Ok((t, p))
     }
 
@@ -123,7 +182,13 @@ impl<'a> SafetyController<'a> {
 
     /// The optimal control and disturbance at `x` (closed form).
     pub fn optimal_inputs(&self, x: &[f64]) -> Result<(Vec<f64>, Vec<f64>)> {
-        let (t, p) = self.terms(x)?;
+        self.optimal_inputs_at(x, None)
+    }
+
+    /// The same at time `s` of a rollout, from the value for the time left when the controller
+    /// has a [`Schedule`].
+    pub fn optimal_inputs_at(&self, x: &[f64], s: Option<f64>) -> Result<(Vec<f64>, Vec<f64>)> {
+        let (t, p) = self.terms_at(x, s)?;
         let dims = t.dims;
         let (mut u, mut d) = (vec![0.0; dims.control], vec![0.0; dims.disturbance]);
         let bound = self.disturbance.at_point(self.grid, x);
@@ -164,8 +229,8 @@ impl<'a> SafetyController<'a> {
         let periods = (duration / control_period).round() as usize;
         let h = control_period / substeps as f64;
         let mut scratch = Rk4::new(n);
-        for _ in 0..periods {
-            let (u, worst) = self.optimal_inputs(&x)?;
+        for k in 0..periods {
+            let (u, worst) = self.optimal_inputs_at(&x, Some(k as f64 * control_period))?;
             let d = policy.pick(worst, || self.disturbance.at_point(self.grid, &x), &mut rng);
             for _ in 0..substeps {
                 scratch.step(&|y: &[f64], out: &mut [f64]| self.system.rate(y, &u, &d, out), &mut x, h);

@@ -81,6 +81,10 @@ pub struct Verification {
     /// target within (a rollout `horizon` beyond it checks less than the claim).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub solve_horizon: Option<f64>,
+    /// Reach and reach-avoid sets: the controller followed the value for the time left
+    /// (`solve.save_times`), not the value at `t = 0` alone.
+    #[serde(default)]
+    pub time_indexed: bool,
     /// The first few rollouts from the safe set (states per control period), for plots.
     #[serde(skip)]
     pub example_paths: Vec<Path>,
@@ -176,6 +180,7 @@ fn summarize(
         seconds: clock.elapsed().as_secs_f64(),
         same_as: None,
         missed_target: None,
+        time_indexed: false,
         solve_horizon: None,
         example_paths: Vec::new(),
     }
@@ -330,9 +335,11 @@ fn arrive(
 /// Checks a reach or reach-avoid set by simulation: states sampled from `{V ≤ −margin}` are
 /// rolled out under the value's controller (the control minimizes `∇V·f`) against the
 /// disturbance policy, and must reach the target (`l ≤ 0`) within `settings.horizon`
-/// without entering the obstacle (`o ≤ 0`) first, checked once per control period. The controller reads the value at `t = 0`
-/// only, not the value at every remaining time, so it is not time-optimal: a horizon a little
-/// longer than the solve's shows whether the set's states reach the target at all. Of
+/// without entering the obstacle (`o ≤ 0`) first, checked once per control period. With a
+/// `schedule` (`V` at the solve's `save_times`) the controller follows the value for the time
+/// left, which is what reaches the target within the solve's horizon; without one it reads
+/// the value at `t = 0` only, which is not time-optimal, and a horizon a little longer than
+/// the solve's shows whether the set's states reach the target at all. Of
 /// `outside_samples` states outside the set, the target and the obstacle, `kept_safe_outside`
 /// is the share that reached it anyway.
 pub fn verify_reach(
@@ -341,6 +348,7 @@ pub fn verify_reach(
     target: &dyn Shape,
     obstacle: Option<&dyn Shape>,
     values: &[f64],
+    schedule: Option<crate::safety::control::Schedule>,
     settings: &Settings,
 ) -> Result<Verification> {
     use crate::solve::problem::Mode;
@@ -352,7 +360,11 @@ pub fn verify_reach(
             format!("{}: only a time-invariant reach or reach-avoid set is checked here", problem.name),
         ));
     }
-    let controller = SafetyController::new(system, problem, values);
+    let time_indexed = schedule.is_some();
+    let controller = match schedule {
+        Some(s) => SafetyController::new(system, problem, values).with_schedule(s.times, s.frames)?,
+        None => SafetyController::new(system, problem, values),
+    };
     let grid = &problem.grid;
     let inside = inside_samples(problem, values, settings)?;
     let outside = draw(grid, settings.samples, settings.seed ^ 0xA5A5, &|x| {
@@ -385,6 +397,7 @@ pub fn verify_reach(
     report.first_violation_times = rolled.iter().filter_map(|(a, _)| a.entered).collect();
     report.missed_target = Some(rolled.iter().filter(|(a, _)| !a.reached).count());
     report.solve_horizon = Some(problem.stop.horizon);
+    report.time_indexed = time_indexed;
     report.outside_samples = outside.len();
     report.kept_safe_outside = if outside.is_empty() { 0.0 } else { reached_outside as f64 / outside.len() as f64 };
     report.example_paths = rolled.into_iter().take(EXAMPLE_PATHS).map(|(_, p)| p).collect();

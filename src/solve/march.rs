@@ -232,6 +232,24 @@ pub(crate) fn solve<D: Dynamics, T: Real>(
             }
         })
     };
+    if !problem.save_times.is_empty() {
+        let converging = problem.converges() && problem.stop.tolerance > 0.0;
+        if converging || local_steps {
+            return Err(Error::input(
+                "solve.save_times",
+                "values at chosen times need a march in time to the horizon: uniform steps and solve.tolerance = 0",
+            ));
+        }
+        if let Some(&(tau, i)) = problem.save_taus().first().filter(|(tau, _)| *tau < elapsed * (1.0 - 1e-9)) {
+            return Err(Error::input(
+                "solve.save_times",
+                format!(
+                    "t = {} lies before the start, which has already marched {elapsed} s of the horizon (at {tau} s)",
+                    problem.save_times[i]
+                ),
+            ));
+        }
+    }
     let mut v = initial()?;
     let tiles = Tiles::new(grid);
     let threshold = crate::solve::active::threshold(problem, time_step);
@@ -255,6 +273,7 @@ pub(crate) fn solve<D: Dynamics, T: Real>(
         tube: running_min.then(|| v.clone()),
         active: threshold.map(|t| ActiveTiles::new(&tiles, grid, t, changed)),
         tiles,
+        saved: Vec::new(),
     };
     // min(M, ·) commutes with the max/inf/sup of the dynamic programming principle, so in the
     // continuum capping V at any M > 0 leaves {V ≤ 0} (and every {V ≤ −γ}) unchanged — and
@@ -292,7 +311,12 @@ pub(crate) fn solve<D: Dynamics, T: Real>(
     let dilated_cells = if problem.mode.forward() { FORWARD_DILATION_CELLS } else { 0 };
     for _ in 0..dilated_cells {
         v = grid.min_over_neighbours(&v);
+        for (_, frame) in march.saved.iter_mut() {
+            *frame = grid.min_over_neighbours(frame);
+        }
     }
+    let mut saved = std::mem::take(&mut march.saved);
+    saved.sort_by_key(|(i, _)| *i);
     // A face the dilation reached is a face the answer reached.
     if dilated_cells > 0 {
         end.faces.see(grid, &v, end.tau);
@@ -320,6 +344,7 @@ pub(crate) fn solve<D: Dynamics, T: Real>(
         touches_boundary,
         face_contacts: end.faces.contacts,
         dilated_cells,
+        saved: saved.into_iter().map(|(_, frame)| T::into_values(frame)).collect(),
     })
 }
 
@@ -523,6 +548,8 @@ struct March<'a, D: Dynamics, T: Real> {
     tube: Option<Vec<T>>,
     tiles: Tiles,
     active: Option<ActiveTiles>,
+    /// `V` at each of the problem's save times reached so far, by index in `save_times`.
+    saved: Vec<(usize, Vec<T>)>,
 }
 
 /// How a march ended.
@@ -653,6 +680,15 @@ impl<D: Dynamics, T: Real> March<'_, D, T> {
         let mut faces = Faces::new(grid);
         faces.see(grid, v, tau);
         let mut anchors = (problem.converges() && stop.tolerance > 0.0).then(|| Anchors::new(v, tiles.len()));
+        // The save times the march lands on exactly, as it lands on checks.
+        let saves = problem.save_taus();
+        let mut next_save = 0;
+        let reached = |tau: f64, at: f64| tau >= at * (1.0 - 1e-12) - 1e-15;
+        while next_save < saves.len() && reached(tau, saves[next_save].0) {
+            // A forward tube's frame is its running minimum.
+            self.saved.push((saves[next_save].1, self.tube.as_deref().unwrap_or(v).to_vec()));
+            next_save += 1;
+        }
         while tau < stop.horizon * (1.0 - 1e-12) {
             if let Some(prober) = &self.prober {
                 let (probe, dt) = prober.over_step(tau, false);
@@ -663,8 +699,13 @@ impl<D: Dynamics, T: Real> March<'_, D, T> {
                 self.time_step = dt;
             }
             let next_check = (elapsed + checks as f64 * stop.check_every).min(stop.horizon);
+            // A save time at the next check (within rounding: 2.0 − 0.3 vs 17 × 0.1) is landed on
+            // by the check, so saving adds no steps where the two agree.
+            let save_at = saves.get(next_save).map(|s| s.0).filter(|&s| !reached(s, next_check));
             // `dt` is the step (the time it covers); each stage's Euler substep is `dt / substeps`.
-            let dt = (self.time_step * step_scale * substeps).min(next_check - tau);
+            let dt = (self.time_step * step_scale * substeps)
+                .min(next_check - tau)
+                .min(save_at.map_or(f64::INFINITY, |s| s - tau));
             let dt_t = T::from_f64(dt / substeps);
             if let Some(next) = self.limits.next(problem, tau, dt)? {
                 self.limits = next;
@@ -715,7 +756,15 @@ impl<D: Dynamics, T: Real> March<'_, D, T> {
                 a.end(tiles, sweep, stop.check_every / (self.time_step * step_scale * substeps));
             }
             steps += 1;
-            tau = if dt == next_check - tau { next_check } else { tau + dt };
+            tau = match save_at {
+                _ if dt == next_check - tau => next_check,
+                Some(s) if dt == s - tau => s,
+                _ => tau + dt,
+            };
+            while next_save < saves.len() && reached(tau, saves[next_save].0) {
+                self.saved.push((saves[next_save].1, self.tube.as_deref().unwrap_or(v).to_vec()));
+                next_save += 1;
+            }
             faces.see(grid, v, tau);
             if tau >= next_check {
                 let n = checks;

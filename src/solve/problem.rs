@@ -278,6 +278,9 @@ pub struct Problem {
     /// with equal fingerprints and bounds are one march, so a start from one continues the
     /// other, and a warm start's exactness can be judged from the bounds alone.
     pub fingerprint: String,
+    /// Times `t` (increasing, in `[0, horizon]`) at which the march keeps `V` besides the
+    /// end ([`Outcome::saved`]): a finite-horizon march only.
+    pub save_times: Vec<f64>,
 }
 
 /// The parts of a problem that change with time. Time `t` runs from 0, the instant the
@@ -302,6 +305,18 @@ impl Problem {
         } else {
             self.stop.horizon - tau
         }
+    }
+    /// The march's times (backward time `τ` for backward modes) of [`Problem::save_times`],
+    /// in the order the march reaches them, each with its index in `save_times`.
+    pub(crate) fn save_taus(&self) -> Vec<(f64, usize)> {
+        let mut taus: Vec<(f64, usize)> = self
+            .save_times
+            .iter()
+            .enumerate()
+            .map(|(i, &t)| (if self.mode.forward() { t } else { (self.stop.horizon - t).max(0.0) }, i))
+            .collect();
+        taus.sort_by(|a, b| a.0.total_cmp(&b.0));
+        taus
     }
     /// Whether the march may stop early at a fixed point.
     pub fn converges(&self) -> bool {
@@ -356,6 +371,8 @@ pub struct Outcome {
     /// Forward modes: cells the result was dilated by (the scheme's front error, measured at
     /// under half a cell, would otherwise leave reachable nodes out). 0 elsewhere.
     pub dilated_cells: usize,
+    /// `V` at each of [`Problem::save_times`], in that order (empty when none were asked).
+    pub saved: Vec<Values>,
 }
 
 /// Where and how often a march switched to its settling finish.

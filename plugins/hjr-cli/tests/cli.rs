@@ -524,15 +524,55 @@ fn verify_checks_a_reach_avoid_set_and_refuses_sets_without_a_simulation_check()
     let dir = out.to_str().unwrap();
     let o = hjr(&["solve", &example("reach_avoid.toml"), "--out", dir, "--quiet"]);
     assert!(o.status.success(), "{}", stderr(&o));
-    let o = hjr(&["verify", dir, "--samples", "100", "--horizon", "3", "--plot", &format!("{dir}/rollouts.png")]);
+    // The example keeps V every 0.1 s: one file with a leading time axis, listed in the report,
+    // and each axis's coordinates beside the values.
+    let report = &json(&out.join("report.json"))["problems"][0];
+    assert_eq!(report["save_times"].as_array().unwrap().len(), 21, "{report}");
+    assert_eq!(report["times_file"], "reach_avoid.times.npy");
+    let (shape, _) = hjr::app::output::read_npy(&out.join("reach_avoid.times.npy")).unwrap();
+    assert_eq!(shape, [21, 151, 101]);
+    for (k, n) in [(0, 151), (1, 101)] {
+        let (shape, x) = hjr::app::output::read_npy(&out.join(format!("reach_avoid.axis{k}.npy"))).unwrap();
+        assert_eq!(shape, [n]);
+        assert_eq!(
+            x.to_f64(),
+            report["grid"]["coordinates"][k]
+                .as_array()
+                .unwrap()
+                .iter()
+                .map(|v| v.as_f64().unwrap())
+                .collect::<Vec<_>>()
+        );
+    }
+    let o = hjr(&["verify", dir, "--samples", "1000", "--horizon", "2", "--plot", &format!("{dir}/rollouts.png")]);
     assert!(o.status.success(), "{}", stderr(&o));
     let p = &json(&out.join("verify.json"))["problems"][0];
-    // No rollout from the set entered the obstacle; the misses are counted, not hidden.
+    // No rollout from the set entered the obstacle; the misses are counted, not hidden. The
+    // controller follows the value for the time left, so within the solve's own horizon of
+    // 2 s at most 1 % miss (measured: 7 of 1000).
     assert_eq!(p["first_violation_times"].as_array().unwrap().len(), 0, "{p}");
+    assert_eq!(p["time_indexed"], true);
     let missed = p["missed_target"].as_u64().expect("a reach-avoid check counts the misses");
     assert_eq!(p["violations"].as_u64().unwrap(), missed);
-    assert!(missed < 10, "{missed} of 100 missed the target within 3 s");
+    assert!(missed <= 10, "{missed} of 1000 missed the target within 2 s");
     assert!(out.join("rollouts.png").is_file());
+    // Greedy on the value at t = 0 alone, the same check misses far more (measured: 116).
+    let plain = scratch("verify_reach_avoid_plain");
+    let o = hjr(&[
+        "solve",
+        &example("reach_avoid.toml"),
+        "--set",
+        "solve.save_times=[]",
+        "--out",
+        plain.to_str().unwrap(),
+        "--quiet",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let o = hjr(&["verify", plain.to_str().unwrap(), "--samples", "1000", "--horizon", "2"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let p = &json(&plain.join("verify.json"))["problems"][0];
+    assert_eq!(p["time_indexed"], false);
+    assert!(p["missed_target"].as_u64().unwrap() > 50, "{p}");
     // A time-varying set and a forward tube have no simulation check here: exit 2.
     for (config, words) in [("time_varying.toml", "time-varying"), ("forward.toml", "forward tube")] {
         let out = scratch(&format!("verify_refused_{config}"));
