@@ -85,3 +85,41 @@ fn mistakes_are_named() {
     let e = verify_dir(&dir, None, &Settings::default()).unwrap_err();
     assert!(e.message.contains("re-run the solve") && e.exit_code() == 2, "{e}");
 }
+
+#[test]
+fn avoid_tubes_hold_from_outside_and_a_tube_too_small_is_caught() {
+    // Air3D (the pursuer's turn rate is the disturbance) and the Dubins car of the model
+    // library (no disturbance): from outside the capture tube the evader's controller stays
+    // out of the target for the solve's horizon. Margin 0.05, a tenth of Air3D's cell in x:
+    // at 0 one of 2,000 worst-case rollouts from Air3D's tube edge clipped the target.
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
+    for (config, horizon) in [("examples/configs/air3d.toml", 2.8), ("examples/models/dubins_avoid.toml", 2.0)] {
+        let dir = std::path::Path::new(env!("CARGO_TARGET_TMPDIR")).join(format!("verify_avoid_{horizon}"));
+        let _ = std::fs::remove_dir_all(&dir);
+        hjr::app::run::solve_file(&root.join(config), &[], &dir, None, &mut hjr::Silent).unwrap();
+        for policy in [DisturbancePolicy::WorstCase, DisturbancePolicy::Random { seed: 3 }] {
+            let s = Settings { samples: 300, horizon, margin: 0.05, policy, ..Settings::default() };
+            let p = &verify_dir(&dir, None, &s).unwrap().problems[0];
+            eprintln!(
+                "{config}: {} of {}, {:.3} of {} escaped",
+                p.violations, p.samples, p.kept_safe_outside, p.outside_samples
+            );
+            assert_eq!((p.mode.as_str(), p.samples), ("avoid", 300));
+            assert_eq!(p.violations, 0, "{config} ({policy:?}): first at {:?}", p.first_violation_times);
+            // The tube is tight: the disturbance's strategy (or, with none, the dynamics)
+            // captures almost every state in it.
+            assert!(p.outside_samples > 0 && p.kept_safe_outside < 0.05, "{config}: {}", p.kept_safe_outside);
+        }
+        // The tube claims nothing beyond its horizon.
+        let longer = Settings { horizon: horizon + 1.0, ..Settings::default() };
+        assert_eq!(verify_dir(&dir, None, &longer).unwrap_err().key, "--horizon");
+    }
+    // Too small a tube — the target alone, V = l — takes states the pursuer reaches for escapes.
+    let dir = std::path::Path::new(env!("CARGO_TARGET_TMPDIR")).join("verify_avoid_2.8");
+    let grid = hjr::app::output::Report::load(&dir, None).unwrap().1;
+    let l: Vec<f64> = grid.map_nodes(|x| x[0].hypot(x[1]) - 5.0);
+    hjr::app::output::write_npy(&dir.join("air3d.npy"), grid.shape(), &hjr::Values::F64(l)).unwrap();
+    let s = Settings { samples: 300, horizon: 2.8, ..Settings::default() };
+    let p = &verify_dir(&dir, None, &s).unwrap().problems[0];
+    assert!(p.violations > 30, "{} of 300 entered the target", p.violations);
+}

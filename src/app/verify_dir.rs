@@ -58,15 +58,16 @@ pub fn verify_dir(dir: &std::path::Path, name: Option<&str>, settings: &Settings
         }
     }
     use crate::solve::problem::Mode;
-    if matches!(config.solve.mode, Mode::Reach | Mode::ReachAvoid) {
-        return verify_reach_dir(dir, &config, &recorded, name, settings);
+    if matches!(config.solve.mode, Mode::Reach | Mode::ReachAvoid | Mode::Avoid) {
+        return verify_tube_dir(dir, &config, &recorded, name, settings);
     }
     if config.solve.mode != Mode::Viability {
         return Err(Error::input(
             "solve.mode",
             format!(
                 "a {} has no simulation check: `hjr verify` checks viability (rollouts stay in the constraint \
-                 set), reach and reach_avoid (rollouts reach the target, never entering the obstacle)",
+                 set), avoid (rollouts from outside the tube stay out of the target), reach and reach_avoid \
+                 (rollouts reach the target, never entering the obstacle)",
                 config.solve.mode.set_words()
             ),
         ));
@@ -134,8 +135,9 @@ pub fn verify_dir(dir: &std::path::Path, name: Option<&str>, settings: &Settings
     Ok(report)
 }
 
-/// `hjr verify` for a reach or reach-avoid solve (one problem: these modes are not decomposed).
-fn verify_reach_dir(
+/// `hjr verify` for an avoid, reach or reach-avoid solve (one problem: these modes are not
+/// decomposed).
+fn verify_tube_dir(
     dir: &std::path::Path,
     config: &crate::app::config::Config,
     recorded: &std::collections::HashMap<String, (crate::numerics::grid::Grid, crate::numerics::field::NodeBoxes)>,
@@ -150,7 +152,10 @@ fn verify_reach_dir(
             .map(|(_, b)| crate::numerics::field::DisturbanceBounds::PerNode(b.clone()))
     })?;
     if jobs.len() != 1 {
-        return Err(Error::input("solve.decompose", "a reach or reach-avoid solve is one problem, not decomposed"));
+        return Err(Error::input(
+            "solve.decompose",
+            "an avoid, reach or reach-avoid solve is one problem, not decomposed",
+        ));
     }
     let job = jobs.remove(0);
     let (system, problem) = (job.system, job.fine);
@@ -197,15 +202,21 @@ fn verify_reach_dir(
         times: &entry.save_times,
         frames: f.chunks_exact(grid.len()).collect(),
     });
-    let checked = crate::safety::verify::verify_reach(
-        &system,
-        &problem,
-        target,
-        config.obstacle.as_deref(),
-        &values.to_f64(),
-        schedule,
-        settings,
-    )?;
+    let values = values.to_f64();
+    let checked = match problem.mode {
+        crate::solve::problem::Mode::Avoid => {
+            crate::safety::verify::verify_avoid(&system, &problem, target, &values, schedule, settings)?
+        }
+        _ => crate::safety::verify::verify_reach(
+            &system,
+            &problem,
+            target,
+            config.obstacle.as_deref(),
+            &values,
+            schedule,
+            settings,
+        )?,
+    };
     let report = Report { solve: report_digest(dir)?, problems: vec![checked] };
     let json = serde_json::to_string_pretty(&report).map_err(|e| Error::io(dir, e))?;
     crate::app::output::write_atomically(&dir.join("verify.json"), |w| std::io::Write::write_all(w, json.as_bytes()))?;

@@ -81,6 +81,12 @@ pub struct Verification {
     /// target within (a rollout `horizon` beyond it checks less than the claim).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub solve_horizon: Option<f64>,
+    /// The mode of the set checked (`viability`, `avoid`, `reach`, `reach_avoid`). For an avoid
+    /// tube `samples` are drawn outside it, `violations` entered the target within the horizon,
+    /// and `kept_safe_outside` is the share of states drawn in the tube that escaped the
+    /// disturbance's capturing strategy anyway.
+    #[serde(default)]
+    pub mode: String,
     /// Reach and reach-avoid sets: the controller followed the value for the time left
     /// (`solve.save_times`), not the value at `t = 0` alone.
     #[serde(default)]
@@ -134,10 +140,10 @@ type Outcome = (Option<f64>, f64);
 /// A rollout's states, one per control period.
 type Path = Vec<Vec<f64>>;
 
-/// One rollout, and its path when `keep_path` (for plots).
+/// One rollout watched through `c` (positive: a violation), and its path when `keep_path`.
 fn roll(
     controller: &SafetyController,
-    shape: &dyn Shape,
+    c: &(dyn Fn(&[f64]) -> f64 + Sync),
     x0: &[f64],
     settings: &Settings,
     seed: u64,
@@ -147,8 +153,7 @@ fn roll(
     let path = controller.rollout(x0, settings.horizon, settings.control_period, settings.substeps, policy)?;
     let mut watch = Watch::default();
     for (i, x) in path.iter().enumerate() {
-        // On the grid's topology: a periodic coordinate sees every image of the shape.
-        watch.see(value_on_grid(controller.grid, shape, x, 0.0), i as f64 * settings.control_period)?;
+        watch.see(c(x), i as f64 * settings.control_period)?;
     }
     Ok((watch.result(), keep_path.then_some(path)))
 }
@@ -166,6 +171,7 @@ fn summarize(
         .enumerate()
         .fold((0, f64::NEG_INFINITY), |(bi, bc), (i, &(_, c))| if c > bc { (i, c) } else { (bi, bc) });
     Verification {
+        mode: "viability".to_string(),
         name: name.to_string(),
         samples: starts.len(),
         horizon: settings.horizon,
@@ -269,17 +275,19 @@ pub fn verify(
     let outside = draw(grid, settings.samples, settings.seed ^ 0xA5A5, &|x| {
         grid.interpolate(values, x) > 0.0 && value_on_grid(grid, shape, x, 0.0) <= 0.0
     });
+    // On the grid's topology: a periodic coordinate sees every image of the shape.
+    let c = |x: &[f64]| value_on_grid(grid, shape, x, 0.0);
     let rolled: Vec<(Outcome, Option<Path>)> = inside
         .par_iter()
         .enumerate()
-        .map(|(i, x)| roll(&controller, shape, x, settings, settings.seed.wrapping_add(i as u64), i < EXAMPLE_PATHS))
+        .map(|(i, x)| roll(&controller, &c, x, settings, settings.seed.wrapping_add(i as u64), i < EXAMPLE_PATHS))
         .collect::<Result<_>>()?;
     let kept = outside
         .par_iter()
         .enumerate()
         .map(|(i, x)| {
             let seed = settings.seed.wrapping_add(1 << 32).wrapping_add(i as u64);
-            roll(&controller, shape, x, settings, seed, false).map(|((first, _), _)| first.is_none())
+            roll(&controller, &c, x, settings, seed, false).map(|((first, _), _)| first.is_none())
         })
         .collect::<Result<Vec<bool>>>()?
         .into_iter()
@@ -330,6 +338,92 @@ fn arrive(
         }
     }
     Ok(Arrival { entered, reached: least_l <= 0.0, score: least_l.max(most_g) })
+}
+
+/// Checks an avoid tube (a capture tube) by simulation. States sampled outside it and outside
+/// the target (`V ≥ margin`, `l > 0`) are rolled out under the value's controller (the control
+/// maximizes `∇V·f`) against the disturbance policy, and must stay out of the target for the
+/// rollout's horizon (at most the solve's: the tube claims nothing beyond it); entering it is a
+/// violation. States sampled in the tube (`V ≤ −margin`, outside the target) are rolled out
+/// against the disturbance's capturing strategy (the worst case from `∇V`), and
+/// `kept_safe_outside` is the share that escaped anyway (how conservative the tube is). With a
+/// `schedule` both follow the value for the time left.
+pub fn verify_avoid(
+    system: &System,
+    problem: &Problem,
+    target: &dyn Shape,
+    values: &[f64],
+    schedule: Option<crate::safety::control::Schedule>,
+    settings: &Settings,
+) -> Result<Verification> {
+    use crate::solve::problem::Mode;
+    let clock = Instant::now();
+    check_settings(settings)?;
+    if problem.mode != Mode::Avoid || problem.time_varying.is_some() {
+        return Err(Error::input(
+            "verify",
+            format!("{}: only a time-invariant avoid tube is checked here", problem.name),
+        ));
+    }
+    if settings.horizon > problem.stop.horizon * (1.0 + 1e-9) {
+        return Err(Error::input(
+            "--horizon",
+            format!(
+                "{}: the tube claims escape for its solve.horizon = {} s only, got {} s",
+                problem.name, problem.stop.horizon, settings.horizon
+            ),
+        ));
+    }
+    let controller = match schedule {
+        Some(s) => SafetyController::new(system, problem, values).with_schedule(s.times, s.frames)?,
+        None => SafetyController::new(system, problem, values),
+    };
+    let time_indexed = controller.schedule.is_some();
+    let grid = &problem.grid;
+    let outside_target = |x: &[f64]| value_on_grid(grid, target, x, 0.0) > 0.0;
+    let escaping = draw(grid, settings.samples, settings.seed, &|x| {
+        grid.interpolate(values, x) >= settings.margin && outside_target(x)
+    });
+    if escaping.is_empty() && settings.samples > 0 {
+        return Err(Error::input(
+            "--margin",
+            format!("{}: no state outside the tube and the target has V >= {}", problem.name, settings.margin),
+        ));
+    }
+    let captured = draw(grid, settings.samples, settings.seed ^ 0xA5A5, &|x| {
+        grid.interpolate(values, x) <= -settings.margin && outside_target(x)
+    });
+    // The target is `l ≤ 0`: watched as `c = −l`, positive inside.
+    let inverted = |x: &[f64]| -value_on_grid(grid, target, x, 0.0);
+    let rolled: Vec<(Outcome, Option<Path>)> = escaping
+        .par_iter()
+        .enumerate()
+        .map(|(i, x)| {
+            roll(&controller, &inverted, x, settings, settings.seed.wrapping_add(i as u64), i < EXAMPLE_PATHS)
+        })
+        .collect::<Result<_>>()?;
+    let capture = Settings { policy: DisturbancePolicy::WorstCase, ..settings.clone() };
+    let escaped = captured
+        .par_iter()
+        .enumerate()
+        .map(|(i, x)| {
+            let seed = settings.seed.wrapping_add(1 << 32).wrapping_add(i as u64);
+            roll(&controller, &inverted, x, &capture, seed, false).map(|((first, _), _)| first.is_none())
+        })
+        .collect::<Result<Vec<bool>>>()?
+        .into_iter()
+        .filter(|&escaped| escaped)
+        .count();
+    let (results, paths): (Vec<Outcome>, Vec<Option<Path>>) = rolled.into_iter().unzip();
+    Ok(Verification {
+        mode: Mode::Avoid.name().to_string(),
+        outside_samples: captured.len(),
+        kept_safe_outside: if captured.is_empty() { 0.0 } else { escaped as f64 / captured.len() as f64 },
+        example_paths: paths.into_iter().flatten().collect(),
+        solve_horizon: Some(problem.stop.horizon),
+        time_indexed,
+        ..summarize(&problem.name, &escaping, &results, settings, clock)
+    })
 }
 
 /// Checks a reach or reach-avoid set by simulation: states sampled from `{V ≤ −margin}` are
@@ -398,6 +492,7 @@ pub fn verify_reach(
     report.missed_target = Some(rolled.iter().filter(|(a, _)| !a.reached).count());
     report.solve_horizon = Some(problem.stop.horizon);
     report.time_indexed = time_indexed;
+    report.mode = problem.mode.name().to_string();
     report.outside_samples = outside.len();
     report.kept_safe_outside = if outside.is_empty() { 0.0 } else { reached_outside as f64 / outside.len() as f64 };
     report.example_paths = rolled.into_iter().take(EXAMPLE_PATHS).map(|(_, p)| p).collect();

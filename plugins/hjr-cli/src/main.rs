@@ -98,8 +98,8 @@ enum Command {
         name: Option<String>,
         #[arg(long, default_value_t = 1000, allow_negative_numbers = true)]
         samples: usize,
-        /// Seconds per rollout (default: 10 for a safe set, the solve's horizon for a reach or
-        /// reach-avoid set).
+        /// Seconds per rollout (default: 10 for a safe set, the solve's horizon for an avoid,
+        /// reach or reach-avoid set).
         #[arg(long, allow_negative_numbers = true)]
         horizon: Option<f64>,
         /// worst (argmax_d of the Hamiltonian), random (uniform in the bound), gaussian
@@ -339,7 +339,7 @@ fn run(cli: Cli) -> hjr::Result<()> {
                 Some(h) => h,
                 None => {
                     let solved = hjr::app::output::Report::read(&dir)?;
-                    let reach = |m: &str| m == "reach" || m == "reach_avoid";
+                    let reach = |m: &str| m == "reach" || m == "reach_avoid" || m == "avoid";
                     solved.problems.iter().find(|p| reach(&p.mode)).map_or(10.0, |p| p.horizon)
                 }
             };
@@ -389,6 +389,30 @@ fn run(cli: Cli) -> hjr::Result<()> {
                         p.outside_samples
                     )
                 };
+                if p.mode == "avoid" {
+                    let captured = if p.outside_samples == 0 {
+                        "no state in the tube was sampled".to_string()
+                    } else {
+                        format!(
+                            "{:.1}% of {} states in the tube escaped the disturbance's capturing strategy anyway",
+                            100.0 * p.kept_safe_outside,
+                            p.outside_samples
+                        )
+                    };
+                    let from = if p.margin > 0.0 { format!("{{V >= {}}}", p.margin) } else { "{V >= 0}".to_string() };
+                    println!(
+                        "{}: {} of {} rollouts from outside the tube {from} entered the target within {} s ({} \
+                         disturbance{}); {captured}; {:.2} s",
+                        p.name,
+                        p.violations,
+                        p.samples,
+                        p.horizon,
+                        p.policy,
+                        if p.time_indexed { ", the value for the time left" } else { "" },
+                        p.seconds
+                    );
+                    continue;
+                }
                 if let Some(missed) = p.missed_target {
                     let reached = if p.outside_samples == 0 {
                         "no state outside it was sampled".to_string()
