@@ -58,7 +58,10 @@ fn wrong_lengths_and_dimensions_are_named() {
 #[test]
 fn bad_values_are_named() {
     assert_error(&["grid.hi=[-1.5, 2.5]"], "grid.hi[0]", &["hi > lo"]);
-    assert_error(&["grid.shape=[2, 201]"], "grid.shape[0]", &["at least 3"]);
+    assert_error(&["grid.shape=[2, 201]"], "grid.shape[0]", &["at least 7"]);
+    // Shorter than the stencil: the answer would come from the ghost values, not the dynamics.
+    assert_error(&["grid.shape=[3, 3]"], "grid.shape[0]", &["at least 7", "weno5", "first"]);
+    assert_error(&["grid.shape=[21, 4]", "scheme.spatial=\"eno2\""], "grid.shape[1]", &["at least 5", "eno2"]);
     assert_error(&["grid.shape=[100000, 100000]"], "grid.shape", &["GiB"]);
     assert_error(&["disturbance.lo=[nan]"], "disturbance.lo[0]", &["finite"]);
     assert_error(&["disturbance.lo=[0.3]"], "disturbance.lo[0]", &["lo <= hi"]);

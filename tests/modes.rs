@@ -99,3 +99,44 @@ fn saved_times_hold_the_tube_for_the_time_left() {
         assert_near(&zero_crossings(&xs, &frame.to_f64()), &[-front, front]);
     }
 }
+
+#[test]
+fn a_ball_disturbance_takes_the_same_toll_in_every_direction() {
+    // x' = u + d in the plane, |u| ≤ 1, |d| ≤ 0.5 (Euclidean): the reach tube of the disc of
+    // radius 0.5 grows at the net speed 0.5 in every direction, to radius 1 after 1 s — along
+    // an axis and along the diagonal alike (a box |d_i| ≤ 0.5 would cost √2·0.5 diagonally).
+    let text = r#"
+name = "plane"
+[dynamics]
+type = "Linear"
+a = [[0.0, 0.0], [0.0, 0.0]]
+b = [[1.0, 0.0], [0.0, 1.0]]
+e = [[1.0, 0.0], [0.0, 1.0]]
+control = { type = "Ball", center = [0.0, 0.0], radius = 1.0 }
+[disturbance]
+type = "Ball"
+center = [0.0, 0.0]
+radius = 0.5
+[target]
+type = "Ball"
+center = [0.0, 0.0]
+radius = 0.5
+[grid]
+lo = [-2.0, -2.0]
+hi = [2.0, 2.0]
+shape = [81, 81]
+[solve]
+mode = "reach"
+horizon = 1.0
+tolerance = 0
+"#;
+    let (problem, outcome) = common::solve(text, &[]);
+    let v = outcome.values.to_f64();
+    let n = problem.grid.shape()[0];
+    let xs = problem.grid.axis_coordinates(0);
+    let axis: Vec<f64> = (0..n).map(|i| v[i * n + n / 2]).collect();
+    let diagonal: Vec<f64> = (0..n).map(|i| v[i * n + i]).collect();
+    assert_near(&zero_crossings(&xs, &axis), &[-1.0, 1.0]);
+    let r = std::f64::consts::FRAC_1_SQRT_2;
+    assert_near(&zero_crossings(&xs, &diagonal), &[-r, r]);
+}

@@ -109,6 +109,25 @@ impl Config {
             }
             _ => {}
         }
+        // An axis shorter than the stencil: every node's derivative would read ghost values
+        // beyond the grid, and the answer would come from the extrapolation, not the dynamics
+        // (a 3×3 WENO5 grid gave an empty set and a warning about something else). Coarse
+        // `refine` levels may be shorter: they only start the finer levels, which converge on
+        // their own.
+        let spatial = self.scheme.settings().map_err(|e| e.under("scheme"))?.spatial;
+        let need = 2 * spatial.reach() + 1;
+        if let Some(k) = (0..g.shape.len()).find(|&k| g.shape[k] < need) {
+            return Err(Error::input(
+                format!("grid.shape[{k}]"),
+                format!(
+                    "expected at least {need} nodes for scheme.spatial = \"{}\" (its stencil reads {} nodes on each side), \
+                     got {}: refine the grid, or choose a shorter stencil (\"first\" needs 3)",
+                    spatial.name(),
+                    spatial.reach(),
+                    g.shape[k]
+                ),
+            ));
+        }
         let mut shapes = Vec::new();
         for (i, level) in self.solve.refine.iter().enumerate() {
             let key = format!("solve.refine[{i}]");

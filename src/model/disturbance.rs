@@ -1,7 +1,7 @@
 //! Disturbance models: what bounds `d ∈ D(x)` a user describes, at any set of states.
 
 use crate::error::Result;
-use crate::model::sets::{BoxSet, InputSet, SetShape};
+use crate::model::sets::{BallSet, BoxSet, InputSet, SetShape};
 use serde::{Deserialize, Serialize};
 use std::fmt::Debug;
 
@@ -62,6 +62,40 @@ impl DisturbanceModel for BoxDisturbance {
     }
     fn bounds(&self, _axes: &[Vec<f64>]) -> Result<Bound> {
         let set = BoxSet { lo: self.lo.clone(), hi: self.hi.clone() }.compile()?;
+        Ok(Bound::Uniform(set))
+    }
+}
+
+/// A constant ball `|d − center| ≤ radius` (Euclidean): a disturbance of bounded magnitude in
+/// any direction, such as a wind of at most `radius` m/s².
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct BallDisturbance {
+    pub center: Vec<f64>,
+    pub radius: f64,
+}
+
+#[typetag::serde(name = "Ball")]
+impl DisturbanceModel for BallDisturbance {
+    fn dim(&self) -> usize {
+        self.center.len()
+    }
+    /// A subsystem sees the ball's shadow on its components: the ball of the same radius
+    /// about the projected centre. Each subsystem then plays it independently, which allows
+    /// more than the ball jointly (their product holds it): conservative, never optimistic.
+    fn project(
+        &self,
+        components: &[usize],
+        _states: &[usize],
+        _ranges: &[(f64, f64)],
+    ) -> Result<Box<dyn DisturbanceModel>> {
+        Ok(Box::new(BallDisturbance {
+            center: components.iter().map(|&j| self.center[j]).collect(),
+            radius: self.radius,
+        }))
+    }
+    fn bounds(&self, _axes: &[Vec<f64>]) -> Result<Bound> {
+        let set = BallSet { center: self.center.clone(), radius: self.radius }.compile()?;
         Ok(Bound::Uniform(set))
     }
 }

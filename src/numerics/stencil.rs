@@ -37,6 +37,15 @@ impl Spatial {
         }
     }
 
+    /// Nodes the stencil reads on each side of the node it differentiates.
+    pub fn reach(self) -> usize {
+        match self {
+            Spatial::First => 1,
+            Spatial::Eno2 | Spatial::Weno3 => 2,
+            Spatial::Eno3 | Spatial::Weno5 => 3,
+        }
+    }
+
     pub fn name(self) -> &'static str {
         match self {
             Spatial::First => "first",
