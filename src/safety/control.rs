@@ -111,6 +111,20 @@ impl<'a> SafetyController<'a> {
         }
     }
 
+    /// The controller of a solved problem following `schedule` through a rollout, if given.
+    pub fn following(
+        system: &'a System,
+        problem: &'a crate::solve::problem::Problem,
+        values: &'a [f64],
+        schedule: Option<Schedule<'a>>,
+    ) -> Result<Self> {
+        let controller = SafetyController::new(system, problem, values);
+        match schedule {
+            Some(s) => controller.with_schedule(s.times, s.frames),
+            None => Ok(controller),
+        }
+    }
+
     /// This controller following `frames` (`V` at `times`, increasing) through a rollout.
     pub fn with_schedule(mut self, times: &'a [f64], frames: Vec<&'a [f64]>) -> Result<Self> {
         if times.is_empty() || times.len() != frames.len() || (1..times.len()).any(|i| times[i] <= times[i - 1]) {

@@ -374,10 +374,7 @@ pub fn verify_avoid(
             ),
         ));
     }
-    let controller = match schedule {
-        Some(s) => SafetyController::new(system, problem, values).with_schedule(s.times, s.frames)?,
-        None => SafetyController::new(system, problem, values),
-    };
+    let controller = SafetyController::following(system, problem, values, schedule)?;
     let time_indexed = controller.schedule.is_some();
     let grid = &problem.grid;
     let outside_target = |x: &[f64]| value_on_grid(grid, target, x, 0.0) > 0.0;
@@ -454,11 +451,8 @@ pub fn verify_reach(
             format!("{}: only a time-invariant reach or reach-avoid set is checked here", problem.name),
         ));
     }
-    let time_indexed = schedule.is_some();
-    let controller = match schedule {
-        Some(s) => SafetyController::new(system, problem, values).with_schedule(s.times, s.frames)?,
-        None => SafetyController::new(system, problem, values),
-    };
+    let controller = SafetyController::following(system, problem, values, schedule)?;
+    let time_indexed = controller.schedule.is_some();
     let grid = &problem.grid;
     let inside = inside_samples(problem, values, settings)?;
     let outside = draw(grid, settings.samples, settings.seed ^ 0xA5A5, &|x| {
