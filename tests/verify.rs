@@ -123,3 +123,18 @@ fn avoid_tubes_hold_from_outside_and_a_tube_too_small_is_caught() {
     let p = &verify_dir(&dir, None, &s).unwrap().problems[0];
     assert!(p.violations > 30, "{} of 300 entered the target", p.violations);
 }
+
+#[test]
+fn a_reach_avoid_set_too_large_is_caught() {
+    // V = l − 10 labels the whole box as reaching the target: the rollouts from states that
+    // cannot reach it within the horizon say so. (Solved without saved times, so the
+    // controller reads this wrong value.)
+    let dir = solved("reach_avoid.toml", &["solve.save_times=[]"], "verify_reach_too_large");
+    let grid = hjr::app::output::Report::load(&dir, None).unwrap().1;
+    let too_large: Vec<f64> = grid.map_nodes(|x| (x[0].abs() - 0.5).max(x[1].abs() - 0.5) - 10.0);
+    hjr::app::output::write_npy(&dir.join("reach_avoid.npy"), grid.shape(), &hjr::Values::F64(too_large)).unwrap();
+    let s = Settings { samples: 300, horizon: 2.0, ..Settings::default() };
+    let p = &verify_dir(&dir, None, &s).unwrap().problems[0];
+    let failed = p.missed_target.unwrap() + p.first_violation_times.len();
+    assert!(failed > 100, "{failed} of 300 failed");
+}
