@@ -432,7 +432,7 @@ impl Config {
                 return Err(Error::input("solve.active_threshold", format!("expected a finite number >= 0, got {t}")))
             }
         };
-        Ok(Problem {
+        let problem = Problem {
             name: name.to_string(),
             grid,
             mode,
@@ -459,36 +459,10 @@ impl Config {
             time_varying: None,
             sampled: vec![note],
             fingerprint: fingerprint.to_string(),
-            save_times: self.save_times()?,
-        })
-    }
-
-    /// `solve.save_times`, checked: values of a finite-horizon march of the config's grid.
-    fn save_times(&self) -> Result<Vec<f64>> {
-        let s = &self.solve;
-        let times = &s.save_times;
-        if times.is_empty() {
-            return Ok(Vec::new());
-        }
-        let key = "solve.save_times";
-        if let Some(i) = times.iter().position(|t| !(t.is_finite() && (0.0..=s.horizon).contains(t))) {
-            return Err(Error::input(
-                format!("{key}[{i}]"),
-                format!("expected a time in [0, solve.horizon = {}], got {}", s.horizon, times[i]),
-            ));
-        }
-        if let Some(i) = (1..times.len()).find(|&i| times[i] <= times[i - 1]) {
-            return Err(Error::input(format!("{key}[{i}]"), "expected increasing times"));
-        }
-        // (Coarse-to-fine levels need a tolerance too, so they are refused with it.)
-        if s.tolerance > 0.0 {
-            return Err(Error::input(
-                key,
-                "values at chosen times come from a finite-horizon march: set solve.tolerance = 0 (a converging march \
-                 stops at its fixed point, which is the value at every earlier time)",
-            ));
-        }
-        Ok(times.clone())
+            save_times: s.save_times.clone(),
+        };
+        problem.check_save_times(0.0)?;
+        Ok(problem)
     }
 
     /// What of the problem changes with time, with the settings a time-varying problem

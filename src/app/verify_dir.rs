@@ -169,8 +169,8 @@ fn verify_tube_dir(
         };
         return Err(Error::input(
             key,
-            "a time-varying set is not checked by simulation: its controller needs the value at every time, and \
-             `hjr solve` keeps the value at t = 0 only",
+            "a time-varying set is not checked by simulation yet: its controller needs the value at every time \
+             (solve.save_times keeps them, but `hjr verify` does not read them for a moving set)",
         ));
     }
     if name.is_some_and(|n| n != problem.name) {

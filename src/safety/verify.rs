@@ -263,8 +263,8 @@ pub fn verify(
         return Err(Error::input(
             "verify",
             format!(
-                "{}: a time-varying safe set is not checked by simulation (its controller needs the value at \
-                 every time, and `hjr solve` keeps t = 0 only)",
+                "{}: a time-varying safe set is not checked by simulation yet (its controller needs the value \
+                 at every time and the set at every time, which this check does not read)",
                 problem.name
             ),
         ));

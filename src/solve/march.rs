@@ -232,24 +232,7 @@ pub(crate) fn solve<D: Dynamics, T: Real>(
             }
         })
     };
-    if !problem.save_times.is_empty() {
-        let converging = problem.converges() && problem.stop.tolerance > 0.0;
-        if converging || local_steps {
-            return Err(Error::input(
-                "solve.save_times",
-                "values at chosen times need a march in time to the horizon: uniform steps and solve.tolerance = 0",
-            ));
-        }
-        if let Some(&(tau, i)) = problem.save_taus().first().filter(|(tau, _)| *tau < elapsed * (1.0 - 1e-9)) {
-            return Err(Error::input(
-                "solve.save_times",
-                format!(
-                    "t = {} lies before the start, which has already marched {elapsed} s of the horizon (at {tau} s)",
-                    problem.save_times[i]
-                ),
-            ));
-        }
-    }
+    problem.check_save_times(elapsed)?;
     let mut v = initial()?;
     let tiles = Tiles::new(grid);
     let threshold = crate::solve::active::threshold(problem, time_step);
@@ -896,11 +879,11 @@ fn check_rows<D: Dynamics>(grid: &Grid, model: &D, time: f64) -> Result<()> {
             if !row_ok {
                 return Some(format!("`affine_row_tabled` returned false for the row through x = {x:?}"));
             }
-            // The term's name is formatted only for the mismatch reported (this runs at every
-            // node of every solve).
             // A term that is not finite at a node (a NaN or an infinity: a division by zero,
             // the root of a negative) would poison the march there: the model is wrong on this
-            // grid, which the user can mend, so it is named now rather than as a NaN later.
+            // grid, which the user can mend, so it is named now rather than as a NaN later. The
+            // term's name is formatted only for the fault reported (this runs at every node of
+            // every solve).
             let differ = |term: &dyn Fn() -> String, from_row: f64, from_point: f64| {
                 if !from_point.is_finite() {
                     return Some(format!(

@@ -318,6 +318,42 @@ impl Problem {
         taus.sort_by(|a, b| a.0.total_cmp(&b.0));
         taus
     }
+    /// `save_times` are values of a march in time from `t = 0` to the horizon: in `[0, horizon]`,
+    /// increasing, none before a start that has already marched `elapsed` seconds, and only
+    /// for a march that runs to the horizon (uniform steps, no tolerance to stop at). The one
+    /// check the config layer (before any work) and the march (for library callers) share.
+    pub fn check_save_times(&self, elapsed: f64) -> crate::error::Result<()> {
+        use crate::error::Error;
+        let (times, key) = (&self.save_times, "solve.save_times");
+        if times.is_empty() {
+            return Ok(());
+        }
+        let horizon = self.stop.horizon;
+        if let Some(i) = times.iter().position(|t| !(t.is_finite() && (0.0..=horizon).contains(t))) {
+            return Err(Error::input(
+                format!("{key}[{i}]"),
+                format!("expected a time in [0, solve.horizon = {horizon}], got {}", times[i]),
+            ));
+        }
+        if let Some(i) = (1..times.len()).find(|&i| times[i] <= times[i - 1]) {
+            return Err(Error::input(format!("{key}[{i}]"), "expected increasing times"));
+        }
+        // (Coarse-to-fine levels and local steps need a tolerance, so they are refused with it.)
+        if (self.converges() && self.stop.tolerance > 0.0) || self.stop.time_steps == TimeSteps::Local {
+            return Err(Error::input(
+                key,
+                "values at chosen times come from a finite-horizon march with uniform steps: set solve.tolerance = 0 \
+                 (a converging march stops at its fixed point, which is the value at every earlier time)",
+            ));
+        }
+        if let Some(&(tau, i)) = self.save_taus().first().filter(|(tau, _)| *tau < elapsed * (1.0 - 1e-9)) {
+            return Err(Error::input(
+                key,
+                format!("t = {} lies before the start, which has already marched {elapsed} s (at {tau} s)", times[i]),
+            ));
+        }
+        Ok(())
+    }
     /// Whether the march may stop early at a fixed point.
     pub fn converges(&self) -> bool {
         self.mode.converges() && self.time_varying.is_none()
