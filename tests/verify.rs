@@ -138,3 +138,147 @@ fn a_reach_avoid_set_too_large_is_caught() {
     let failed = p.missed_target.unwrap() + p.first_violation_times.len();
     assert!(failed > 100, "{failed} of 300 failed");
 }
+
+/// Adds `shift` to a solve's value file and to its saved times (when kept).
+fn shift_values(dir: &std::path::Path, shift: f64) {
+    let (entry, grid, values) = hjr::app::output::Report::load(dir, None).unwrap();
+    let moved: Vec<f64> = values.to_f64().iter().map(|v| v + shift).collect();
+    hjr::app::output::write_npy(&dir.join(&entry.value_file), grid.shape(), &hjr::Values::F64(moved)).unwrap();
+    if let Some(file) = &entry.times_file {
+        let (shape, frames) = hjr::app::output::read_npy(&dir.join(file)).unwrap();
+        let moved: Vec<f64> = frames.to_f64().iter().map(|v| v + shift).collect();
+        hjr::app::output::write_npy(&dir.join(file), &shape, &hjr::Values::F64(moved)).unwrap();
+    }
+}
+
+/// `solve.save_times` every 0.1 s from 0 to `horizon`.
+fn every_tenth(horizon: f64) -> String {
+    let n = (horizon * 10.0).round() as usize;
+    let times: Vec<String> = (0..=n).map(|i| format!("{:.1}", 0.1 * i as f64)).collect();
+    format!("solve.save_times=[{}]", times.join(", "))
+}
+
+#[test]
+fn forward_sets_and_tubes_hold_every_rollout_and_a_set_too_small_is_caught() {
+    // The forward example: from the disc of radius 0.5 at (−2, −1), x' = (1, 0.5) + u with
+    // |u| ≤ 0.5, within 3 s; its tube, and its set at exactly 3 s (also kept every 0.1 s: the
+    // outward inputs then follow the set of each time, and each time is checked).
+    let tube = solved("forward.toml", &[], "verify_forward_tube");
+    let set = solved("forward.toml", &["solve.mode=\"forward_set\"", &every_tenth(3.0)], "verify_forward_set");
+    for (dir, mode) in [(&tube, "forward_tube"), (&set, "forward_set")] {
+        let mut reached = Vec::new();
+        for policy in [DisturbancePolicy::WorstCase, DisturbancePolicy::Random { seed: 3 }] {
+            let s = Settings { samples: 300, horizon: 3.0, policy, ..Settings::default() };
+            let p = &verify_dir(dir, None, &s).unwrap().problems[0];
+            eprintln!("{mode} ({policy:?}): {} of {}, largest V {:.4}", p.violations, p.samples, p.worst_constraint);
+            assert_eq!((p.mode.as_str(), p.samples), (mode, 300));
+            assert_eq!(p.violations, 0, "{mode} ({policy:?}): first at {:?}", p.first_violation_times);
+            assert_eq!(p.time_indexed, mode == "forward_set");
+            reached.push(p.worst_constraint);
+        }
+        // Driven outward, the rollouts run along the set's edge (the set is an outer bound
+        // dilated by a cell, 0.05): measured −0.055 (tube, whose trailing edge is the initial
+        // disc's) and −0.045 (set). Random inputs come that close only in the first tenth of
+        // a second (measured −0.091) and end deep inside the set (−0.47 at 3 s alone).
+        assert!(reached[0] > -0.15, "{mode}: outward rollouts stayed {} inside", reached[0]);
+        if mode == "forward_set" {
+            assert!(reached[0] > reached[1] + 0.03, "{mode}: outward {} vs random {}", reached[0], reached[1]);
+        }
+    }
+    // A forward set holds the states at its horizon exactly.
+    let early = Settings { samples: 10, horizon: 2.0, ..Settings::default() };
+    assert_eq!(verify_dir(&set, None, &early).unwrap_err().key, "--horizon");
+    let zero = Settings { samples: 10, horizon: 3.0, policy: DisturbancePolicy::Zero, ..Settings::default() };
+    assert_eq!(verify_dir(&set, None, &zero).unwrap_err().key, "--disturbance");
+    // Too small by two cells: the rollouts driven outward leave it.
+    for (dir, mode) in [(&tube, "forward_tube"), (&set, "forward_set")] {
+        shift_values(dir, 0.1);
+        let left = |policy| {
+            let s = Settings { samples: 300, horizon: 3.0, policy, ..Settings::default() };
+            verify_dir(dir, None, &s).unwrap().problems[0].violations
+        };
+        let (outward, random) = (left(DisturbancePolicy::WorstCase), left(DisturbancePolicy::Random { seed: 3 }));
+        eprintln!("{mode}, too small: {outward} (outward) and {random} (random) of 300 left it");
+        assert!(outward > 10 && outward > random, "{mode}: {outward} (outward) and {random} (random) of 300 left it");
+    }
+}
+
+#[test]
+fn sets_that_change_with_time_are_checked_with_the_value_for_the_time_left() {
+    let s = |samples, horizon, policy| Settings { samples, horizon, policy, ..Settings::default() };
+    // A moving target (reach): the controller follows the saved values.
+    let moving = solved("moving_target.toml", &[&every_tenth(2.5)], "verify_tv_moving");
+    for policy in [DisturbancePolicy::WorstCase, DisturbancePolicy::Random { seed: 3 }] {
+        let p = &verify_dir(&moving, None, &s(1000, 2.5, policy)).unwrap().problems[0];
+        let failed = p.missed_target.unwrap() + p.first_violation_times.len();
+        assert!(p.time_indexed && failed <= 10, "{failed} of 1000 failed ({policy:?})");
+    }
+    // Longer than the horizon, and without saved times, it is refused.
+    let e = verify_dir(&moving, None, &s(10, 3.0, DisturbancePolicy::WorstCase)).unwrap_err();
+    assert_eq!(e.key, "--horizon", "{e}");
+    let unsaved = solved("moving_target.toml", &[], "verify_tv_unsaved");
+    let e = verify_dir(&unsaved, None, &s(10, 2.5, DisturbancePolicy::WorstCase)).unwrap_err();
+    assert!(e.key == "solve.save_times" && e.exit_code() == 2, "{e}");
+    // Too large: V − 0.3 at every time.
+    shift_values(&moving, -0.3);
+    let p = &verify_dir(&moving, None, &s(1000, 2.5, DisturbancePolicy::WorstCase)).unwrap().problems[0];
+    assert!(p.missed_target.unwrap() > 100, "{} of 1000 missed", p.missed_target.unwrap());
+
+    // A model that reads the time: the forcing that starts after 1 s is in the rollouts. The
+    // values solved without it (the same set's share of nodes, a different value) steer
+    // states that miss the target once the forcing pushes.
+    let forced = solved("time_varying.toml", &[&every_tenth(2.0)], "verify_tv_forced");
+    let p = &verify_dir(&forced, None, &s(1000, 2.0, DisturbancePolicy::WorstCase)).unwrap().problems[0];
+    assert_eq!(p.missed_target, Some(0));
+    let unforced = solved(
+        "time_varying.toml",
+        &[&every_tenth(2.0), "dynamics.forcing.values=[[0.0, 0.0], [0.0, 0.0], [0.0, 0.0]]"],
+        "verify_tv_unforced",
+    );
+    for file in ["time_varying.npy", "time_varying.times.npy"] {
+        std::fs::copy(unforced.join(file), forced.join(file)).unwrap();
+    }
+    let p = &verify_dir(&forced, None, &s(1000, 2.0, DisturbancePolicy::WorstCase)).unwrap().problems[0];
+    assert!(p.missed_target.unwrap() > 80, "{} of 1000 missed", p.missed_target.unwrap());
+
+    // 1-D, x' = u (+ d), |u| ≤ 1: a window moving right at 1.5 (viability: safe from [0, 1]
+    // for 2 s), and a target moving right at 0.25 that the pursuer (|d| ≤ 1 against the
+    // evader's 0.5) closes on from [−1, 2] within 2 s (avoid).
+    let line = |mode: &str, extra: &str, tables: &str| {
+        format!(
+            "name = \"line\"\n[dynamics]\ntype = \"Linear\"\na = [[0.0]]\nb = [[1.0]]\n{extra}\n{tables}\n\
+             [grid]\nlo = [-3.0]\nhi = [5.0]\nshape = [401]\n[solve]\nmode = \"{mode}\"\nhorizon = 2.0\n\
+             check_every = 0.1\ntolerance = 0\n"
+        )
+    };
+    let window = line(
+        "viability",
+        "control = { type = \"Box\", lo = [-1.0], hi = [1.0] }",
+        "[constraint]\ntype = \"Moving\"\nshape = { type = \"Box\", lo = [-1.0], hi = [1.0] }\nvelocity = [1.5]",
+    );
+    let chase = line(
+        "avoid",
+        "control = { type = \"Box\", lo = [-0.5], hi = [0.5] }\ne = [[1.0]]\n[disturbance]\ntype = \"Box\"\n\
+         lo = [-1.0]\nhi = [1.0]",
+        "[target]\ntype = \"Moving\"\nshape = { type = \"Box\", lo = [-0.5], hi = [0.5] }\nvelocity = [0.25]",
+    );
+    for (text, mode, wrong) in [(window, "viability", -0.5), (chase, "avoid", 0.5)] {
+        let dir = std::path::Path::new(env!("CARGO_TARGET_TMPDIR")).join(format!("verify_tv_{mode}"));
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.with_extension("toml");
+        std::fs::write(&path, text).unwrap();
+        hjr::app::run::solve_file(&path, &[every_tenth(2.0)], &dir, None, &mut hjr::Silent).unwrap();
+        // A cell's margin (0.02).
+        for policy in [DisturbancePolicy::WorstCase, DisturbancePolicy::Random { seed: 3 }] {
+            let checked = Settings { margin: 0.02, ..s(300, 2.0, policy) };
+            let p = &verify_dir(&dir, None, &checked).unwrap().problems[0];
+            assert!(p.time_indexed && p.mode == mode);
+            assert_eq!(p.violations, 0, "{mode} ({policy:?}): first at {:?}", p.first_violation_times);
+        }
+        // Optimistic: a safe set (viability) too large, a capture tube (avoid) too small.
+        shift_values(&dir, wrong);
+        let p = &verify_dir(&dir, None, &s(300, 2.0, DisturbancePolicy::WorstCase)).unwrap().problems[0];
+        assert!(p.violations > 30, "{mode}: {} of 300 violations", p.violations);
+    }
+}

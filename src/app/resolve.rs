@@ -222,6 +222,8 @@ impl Config {
                         problem.sampled.push(note);
                     }
                     problem.time_varying = time_varying.clone();
+                    // (A time-varying march runs its whole horizon whatever the tolerance.)
+                    problem.check_save_times(0.0)?;
                     // A moving constraint's c can grow by its time rate over the horizon: the cap
                     // must stay above the largest c at every time, not only at t = 0.
                     if let (Some(cap), Some(moving)) =
@@ -269,7 +271,17 @@ impl Config {
                     .map(|(key, shape)| {
                         let grid = self.sub_grid(&sub.states, shape, key)?;
                         let bounds = recorded(&name, &grid);
-                        self.problem_on(&name, grid, &*sub_set, set_key, sub_disturbance.as_deref(), bounds, &print)
+                        let problem = self.problem_on(
+                            &name,
+                            grid,
+                            &*sub_set,
+                            set_key,
+                            sub_disturbance.as_deref(),
+                            bounds,
+                            &print,
+                        )?;
+                        problem.check_save_times(0.0)?;
+                        Ok(problem)
                     })
                     .collect::<Result<Vec<_>>>()?;
                 Job::new(sub_system, Some(sub), levels)
@@ -461,7 +473,6 @@ impl Config {
             fingerprint: fingerprint.to_string(),
             save_times: s.save_times.clone(),
         };
-        problem.check_save_times(0.0)?;
         Ok(problem)
     }
 

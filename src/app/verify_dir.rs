@@ -58,19 +58,18 @@ pub fn verify_dir(dir: &std::path::Path, name: Option<&str>, settings: &Settings
         }
     }
     use crate::solve::problem::Mode;
-    if matches!(config.solve.mode, Mode::Reach | Mode::ReachAvoid | Mode::Avoid) {
-        return verify_tube_dir(dir, &config, &recorded, name, settings);
-    }
-    if config.solve.mode != Mode::Viability {
+    if config.solve.mode == Mode::ReachSet {
         return Err(Error::input(
             "solve.mode",
-            format!(
-                "a {} has no simulation check: `hjr verify` checks viability (rollouts stay in the constraint \
-                 set), avoid (rollouts from outside the tube stay out of the target), reach and reach_avoid \
-                 (rollouts reach the target, never entering the obstacle)",
-                config.solve.mode.set_words()
-            ),
+            "a reach set (the states that reach the target at exactly the horizon) has no simulation check yet: \
+             `hjr verify` checks viability (rollouts stay in the constraint set), avoid (rollouts from outside \
+             the tube stay out of the target), reach and reach_avoid (rollouts reach the target, never entering \
+             the obstacle), forward_set and forward_tube (rollouts from the initial set stay in the set); solve \
+             the reach tube (mode = \"reach\") to check it",
         ));
+    }
+    if config.solve.mode != Mode::Viability {
+        return verify_tube_dir(dir, &config, &recorded, name, settings);
     }
     let full_shape =
         config.constraint.as_deref().ok_or_else(|| Error::input("constraint", "the saved config has no constraint"))?;
@@ -87,7 +86,7 @@ pub fn verify_dir(dir: &std::path::Path, name: Option<&str>, settings: &Settings
         if name.is_some_and(|n| n != problem.name) || !report.problems.iter().any(|p| p.name == problem.name) {
             continue;
         }
-        let (_, grid, values) = crate::app::output::Report::load(dir, Some(&problem.name))?;
+        let (entry, grid, values) = crate::app::output::Report::load(dir, Some(&problem.name))?;
         let values = values.to_f64();
         // A subsystem identical to one already checked (the quadrotor's y to x): the same job
         // (`same_job`, what `solve` shares) with the same values rolls out the same, so its
@@ -115,7 +114,9 @@ pub fn verify_dir(dir: &std::path::Path, name: Option<&str>, settings: &Settings
             }
             None => full_shape,
         };
-        out.push(verify(&job.system, problem, shape, &values, settings)?);
+        let frames = read_frames(dir, &entry, &grid)?;
+        let schedule = schedule(&entry, &grid, &frames);
+        out.push(verify(&job.system, problem, shape, &values, schedule, settings)?);
         if let Some(sub) = &job.subsystem {
             parts_data.push((sub.clone(), job, values));
         }
@@ -135,8 +136,41 @@ pub fn verify_dir(dir: &std::path::Path, name: Option<&str>, settings: &Settings
     Ok(report)
 }
 
-/// `hjr verify` for an avoid, reach or reach-avoid solve (one problem: these modes are not
-/// decomposed).
+/// A set the saved config must have, by its table's name.
+fn saved_shape<'a>(key: &str, shape: &'a Option<Box<dyn Shape>>) -> Result<&'a dyn Shape> {
+    shape.as_deref().ok_or_else(|| Error::input(key.to_string(), format!("the saved config has no [{key}]")))
+}
+
+/// `V` at the saved times of a solve that kept them (`solve.save_times`), stacked.
+fn read_frames(
+    dir: &std::path::Path,
+    entry: &crate::app::output::ProblemReport,
+    grid: &crate::numerics::grid::Grid,
+) -> Result<Option<Vec<f64>>> {
+    let Some(file) = &entry.times_file else { return Ok(None) };
+    let path = dir.join(file);
+    let (shape, stacked) = crate::app::output::read_npy(&path)?;
+    let want: Vec<usize> = [entry.save_times.len()].into_iter().chain(grid.shape().iter().copied()).collect();
+    if shape != want {
+        return Err(Error::input(path.display().to_string(), format!("expected shape {want:?}, got {shape:?}")));
+    }
+    Ok(Some(stacked.to_f64()))
+}
+
+/// The saved values as a controller's schedule.
+fn schedule<'a>(
+    entry: &'a crate::app::output::ProblemReport,
+    grid: &crate::numerics::grid::Grid,
+    frames: &'a Option<Vec<f64>>,
+) -> Option<crate::safety::control::Schedule<'a>> {
+    frames.as_ref().map(|f| crate::safety::control::Schedule {
+        times: &entry.save_times,
+        frames: f.chunks_exact(grid.len()).collect(),
+    })
+}
+
+/// `hjr verify` for an avoid, reach, reach-avoid or forward solve (one problem: these modes
+/// are not decomposed).
 fn verify_tube_dir(
     dir: &std::path::Path,
     config: &crate::app::config::Config,
@@ -144,6 +178,7 @@ fn verify_tube_dir(
     name: Option<&str>,
     settings: &Settings,
 ) -> Result<Report> {
+    use crate::solve::problem::Mode;
     // Checked against the bounds that were solved, as for safe sets.
     let mut jobs = config.jobs_with_bounds(&|name, grid| {
         recorded
@@ -152,27 +187,10 @@ fn verify_tube_dir(
             .map(|(_, b)| crate::numerics::field::DisturbanceBounds::PerNode(b.clone()))
     })?;
     if jobs.len() != 1 {
-        return Err(Error::input(
-            "solve.decompose",
-            "an avoid, reach or reach-avoid solve is one problem, not decomposed",
-        ));
+        return Err(Error::input("solve.decompose", "only a viability solve is decomposed"));
     }
     let job = jobs.remove(0);
     let (system, problem) = (job.system, job.fine);
-    if let Some(tv) = &problem.time_varying {
-        let key = if tv.dynamics {
-            "dynamics"
-        } else if tv.set.is_some() {
-            "target"
-        } else {
-            "obstacle"
-        };
-        return Err(Error::input(
-            key,
-            "a time-varying set is not checked by simulation yet: its controller needs the value at every time \
-             (solve.save_times keeps them, but `hjr verify` does not read them for a moving set)",
-        ));
-    }
     if name.is_some_and(|n| n != problem.name) {
         return Err(Error::input("--name", format!("no problem `{}` in {}", name.unwrap_or(""), dir.display())));
     }
@@ -180,37 +198,23 @@ fn verify_tube_dir(
     if grid != problem.grid {
         return Err(Error::input(problem.name.clone(), "the value file's grid differs from the saved config's"));
     }
-    let target = config.target.as_deref().ok_or_else(|| Error::input("target", "the saved config has no target"))?;
     // The values at the saved times, when the solve kept them: the controller then follows
     // the value for the time left.
-    let frames = match &entry.times_file {
-        Some(file) => {
-            let path = dir.join(file);
-            let (shape, stacked) = crate::app::output::read_npy(&path)?;
-            let want: Vec<usize> = [entry.save_times.len()].into_iter().chain(grid.shape().iter().copied()).collect();
-            if shape != want {
-                return Err(Error::input(
-                    path.display().to_string(),
-                    format!("expected shape {want:?}, got {shape:?}"),
-                ));
-            }
-            Some(stacked.to_f64())
-        }
-        None => None,
-    };
-    let schedule = frames.as_ref().map(|f| crate::safety::control::Schedule {
-        times: &entry.save_times,
-        frames: f.chunks_exact(grid.len()).collect(),
-    });
+    let frames = read_frames(dir, &entry, &grid)?;
+    let schedule = schedule(&entry, &grid, &frames);
     let values = values.to_f64();
+    use crate::safety::verify::{verify_avoid, verify_forward, verify_reach};
     let checked = match problem.mode {
-        crate::solve::problem::Mode::Avoid => {
-            crate::safety::verify::verify_avoid(&system, &problem, target, &values, schedule, settings)?
+        Mode::Avoid => {
+            verify_avoid(&system, &problem, saved_shape("target", &config.target)?, &values, schedule, settings)?
         }
-        _ => crate::safety::verify::verify_reach(
+        Mode::ForwardSet | Mode::ForwardTube => {
+            verify_forward(&system, &problem, saved_shape("initial", &config.initial)?, &values, schedule, settings)?
+        }
+        _ => verify_reach(
             &system,
             &problem,
-            target,
+            saved_shape("target", &config.target)?,
             config.obstacle.as_deref(),
             &values,
             schedule,

@@ -153,7 +153,8 @@ impl<'a> SafetyController<'a> {
             return Err(Error::input("state", format!("expected {} components, got {}", dims.state, x.len())));
         }
         let mut t = AffineTerms::new(dims);
-        if !self.system.affine(x, &mut t) {
+        // A model that reads the time gives its terms at the rollout's time.
+        if !self.system.affine_at(s.unwrap_or(0.0), x, &mut t) {
             return Err(Error::input("dynamics", "optimal inputs need the control-affine form"));
         }
         let mut p = vec![0.0; dims.state];
@@ -222,7 +223,7 @@ impl<'a> SafetyController<'a> {
         Ok(conic_support(self.system.control_conic(), &c)?.1)
     }
 
-    /// Rolls out `x' = f(x, u*(x), d)` with RK4 for `duration` seconds; the control (and a
+    /// Rolls out `x' = f(t, x, u*(x), d)` with RK4 for `duration` seconds; the control (and a
     /// random disturbance) is held for each `control_period`, integrated in `substeps`
     /// RK4 steps. Returns the visited states, one per control period, starting at `x0`.
     pub fn rollout(
@@ -233,26 +234,55 @@ impl<'a> SafetyController<'a> {
         substeps: usize,
         policy: DisturbancePolicy,
     ) -> Result<Vec<Vec<f64>>> {
-        if !(control_period > 0.0 && duration >= 0.0 && substeps > 0) {
-            return Err(Error::input("rollout", "expected control_period > 0, duration >= 0 and substeps > 0"));
-        }
         let mut rng = SplitMix(policy.seed());
-        let n = x0.len();
-        let mut x = x0.to_vec();
-        let mut path = vec![x.clone()];
-        let periods = (duration / control_period).round() as usize;
-        let h = control_period / substeps as f64;
-        let mut scratch = Rk4::new(n);
-        for k in 0..periods {
-            let (u, worst) = self.optimal_inputs_at(&x, Some(k as f64 * control_period))?;
-            let d = policy.pick(worst, || self.disturbance.at_point(self.grid, &x), &mut rng);
-            for _ in 0..substeps {
-                scratch.step(&|y: &[f64], out: &mut [f64]| self.system.rate(y, &u, &d, out), &mut x, h);
-            }
-            path.push(x.clone());
-        }
-        Ok(path)
+        let mut choose = |s: f64, x: &[f64]| -> Result<(Vec<f64>, Vec<f64>)> {
+            let (u, worst) = self.optimal_inputs_at(x, Some(s))?;
+            let d = policy.pick(worst, || self.disturbance.at_point(self.grid, x), &mut rng);
+            Ok((u, d))
+        };
+        rollout_with(self.system, x0, duration, control_period, substeps, &mut choose)
     }
+}
+
+/// Chooses the inputs `(u, d)` held from time `t` at state `x`.
+pub type InputChoice<'a> = dyn FnMut(f64, &[f64]) -> Result<(Vec<f64>, Vec<f64>)> + 'a;
+/// A rate `x' = rate(t, x)` written into its last argument.
+pub(crate) type TimedRate<'a> = dyn FnMut(f64, &[f64], &mut [f64]) + 'a;
+
+/// Rolls out `x' = f(t, x, u, d)` with RK4 from `t = 0` for `duration` seconds, the inputs
+/// `choose(t, x)` held for each `control_period` and integrated in `substeps` RK4 steps.
+/// Returns the visited states, one per control period, starting at `x0`.
+pub fn rollout_with(
+    system: &System,
+    x0: &[f64],
+    duration: f64,
+    control_period: f64,
+    substeps: usize,
+    choose: &mut InputChoice,
+) -> Result<Vec<Vec<f64>>> {
+    if !(control_period > 0.0 && duration >= 0.0 && substeps > 0) {
+        return Err(Error::input("rollout", "expected control_period > 0, duration >= 0 and substeps > 0"));
+    }
+    let n = x0.len();
+    let mut x = x0.to_vec();
+    let mut path = vec![x.clone()];
+    let periods = (duration / control_period).round() as usize;
+    let h = control_period / substeps as f64;
+    let mut scratch = Rk4::new(n);
+    for k in 0..periods {
+        let s = k as f64 * control_period;
+        let (u, d) = choose(s, &x)?;
+        for j in 0..substeps {
+            let mut affine = true;
+            let mut rate = |t: f64, y: &[f64], out: &mut [f64]| affine &= system.rate_at(t, y, &u, &d, out);
+            scratch.step(&mut rate, s + j as f64 * h, &mut x, h);
+            if !affine {
+                return Err(Error::input("dynamics", "a model that reads the time needs the control-affine form"));
+            }
+        }
+        path.push(x.clone());
+    }
+    Ok(path)
 }
 
 /// Classic fourth-order Runge–Kutta with its stage buffers.
@@ -266,17 +296,17 @@ impl Rk4 {
         Rk4 { k: std::array::from_fn(|_| vec![0.0; n]), tmp: vec![0.0; n] }
     }
 
-    /// Advances `x` by `h` under `x' = rate(x)`.
-    pub(crate) fn step(&mut self, rate: &dyn Fn(&[f64], &mut [f64]), x: &mut [f64], h: f64) {
+    /// Advances `x` by `h` from time `t` under `x' = rate(t, x)`.
+    pub(crate) fn step(&mut self, rate: &mut TimedRate, t: f64, x: &mut [f64], h: f64) {
         let n = x.len();
         let [k1, k2, k3, k4] = &mut self.k;
-        rate(x, k1);
+        rate(t, x, k1);
         (0..n).for_each(|i| self.tmp[i] = x[i] + 0.5 * h * k1[i]);
-        rate(&self.tmp, k2);
+        rate(t + 0.5 * h, &self.tmp, k2);
         (0..n).for_each(|i| self.tmp[i] = x[i] + 0.5 * h * k2[i]);
-        rate(&self.tmp, k3);
+        rate(t + 0.5 * h, &self.tmp, k3);
         (0..n).for_each(|i| self.tmp[i] = x[i] + h * k3[i]);
-        rate(&self.tmp, k4);
+        rate(t + h, &self.tmp, k4);
         (0..n).for_each(|i| x[i] += h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]));
     }
 }

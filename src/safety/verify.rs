@@ -11,7 +11,7 @@
 use crate::error::{Error, Result};
 use crate::model::shape::Shape;
 use crate::numerics::sampling::value_on_grid;
-use crate::safety::control::{DisturbancePolicy, SafetyController};
+use crate::safety::control::{DisturbancePolicy, SafetyController, Schedule};
 use crate::solve::problem::Problem;
 use crate::solve::system::System;
 use rayon::prelude::*;
@@ -140,10 +140,13 @@ type Outcome = (Option<f64>, f64);
 /// A rollout's states, one per control period.
 type Path = Vec<Vec<f64>>;
 
+/// A function watched along a rollout, of the state and the time (positive: a violation).
+type Watched<'a> = &'a (dyn Fn(&[f64], f64) -> f64 + Sync);
+
 /// One rollout watched through `c` (positive: a violation), and its path when `keep_path`.
 fn roll(
     controller: &SafetyController,
-    c: &(dyn Fn(&[f64]) -> f64 + Sync),
+    c: Watched,
     x0: &[f64],
     settings: &Settings,
     seed: u64,
@@ -151,11 +154,17 @@ fn roll(
 ) -> Result<(Outcome, Option<Path>)> {
     let policy = settings.policy.reseeded(seed);
     let path = controller.rollout(x0, settings.horizon, settings.control_period, settings.substeps, policy)?;
+    Ok((watch_path(&path, c, settings.control_period)?, keep_path.then_some(path)))
+}
+
+/// `c` along a path of states one control period apart.
+fn watch_path(path: &[Vec<f64>], c: Watched, period: f64) -> Result<Outcome> {
     let mut watch = Watch::default();
     for (i, x) in path.iter().enumerate() {
-        watch.see(c(x), i as f64 * settings.control_period)?;
+        let t = i as f64 * period;
+        watch.see(c(x, t), t)?;
     }
-    Ok((watch.result(), keep_path.then_some(path)))
+    Ok(watch.result())
 }
 
 /// The verification of rollouts from `starts` with `results` (outside-set figures zero).
@@ -228,6 +237,42 @@ fn check_settings(settings: &Settings) -> Result<()> {
     Ok(())
 }
 
+/// A set that changes with time is checked only with the value for the time left (the
+/// solve's `save_times`), and only for its horizon.
+fn check_time_varying(problem: &Problem, schedule: &Option<Schedule>, settings: &Settings) -> Result<()> {
+    if problem.time_varying.is_none() {
+        return Ok(());
+    }
+    if schedule.is_none() {
+        return Err(Error::input(
+            "solve.save_times",
+            format!(
+                "{}: a set that changes with time is checked by simulation with the value for the time left: solve \
+                 again with solve.save_times (every control step's worth, e.g. every 0.1 s of the horizon)",
+                problem.name
+            ),
+        ));
+    }
+    check_within_horizon(problem, settings)
+}
+
+/// Rollouts no longer than the solve's horizon: a finite-horizon set claims nothing beyond it.
+fn check_within_horizon(problem: &Problem, settings: &Settings) -> Result<()> {
+    if settings.horizon > problem.stop.horizon * (1.0 + 1e-9) {
+        return Err(Error::input(
+            "--horizon",
+            format!(
+                "{}: the {} claims {} s only (its solve.horizon), got {} s",
+                problem.name,
+                problem.mode.set_words(),
+                problem.stop.horizon,
+                settings.horizon
+            ),
+        ));
+    }
+    Ok(())
+}
+
 /// `settings.samples` draws from `{V ≤ −margin}` (an error when the set is empty).
 fn inside_samples(problem: &Problem, values: &[f64], settings: &Settings) -> Result<Vec<Vec<f64>>> {
     let grid = &problem.grid;
@@ -241,12 +286,15 @@ fn inside_samples(problem: &Problem, values: &[f64], settings: &Settings) -> Res
     Ok(inside)
 }
 
-/// Checks one solved problem: `values` on `problem.grid`, `shape` its constraint `c`.
+/// Checks one solved problem: `values` on `problem.grid`, `shape` its constraint `c`. A
+/// problem that changes with time needs `schedule` (`V` at the solve's `save_times`): the
+/// controller then follows the value for the time left, and `c` is watched at each time.
 pub fn verify(
     system: &System,
     problem: &Problem,
     shape: &dyn Shape,
     values: &[f64],
+    schedule: Option<Schedule>,
     settings: &Settings,
 ) -> Result<Verification> {
     let clock = Instant::now();
@@ -257,26 +305,17 @@ pub fn verify(
             format!("only viability problems have a safe set to check, not {}", problem.mode.name()),
         ));
     }
-    // The rollouts hold a controller from the value at t = 0 against the constraint at t = 0:
-    // for a set that changes with time that is no evidence about the set that was solved.
-    if problem.time_varying.is_some() {
-        return Err(Error::input(
-            "verify",
-            format!(
-                "{}: a time-varying safe set is not checked by simulation yet (its controller needs the value \
-                 at every time and the set at every time, which this check does not read)",
-                problem.name
-            ),
-        ));
-    }
-    let controller = SafetyController::new(system, problem, values);
+    check_time_varying(problem, &schedule, settings)?;
+    let controller = SafetyController::following(system, problem, values, schedule)?;
+    let time_indexed = controller.schedule.is_some();
     let grid = &problem.grid;
     let inside = inside_samples(problem, values, settings)?;
     let outside = draw(grid, settings.samples, settings.seed ^ 0xA5A5, &|x| {
         grid.interpolate(values, x) > 0.0 && value_on_grid(grid, shape, x, 0.0) <= 0.0
     });
-    // On the grid's topology: a periodic coordinate sees every image of the shape.
-    let c = |x: &[f64]| value_on_grid(grid, shape, x, 0.0);
+    // On the grid's topology: a periodic coordinate sees every image of the shape; a moving
+    // constraint is read at the rollout's time.
+    let c = |x: &[f64], t: f64| value_on_grid(grid, shape, x, t);
     let rolled: Vec<(Outcome, Option<Path>)> = inside
         .par_iter()
         .enumerate()
@@ -298,6 +337,7 @@ pub fn verify(
         outside_samples: outside.len(),
         kept_safe_outside: if outside.is_empty() { 0.0 } else { kept as f64 / outside.len() as f64 },
         example_paths: paths.into_iter().flatten().collect(),
+        time_indexed,
         ..summarize(&problem.name, &inside, &results, settings, clock)
     })
 }
@@ -320,10 +360,9 @@ fn arrive(
 ) -> Result<Arrival> {
     let (mut least_l, mut most_g, mut entered) = (f64::INFINITY, f64::NEG_INFINITY, None);
     for (i, x) in path.iter().enumerate() {
-        let (l, g) = (
-            value_on_grid(grid, target, x, 0.0),
-            obstacle.map_or(f64::NEG_INFINITY, |o| -value_on_grid(grid, o, x, 0.0)),
-        );
+        let t = i as f64 * period;
+        let (l, g) =
+            (value_on_grid(grid, target, x, t), obstacle.map_or(f64::NEG_INFINITY, |o| -value_on_grid(grid, o, x, t)));
         if !l.is_finite() || g.is_nan() {
             return Err(Error::numerical("a rollout left the representable range (NaN or inf state)"));
         }
@@ -331,7 +370,7 @@ fn arrive(
         least_l = least_l.min(l);
         // The obstacle is `o ≤ 0`: touching its boundary counts as entering.
         if g >= 0.0 && entered.is_none() {
-            entered = Some(i as f64 * period);
+            entered = Some(t);
         }
         if l <= 0.0 {
             break;
@@ -359,21 +398,11 @@ pub fn verify_avoid(
     use crate::solve::problem::Mode;
     let clock = Instant::now();
     check_settings(settings)?;
-    if problem.mode != Mode::Avoid || problem.time_varying.is_some() {
-        return Err(Error::input(
-            "verify",
-            format!("{}: only a time-invariant avoid tube is checked here", problem.name),
-        ));
+    if problem.mode != Mode::Avoid {
+        return Err(Error::input("verify", format!("{}: only an avoid tube is checked here", problem.name)));
     }
-    if settings.horizon > problem.stop.horizon * (1.0 + 1e-9) {
-        return Err(Error::input(
-            "--horizon",
-            format!(
-                "{}: the tube claims escape for its solve.horizon = {} s only, got {} s",
-                problem.name, problem.stop.horizon, settings.horizon
-            ),
-        ));
-    }
+    check_within_horizon(problem, settings)?;
+    check_time_varying(problem, &schedule, settings)?;
     let controller = SafetyController::following(system, problem, values, schedule)?;
     let time_indexed = controller.schedule.is_some();
     let grid = &problem.grid;
@@ -390,8 +419,9 @@ pub fn verify_avoid(
     let captured = draw(grid, settings.samples, settings.seed ^ 0xA5A5, &|x| {
         grid.interpolate(values, x) <= -settings.margin && outside_target(x)
     });
-    // The target is `l ≤ 0`: watched as `c = −l`, positive inside.
-    let inverted = |x: &[f64]| -value_on_grid(grid, target, x, 0.0);
+    // The target is `l ≤ 0`: watched as `c = −l`, positive inside (a moving one at the
+    // rollout's time).
+    let inverted = |x: &[f64], t: f64| -value_on_grid(grid, target, x, t);
     let rolled: Vec<(Outcome, Option<Path>)> = escaping
         .par_iter()
         .enumerate()
@@ -445,12 +475,13 @@ pub fn verify_reach(
     use crate::solve::problem::Mode;
     let clock = Instant::now();
     check_settings(settings)?;
-    if !matches!(problem.mode, Mode::Reach | Mode::ReachAvoid) || problem.time_varying.is_some() {
+    if !matches!(problem.mode, Mode::Reach | Mode::ReachAvoid) {
         return Err(Error::input(
             "verify",
-            format!("{}: only a time-invariant reach or reach-avoid set is checked here", problem.name),
+            format!("{}: only a reach or reach-avoid set is checked here", problem.name),
         ));
     }
+    check_time_varying(problem, &schedule, settings)?;
     let controller = SafetyController::following(system, problem, values, schedule)?;
     let time_indexed = controller.schedule.is_some();
     let grid = &problem.grid;
@@ -489,6 +520,156 @@ pub fn verify_reach(
     report.mode = problem.mode.name().to_string();
     report.outside_samples = outside.len();
     report.kept_safe_outside = if outside.is_empty() { 0.0 } else { reached_outside as f64 / outside.len() as f64 };
+    report.example_paths = rolled.into_iter().take(EXAMPLE_PATHS).map(|(_, p)| p).collect();
+    Ok(report)
+}
+
+/// The inputs a forward check drives its rollouts with (both are free in a forward set).
+#[derive(Clone, Copy)]
+enum ForwardInputs {
+    /// Both maximize `∇V·f`: the fastest way out of the set, along its edge.
+    Outward,
+    Random,
+    Gaussian,
+}
+
+/// Checks a forward set or tube by simulation. The set claims to hold every state the model
+/// can reach from `[initial]` under *some* control and disturbance (an outer bound), so states
+/// sampled from `{c_initial ≤ −margin}` are rolled out under inputs the check chooses:
+/// `worst` drives both outward (they maximize `∇V·f`, of the value at the rollout's time when
+/// the solve kept it with `save_times`, which holds trajectories on the set's edge), `random`
+/// and `gaussian` draw both from their sets each control period. A forward set must hold each
+/// rollout's end (at exactly the solve's horizon), and its state at every saved time that falls
+/// on a control period's tick; a tube must hold every state of the rollout. A state outside the
+/// grid's box is outside the set. `worst_constraint` is the largest `V` a rollout met where it
+/// was checked: a little below 0 for a tight set.
+pub fn verify_forward(
+    system: &System,
+    problem: &Problem,
+    initial: &dyn Shape,
+    values: &[f64],
+    schedule: Option<Schedule>,
+    settings: &Settings,
+) -> Result<Verification> {
+    use crate::numerics::hamiltonian::{Goal, Players};
+    use crate::solve::problem::Mode;
+    let clock = Instant::now();
+    check_settings(settings)?;
+    if !problem.mode.forward() {
+        return Err(Error::input("verify", format!("{}: only a forward set or tube is checked here", problem.name)));
+    }
+    let horizon = problem.stop.horizon;
+    let ticks = (settings.horizon / settings.control_period).round();
+    if (ticks * settings.control_period - settings.horizon).abs() > 1e-9 * settings.horizon.max(1.0) {
+        return Err(Error::input(
+            "--control-period",
+            format!(
+                "{}: expected a control period that divides the rollout's {} s, got {} s",
+                problem.name, settings.horizon, settings.control_period
+            ),
+        ));
+    }
+    if problem.mode == Mode::ForwardSet && (settings.horizon - horizon).abs() > 1e-9 * horizon.max(1.0) {
+        return Err(Error::input(
+            "--horizon",
+            format!(
+                "{}: a forward set holds the states at exactly its solve.horizon = {horizon} s, got {} s",
+                problem.name, settings.horizon
+            ),
+        ));
+    }
+    check_within_horizon(problem, settings)?;
+    let policy = match settings.policy {
+        DisturbancePolicy::WorstCase => ForwardInputs::Outward,
+        DisturbancePolicy::Random { .. } => ForwardInputs::Random,
+        DisturbancePolicy::Gaussian { .. } => ForwardInputs::Gaussian,
+        DisturbancePolicy::Zero => {
+            return Err(Error::input(
+                "--disturbance",
+                "a forward set's control and disturbance are both free: check it with worst (both outward), \
+                 random or gaussian, not zero",
+            ))
+        }
+    };
+    let grid = &problem.grid;
+    let starts =
+        draw(grid, settings.samples, settings.seed, &|x| value_on_grid(grid, initial, x, 0.0) <= -settings.margin);
+    if starts.is_empty() && settings.samples > 0 {
+        return Err(Error::input(
+            "--margin",
+            format!("{}: no state of the grid's box has c_initial <= -{}", problem.name, settings.margin),
+        ));
+    }
+    let mut controller = SafetyController::following(system, problem, values, schedule)?;
+    controller.players = Players { control: Goal::Maximize, disturbance: Goal::Maximize };
+    let time_indexed = controller.schedule.is_some();
+    let period = settings.control_period;
+    // The value a state at time `t` is checked against: `None` where nothing is claimed.
+    let last = ticks as usize;
+    let tolerance = 1e-9 * horizon.max(1.0);
+    let frame_at = |t: f64| {
+        controller
+            .schedule
+            .as_ref()
+            .and_then(|s| s.times.iter().position(|&ts| (ts - t).abs() <= tolerance).map(|k| s.frames[k]))
+    };
+    let outside_box = |x: &[f64]| {
+        (0..grid.ndim())
+            .filter(|&k| !grid.is_periodic(k))
+            .map(|k| (grid.lo()[k] - x[k]).max(x[k] - grid.hi()[k]))
+            .fold(f64::NEG_INFINITY, f64::max)
+    };
+    let checked = |i: usize, x: &[f64]| -> Option<f64> {
+        let t = i as f64 * period;
+        let at_end =
+            if problem.mode == Mode::ForwardTube || i == last { Some(grid.interpolate(values, x)) } else { None };
+        // The start lies in `[initial]` by construction: saved times are checked after it.
+        let saved = frame_at(t).filter(|_| i > 0).map(|f| grid.interpolate(f, x));
+        let v = match (at_end, saved) {
+            (Some(a), Some(b)) => Some(a.max(b)),
+            (a, b) => a.or(b),
+        }?;
+        Some(v.max(outside_box(x)))
+    };
+    let rolled: Vec<(Outcome, Path)> = starts
+        .par_iter()
+        .enumerate()
+        .map(|(i, x0)| -> Result<(Outcome, Path)> {
+            let seed = settings.seed.wrapping_add(i as u64);
+            let mut rng = crate::numerics::rng::SplitMix(seed);
+            let mut choose = |s: f64, x: &[f64]| -> Result<(Vec<f64>, Vec<f64>)> {
+                let bound = problem.disturbance.at_point(grid, x);
+                Ok(match policy {
+                    ForwardInputs::Outward => controller.optimal_inputs_at(x, Some(s))?,
+                    ForwardInputs::Random => (rng.sample(system.control()), rng.sample(&bound)),
+                    ForwardInputs::Gaussian => (rng.gaussian(system.control()), rng.gaussian(&bound)),
+                })
+            };
+            let path = crate::safety::control::rollout_with(
+                system,
+                x0,
+                settings.horizon,
+                period,
+                settings.substeps,
+                &mut choose,
+            )?;
+            let mut watch = Watch::default();
+            for (k, x) in path.iter().enumerate() {
+                if let Some(v) = checked(k, x) {
+                    watch.see(v, k as f64 * period)?;
+                }
+            }
+            Ok((watch.result(), path))
+        })
+        .collect::<Result<_>>()?;
+    let results: Vec<Outcome> = rolled.iter().map(|(o, _)| *o).collect();
+    let mut report = summarize(&problem.name, &starts, &results, settings, clock);
+    report.mode = problem.mode.name().to_string();
+    if matches!(policy, ForwardInputs::Outward) {
+        report.policy = "outward".to_string();
+    }
+    report.solve_horizon = Some(horizon);
+    report.time_indexed = time_indexed;
     report.example_paths = rolled.into_iter().take(EXAMPLE_PATHS).map(|(_, p)| p).collect();
     Ok(report)
 }
@@ -551,7 +732,7 @@ pub fn verify_joint(
                     sub.disturbances.iter().zip(&ds).for_each(|(&k, &v)| d[k] = v);
                 }
                 for _ in 0..settings.substeps {
-                    rk4.step(&|y: &[f64], out: &mut [f64]| full.rate(y, &u, &d, out), &mut x, h);
+                    rk4.step(&mut |_, y: &[f64], out: &mut [f64]| full.rate(y, &u, &d, out), 0.0, &mut x, h);
                 }
                 watch.see(shape.value(&x), p as f64 * settings.control_period)?;
             }

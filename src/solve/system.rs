@@ -102,6 +102,30 @@ impl System {
     pub fn rate(&self, x: &[f64], u: &[f64], d: &[f64], out: &mut [f64]) {
         self.inner.rate(x, u, d, out)
     }
+    /// The control-affine terms at time `t` (a time-invariant model ignores `t`).
+    pub fn affine_at(&self, t: f64, x: &[f64], terms: &mut AffineTerms) -> bool {
+        self.inner.affine_at(t, x, terms)
+    }
+    /// `f(t, x, u, d)`: [`System::rate`] for a time-invariant model, the terms at `t`
+    /// otherwise (a model that reads the time has the control-affine form); `false` when a
+    /// time-varying model gives no terms.
+    pub fn rate_at(&self, t: f64, x: &[f64], u: &[f64], d: &[f64], out: &mut [f64]) -> bool {
+        if !self.time_varying() {
+            self.rate(x, u, d, out);
+            return true;
+        }
+        let mut terms = AffineTerms::new(self.dims());
+        if !self.affine_at(t, x, &mut terms) {
+            return false;
+        }
+        let Dims { state, control, disturbance } = terms.dims;
+        for (i, o) in out.iter_mut().enumerate().take(state) {
+            let gu: f64 = (0..control).map(|j| terms.g[i][j] * u[j]).sum();
+            let hd: f64 = (0..disturbance).map(|j| terms.h[i][j] * d[j]).sum();
+            *o = terms.f0[i] + gu + hd;
+        }
+        true
+    }
     /// The model's subsystems with a model for each (dedicated or projected), each checked
     /// to be self-contained and to agree with this model. Empty when not decomposable.
     pub fn subsystems(&self) -> Result<Vec<(Subsystem, System)>> {
@@ -132,6 +156,7 @@ trait ErasedModel: Send + Sync {
     fn control(&self) -> &SetShape;
     fn control_conic(&self) -> &ConicForm;
     fn affine(&self, x: &[f64], terms: &mut AffineTerms) -> bool;
+    fn affine_at(&self, t: f64, x: &[f64], terms: &mut AffineTerms) -> bool;
     fn time_varying(&self) -> bool;
     fn rate(&self, x: &[f64], u: &[f64], d: &[f64], out: &mut [f64]);
     fn solve(&self, problem: &Problem, start: Option<Start>, observer: &mut dyn Observer) -> Result<Outcome>;
@@ -160,6 +185,10 @@ impl<D: Dynamics> ErasedModel for Model<D> {
     fn affine(&self, x: &[f64], terms: &mut AffineTerms) -> bool {
         terms.clear();
         self.model.affine(x, terms)
+    }
+    fn affine_at(&self, t: f64, x: &[f64], terms: &mut AffineTerms) -> bool {
+        terms.clear();
+        self.model.affine_at(t, x, terms)
     }
     fn rate(&self, x: &[f64], u: &[f64], d: &[f64], out: &mut [f64]) {
         self.model.rate(x, u, d, out)

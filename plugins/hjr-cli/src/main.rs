@@ -98,12 +98,14 @@ enum Command {
         name: Option<String>,
         #[arg(long, default_value_t = 1000, allow_negative_numbers = true)]
         samples: usize,
-        /// Seconds per rollout (default: 10 for a safe set, the solve's horizon for an avoid,
-        /// reach or reach-avoid set).
+        /// Seconds per rollout (default: 10 for a safe set, the solve's horizon for every
+        /// other mode and for a set that changes with time).
         #[arg(long, allow_negative_numbers = true)]
         horizon: Option<f64>,
-        /// worst (argmax_d of the Hamiltonian), random (uniform in the bound), gaussian
-        /// (centred, std a third of the half-width, truncated to the bound) or zero.
+        /// worst (argmax_d of the Hamiltonian; forward sets: control and disturbance both
+        /// drive outward), random (uniform in the bound), gaussian (centred, std a third of
+        /// the half-width, truncated to the bound) or zero. Forward sets draw the control the
+        /// same way.
         #[arg(long, default_value = "worst")]
         disturbance: String,
         /// Sample from {V <= -margin}.
@@ -338,9 +340,12 @@ fn run(cli: Cli) -> hjr::Result<()> {
             let horizon = match horizon {
                 Some(h) => h,
                 None => {
+                    // A set that claims a horizon (every mode but a time-invariant safe set)
+                    // is checked for it.
                     let solved = hjr::app::output::Report::read(&dir)?;
-                    let reach = |m: &str| m == "reach" || m == "reach_avoid" || m == "avoid";
-                    solved.problems.iter().find(|p| reach(&p.mode)).map_or(10.0, |p| p.horizon)
+                    let finite =
+                        |p: &hjr::app::output::ProblemReport| p.mode != "viability" || !p.time_varying.is_empty();
+                    solved.problems.iter().find(|p| finite(p)).map_or(10.0, |p| p.horizon)
                 }
             };
             if !(horizon.is_finite() && horizon > 0.0) {
@@ -413,6 +418,31 @@ fn run(cli: Cli) -> hjr::Result<()> {
                     );
                     continue;
                 }
+                if p.mode.starts_with("forward") {
+                    let start = if p.margin > 0.0 {
+                        format!("{{c_initial <= -{}}}", p.margin)
+                    } else {
+                        "the initial set".to_string()
+                    };
+                    let (held, at) = if p.mode == "forward_set" {
+                        ("ended outside the forward set", "at its end")
+                    } else {
+                        ("left the forward tube", "along the way")
+                    };
+                    println!(
+                        "{}: {} of {} rollouts from {start} {held} within {} s ({} inputs{}); the largest V met {at} \
+                         was {:.4} (0 is the set's edge); {:.2} s",
+                        p.name,
+                        p.violations,
+                        p.samples,
+                        p.horizon,
+                        p.policy,
+                        if p.time_indexed { ", checked at the saved times too" } else { "" },
+                        p.worst_constraint,
+                        p.seconds
+                    );
+                    continue;
+                }
                 if let Some(missed) = p.missed_target {
                     let reached = if p.outside_samples == 0 {
                         "no state outside it was sampled".to_string()
@@ -444,8 +474,14 @@ fn run(cli: Cli) -> hjr::Result<()> {
                     continue;
                 }
                 println!(
-                    "{}: {} of {} rollouts from {from} left the constraint set ({} disturbance, {} s); {outside}; {:.2} s",
-                    p.name, p.violations, p.samples, p.policy, p.horizon, p.seconds
+                    "{}: {} of {} rollouts from {from} left the constraint set ({} disturbance, {} s{}); {outside}; {:.2} s",
+                    p.name,
+                    p.violations,
+                    p.samples,
+                    p.policy,
+                    p.horizon,
+                    if p.time_indexed { ", the value for the time left" } else { "" },
+                    p.seconds
                 );
             }
             println!("-> {}", dir.join("verify.json").display());

@@ -573,16 +573,31 @@ fn verify_checks_a_reach_avoid_set_and_refuses_sets_without_a_simulation_check()
     let p = &json(&plain.join("verify.json"))["problems"][0];
     assert_eq!(p["time_indexed"], false);
     assert!(p["missed_target"].as_u64().unwrap() > 50, "{p}");
-    // A time-varying set and a forward tube have no simulation check here: exit 2.
-    for (config, words) in [("time_varying.toml", "time-varying"), ("forward.toml", "forward tube")] {
-        let out = scratch(&format!("verify_refused_{config}"));
+    // A set that changes with time needs the values at the saved times, and a reach set (at
+    // exactly the horizon) has no simulation check: exit 2, naming what to do.
+    for (config, set, words) in [
+        ("time_varying.toml", "solve.save_times=[]", "solve.save_times"),
+        ("time_varying.toml", "solve.mode=\"reach_set\"", "reach set"),
+    ] {
+        let out = scratch(&format!("verify_refused_{}", words.replace(['.', ' '], "_")));
         let dir = out.to_str().unwrap();
-        let o = hjr(&["solve", &example(config), "--out", dir, "--quiet"]);
+        let o = hjr(&["solve", &example(config), "--set", set, "--out", dir, "--quiet"]);
         assert!(o.status.success(), "{}", stderr(&o));
         let o = hjr(&["verify", dir, "--samples", "10"]);
         assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
         assert!(stderr(&o).contains(words), "{}", stderr(&o));
     }
+    // A forward tube: its rollouts from the initial set, driven outward, stay in it for the
+    // solve's horizon (the default).
+    let out = scratch("verify_forward");
+    let dir = out.to_str().unwrap();
+    assert!(hjr(&["solve", &example("forward.toml"), "--out", dir, "--quiet"]).status.success());
+    let o = hjr(&["verify", dir, "--samples", "100"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let text = String::from_utf8_lossy(&o.stdout);
+    assert!(text.contains("0 of 100 rollouts from the initial set left the forward tube within 3 s"), "{text}");
+    let p = &json(&out.join("verify.json"))["problems"][0];
+    assert_eq!((p["mode"].as_str(), p["policy"].as_str()), (Some("forward_tube"), Some("outward")));
 }
 
 #[test]
@@ -598,29 +613,30 @@ fn a_time_varying_solve_says_so_in_its_report() {
 }
 
 #[test]
-fn verify_refuses_a_time_varying_safe_set() {
-    // A safe set inside a moving window: rollouts against the window at t = 0 would be no
-    // evidence about it, so the check is refused (exit 2), not run.
+fn verify_checks_a_time_varying_safe_set_with_its_saved_values() {
+    // A safe set inside a moving window: rollouts need the value for the time left and the
+    // window where it is at their time. Without saved values the check is refused (exit 2).
     let out = scratch("verify_moving_constraint");
     let dir = out.to_str().unwrap();
     let moving = "constraint={ type = \"Moving\", shape = { type = \"Box\", lo = [-1.0, -inf], hi = [1.0, inf] }, velocity = [0.1, 0.0] }";
-    let o = hjr(&[
-        "solve",
-        &example("double_integrator.toml"),
-        "--out",
-        dir,
-        "--quiet",
-        "--set",
-        moving,
-        "--set",
-        "grid.shape=[61, 41]",
-        "--set",
-        "solve.horizon=1.0",
-    ]);
-    assert!(o.status.success(), "{}", stderr(&o));
+    let config = example("double_integrator.toml");
+    let solve = |extra: &[&str]| {
+        let mut args = vec!["solve", &config, "--out", dir, "--quiet", "--set", moving];
+        args.extend(["--set", "grid.shape=[61, 41]", "--set", "solve.horizon=1.0"]);
+        args.extend(extra);
+        let o = hjr(&args);
+        assert!(o.status.success(), "{}", stderr(&o));
+    };
+    solve(&[]);
     let o = hjr(&["verify", dir, "--samples", "10"]);
     assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
-    assert!(stderr(&o).contains("time-varying safe set"), "{}", stderr(&o));
+    assert!(stderr(&o).contains("solve.save_times"), "{}", stderr(&o));
+    // Saved every 0.1 s (the example's tolerance stays: a time-varying march runs its horizon).
+    solve(&["--set", "solve.save_times=[0.0, 0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9, 1.0]"]);
+    let o = hjr(&["verify", dir, "--samples", "300"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let text = String::from_utf8_lossy(&o.stdout);
+    assert!(text.contains("0 of 300 rollouts from {V <= 0} left the constraint set (worst disturbance, 1 s, the value for the time left)"), "{text}");
 }
 
 /// The double integrator inside a window moving at 0.1 m/s, on 41² for 1 s.
