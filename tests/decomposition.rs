@@ -312,3 +312,56 @@ fn an_intersection_split_over_subsystems_gives_the_whole_solves_safe_set() {
     assert!(only_split <= 60, "{only_split} nodes the whole solve calls unsafe are in the decomposed set");
     assert!(deepest < 0.055, "a node the whole solve calls unsafe lies {deepest} inside the decomposed set");
 }
+
+#[test]
+fn a_slice_of_the_full_value_is_the_max_of_the_subsystem_values_at_their_nodes() {
+    // `hjr slice` on the decomposed pair: (x0, x2) at x1 = 0.625, x3 = −0.625 (grid nodes of
+    // the 25-node axes), read back from the .npy files it writes, against the subsystem
+    // value files read directly.
+    let dir = std::path::Path::new(env!("CARGO_TARGET_TMPDIR")).join("slice_pair");
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    let config = dir.with_extension("toml");
+    std::fs::write(&config, two_integrators(0.0, true)).unwrap();
+    hjr::app::run::solve_file(&config, &[], &dir, None, &mut Silent).unwrap();
+    use hjr::app::slice::{slice_dir, write_slice, SliceSpec};
+    let spec = SliceSpec { axes: "x0,x2", at: Some("x1=0.625,x3=-0.625"), ..SliceSpec::default() };
+    let slice = slice_dir(&dir, &spec).unwrap();
+    assert_eq!(slice.parts.len(), 2);
+    assert_eq!(slice.fixed, vec![("x1".to_string(), 0.625), ("x3".to_string(), -0.625)]);
+    let out = dir.join("slice/x0_x2.npy");
+    let files = write_slice(&slice, &out).unwrap();
+    assert_eq!(files.len(), 4);
+    let (shape, values) = hjr::app::output::read_npy(&out).unwrap();
+    let (axis_shape, axis) = hjr::app::output::read_npy(&dir.join("slice/x0_x2.axis1.npy")).unwrap();
+    assert_eq!((shape, axis_shape), (vec![25, 25], vec![25]));
+    let (values, axis) = (values.to_f64(), axis.to_f64());
+    assert_eq!((axis[0], axis[24]), (-1.5, 1.5));
+    let read = |name: &str| hjr::app::output::Report::load(&dir, Some(name)).unwrap().2.to_f64();
+    let (a, b) = (read("pair_a"), read("pair_b"));
+    // x1 = 0.625 and x3 = −0.625 are nodes 15 and 9 of the 25 on [−2.5, 2.5].
+    for i in 0..25 {
+        for j in 0..25 {
+            let expected = a[i * 25 + 15].max(b[j * 25 + 9]);
+            assert_eq!(values[i * 25 + j], expected, "node ({i}, {j})");
+        }
+    }
+    // Off the nodes (--shape), the slice interpolates each part: still the max of the parts.
+    let fine = slice_dir(&dir, &SliceSpec { shape: Some(&[7, 5]), ..spec.clone() }).unwrap();
+    assert_eq!(fine.coordinates[1], vec![-1.5, -0.75, 0.0, 0.75, 1.5]);
+    // One subsystem alone, and the mistakes a user can make, each named.
+    let one = slice_dir(&dir, &SliceSpec { axes: "x0,x1", name: Some("pair_a"), ..SliceSpec::default() }).unwrap();
+    assert_eq!(one.values[..25], a[..25]);
+    for (spec, key) in [
+        (SliceSpec { axes: "x0,x9", ..SliceSpec::default() }, "--axes"),
+        (SliceSpec { axes: "x0,x0", ..SliceSpec::default() }, "--axes"),
+        (SliceSpec { axes: "x0,x2", name: Some("pair_a"), ..SliceSpec::default() }, "--axes"),
+        (SliceSpec { axes: "x0", at: Some("x0=1"), ..SliceSpec::default() }, "--at"),
+        (SliceSpec { axes: "x0", at: Some("x1=9"), ..SliceSpec::default() }, "--at"),
+        (SliceSpec { axes: "x0", shape: Some(&[2]), ..SliceSpec::default() }, "--shape"),
+        (SliceSpec { axes: "x0", name: Some("pair_c"), ..SliceSpec::default() }, "--name"),
+    ] {
+        assert_eq!(slice_dir(&dir, &spec).unwrap_err().key, key, "{spec:?}");
+    }
+    assert_eq!(write_slice(&slice, &dir.join("x.png")).unwrap_err().key, "--out");
+}

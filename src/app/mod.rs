@@ -5,5 +5,6 @@ pub mod config;
 pub mod output;
 pub mod resolve;
 pub mod run;
+pub mod slice;
 pub mod table;
 pub mod verify_dir;

@@ -61,6 +61,27 @@ enum Command {
         #[arg(long)]
         out: PathBuf,
     },
+    /// Write a solved value on a slice of the state space as .npy: for a decomposed solve the
+    /// full value max_i V_i(x_i), which no solve writes (its grid is never built).
+    Slice {
+        dir: PathBuf,
+        /// The sliced axes (1 to 6): state names, x<k> or indices.
+        #[arg(long)]
+        axes: String,
+        /// Where the other axes sit: NAME=VALUE[,NAME=VALUE] (default: the node nearest 0, or
+        /// the middle of the axis).
+        #[arg(long)]
+        at: Option<String>,
+        /// Nodes along each sliced axis, comma-separated (default: the config's [grid] shape).
+        #[arg(long, value_delimiter = ',')]
+        shape: Option<Vec<usize>>,
+        /// One problem (default: the whole problem, or every subsystem combined).
+        #[arg(long)]
+        name: Option<String>,
+        /// FILE.npy; also writes FILE.axis<j>.npy (coordinates) and FILE.json (what was sliced).
+        #[arg(long)]
+        out: PathBuf,
+    },
     /// The paper's computation table: prior / warm / new x initial / update per subsystem.
     Table {
         config: PathBuf,
@@ -276,6 +297,33 @@ fn run(cli: Cli) -> hjr::Result<()> {
             Ok(())
         }
         Command::Plot { dir, name, axes, at, out } => plot::plot(&dir, name.as_deref(), &axes, at.as_deref(), &out),
+        Command::Slice { dir, axes, at, shape, name, out } => {
+            let spec = hjr::app::slice::SliceSpec {
+                axes: &axes,
+                at: at.as_deref(),
+                shape: shape.as_deref(),
+                name: name.as_deref(),
+            };
+            let slice = hjr::app::slice::slice_dir(&dir, &spec)?;
+            let files = hjr::app::slice::write_slice(&slice, &out)?;
+            let fixed: Vec<String> = slice.fixed.iter().map(|(n, v)| format!("{n} = {v:.4}")).collect();
+            let parts: Vec<&str> = slice.parts.iter().map(|(n, _)| n.as_str()).collect();
+            let (lo, hi) =
+                slice.values.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &v| (a.min(v), b.max(v)));
+            let inside = slice.values.iter().filter(|&&v| v <= 0.0).count();
+            println!(
+                "{} over ({}) {:?}{}: V in [{lo:.4}, {hi:.4}], {:.4} of the slice's nodes have V <= 0",
+                if parts.len() > 1 { format!("max of {}", parts.join(", ")) } else { parts[0].to_string() },
+                slice.axes.join(", "),
+                slice.shape(),
+                if fixed.is_empty() { String::new() } else { format!(" at {}", fixed.join(", ")) },
+                inside as f64 / slice.values.len() as f64
+            );
+            for f in files {
+                println!("-> {}", f.display());
+            }
+            Ok(())
+        }
         Command::Table { config, out, set, update_set, local_update_set, subsystem, quiet, log } => {
             let out = out_dir(out, &config);
             let text = std::fs::read_to_string(&config).map_err(|e| hjr::Error::io(&config, e))?;

@@ -1,6 +1,7 @@
 //! `hjr plot`: a 2-D slice of a value function as a heat map with its zero level set.
 
 use hjr::app::output::Report;
+use hjr::app::slice::{axis_index, slice_position, AxisRange};
 use hjr::{Error, Grid, Result};
 use plotters::prelude::*;
 use plotters::style::FontStyle;
@@ -26,30 +27,13 @@ pub(crate) fn png_target(out: &Path, key: &str) -> Result<()> {
     }
 }
 
-/// Resolves an axis given by state name, `x<k>` or `k`.
-fn axis_index(token: &str, names: &[String], ndim: usize, key: &str) -> Result<usize> {
-    let token = token.trim();
-    let found = names
-        .iter()
-        .position(|n| n == token)
-        .or_else(|| token.strip_prefix('x').and_then(|k| k.parse().ok()))
-        .or_else(|| token.parse().ok())
-        .filter(|&k: &usize| k < ndim);
-    found.ok_or_else(|| {
-        Error::input(
-            key,
-            format!("unknown axis `{token}`: expected an index 0..{}, x<k>, or one of {}", ndim - 1, names.join(", ")),
-        )
-    })
-}
-
-fn parse_axes(text: &str, names: &[String], ndim: usize) -> Result<[usize; 2]> {
+fn parse_axes(text: &str, names: &[String]) -> Result<[usize; 2]> {
     let parts: Vec<&str> = text.split(',').collect();
     if parts.len() != 2 {
         return Err(Error::input("--axes", format!("expected two axes like `0,1`, got `{text}`")));
     }
-    let a = axis_index(parts[0], names, ndim, "--axes")?;
-    let b = axis_index(parts[1], names, ndim, "--axes")?;
+    let a = axis_index(parts[0], names, "--axes")?;
+    let b = axis_index(parts[1], names, "--axes")?;
     if a == b {
         return Err(Error::input("--axes", "expected two different axes"));
     }
@@ -58,50 +42,7 @@ fn parse_axes(text: &str, names: &[String], ndim: usize) -> Result<[usize; 2]> {
 
 /// The slice position of every axis: `--at` values, else the node nearest 0 (or the middle).
 fn slice_point(grid: &Grid, names: &[String], at: Option<&str>, plotted: [usize; 2]) -> Result<Vec<f64>> {
-    let d = grid.ndim();
-    let mut x: Vec<f64> = (0..d)
-        .map(|k| {
-            let (lo, hi) = (grid.lo()[k], grid.hi()[k]);
-            if lo <= 0.0 && 0.0 <= hi {
-                let i = ((0.0 - lo) / grid.spacing()[k]).round() as usize;
-                grid.coordinate(k, i.min(grid.shape()[k] - 1))
-            } else {
-                0.5 * (lo + hi)
-            }
-        })
-        .collect();
-    for item in at.unwrap_or("").split(',').filter(|s| !s.trim().is_empty()) {
-        let (name, value) =
-            item.split_once('=').ok_or_else(|| Error::input("--at", format!("expected NAME=VALUE, got `{item}`")))?;
-        let k = axis_index(name, names, d, "--at")?;
-        if plotted.contains(&k) {
-            return Err(Error::input(
-                "--at",
-                format!("`{}` is a plotted axis (--axes): --at fixes only the others", names[k]),
-            ));
-        }
-        let v: f64 = value
-            .trim()
-            .parse()
-            .ok()
-            .filter(|v: &f64| v.is_finite())
-            .ok_or_else(|| Error::input("--at", format!("expected a number for `{name}`, got `{value}`")))?;
-        let (lo, hi) = (grid.lo()[k], grid.hi()[k]);
-        if grid.is_periodic(k) && !(lo..hi).contains(&v) {
-            let same = lo + (v - lo).rem_euclid(hi - lo);
-            return Err(Error::input(
-                "--at",
-                format!(
-                    "`{name}` = {v} is outside the periodic axis's range [{lo}, {hi}): the same point is {same:.6}"
-                ),
-            ));
-        }
-        if !grid.is_periodic(k) && (v < lo || v > hi) {
-            return Err(Error::input("--at", format!("`{name}` = {v} is outside the grid [{lo}, {hi}]")));
-        }
-        x[k] = v;
-    }
-    Ok(x)
+    slice_position(&AxisRange::of_grid(grid), names, at, &plotted)
 }
 
 /// Zero-level segments of a node field by marching squares (linear interpolation on edges).
@@ -201,7 +142,7 @@ pub fn plot_with_paths(
     } else {
         (0..grid.ndim()).map(|k| format!("x{k}")).collect()
     };
-    let [a, b] = parse_axes(axes, &names, grid.ndim())?;
+    let [a, b] = parse_axes(axes, &names)?;
     let base = slice_point(&grid, &names, at, [a, b])?;
     png_target(out, "--out")?;
     let values = values.to_f64();
@@ -397,9 +338,9 @@ mod tests {
     #[test]
     fn axes_resolve_by_name_prefix_or_index() {
         let names = vec!["x".to_string(), "y".to_string(), "psi".to_string()];
-        assert_eq!(axis_index("psi", &names, 3, "--at").unwrap(), 2);
-        assert_eq!(axis_index("x1", &names, 3, "--at").unwrap(), 1);
-        assert_eq!(axis_index("0", &names, 3, "--at").unwrap(), 0);
-        assert_eq!(axis_index("theta", &names, 3, "--at").unwrap_err().key, "--at");
+        assert_eq!(axis_index("psi", &names, "--at").unwrap(), 2);
+        assert_eq!(axis_index("x1", &names, "--at").unwrap(), 1);
+        assert_eq!(axis_index("0", &names, "--at").unwrap(), 0);
+        assert_eq!(axis_index("theta", &names, "--at").unwrap_err().key, "--at");
     }
 }

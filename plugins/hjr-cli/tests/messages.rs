@@ -122,7 +122,7 @@ fn verify_and_plot_refuse_nonsense_and_leave_what_is_there() {
 
     let png = out.join("v.png");
     let png = png.to_str().unwrap();
-    refused(&["plot", dir, "--axes", "z,vz", "--at", "z=1", "--out", png], "`--at`", "plotted axis");
+    refused(&["plot", dir, "--axes", "z,vz", "--at", "z=1", "--out", png], "`--at`", "one of --axes");
     refused(&["plot", dir, "--out", out.join("v.jpg").to_str().unwrap()], "`--out`", "expected a .png file");
     // A folder that cannot be made (its parent is a file): the path, in words.
     let blocked = out.join("verify.json").join("v.png");
