@@ -207,7 +207,7 @@ fn forward_sets_and_tubes_hold_every_rollout_and_a_set_too_small_is_caught() {
 fn sets_that_change_with_time_are_checked_with_the_value_for_the_time_left() {
     let s = |samples, horizon, policy| Settings { samples, horizon, policy, ..Settings::default() };
     // A moving target (reach): the controller follows the saved values.
-    let moving = solved("moving_target.toml", &[&every_tenth(2.5)], "verify_tv_moving");
+    let moving = solved("moving_target.toml", &[], "verify_tv_moving");
     for policy in [DisturbancePolicy::WorstCase, DisturbancePolicy::Random { seed: 3 }] {
         let p = &verify_dir(&moving, None, &s(1000, 2.5, policy)).unwrap().problems[0];
         let failed = p.missed_target.unwrap() + p.first_violation_times.len();
@@ -216,7 +216,7 @@ fn sets_that_change_with_time_are_checked_with_the_value_for_the_time_left() {
     // Longer than the horizon, and without saved times, it is refused.
     let e = verify_dir(&moving, None, &s(10, 3.0, DisturbancePolicy::WorstCase)).unwrap_err();
     assert_eq!(e.key, "--horizon", "{e}");
-    let unsaved = solved("moving_target.toml", &[], "verify_tv_unsaved");
+    let unsaved = solved("moving_target.toml", &["solve.save_times=[]"], "verify_tv_unsaved");
     let e = verify_dir(&unsaved, None, &s(10, 2.5, DisturbancePolicy::WorstCase)).unwrap_err();
     assert!(e.key == "solve.save_times" && e.exit_code() == 2, "{e}");
     // Too large: V − 0.3 at every time.
@@ -227,7 +227,7 @@ fn sets_that_change_with_time_are_checked_with_the_value_for_the_time_left() {
     // A model that reads the time: the forcing that starts after 1 s is in the rollouts. The
     // values solved without it (the same set's share of nodes, a different value) steer
     // states that miss the target once the forcing pushes.
-    let forced = solved("time_varying.toml", &[&every_tenth(2.0)], "verify_tv_forced");
+    let forced = solved("time_varying.toml", &[], "verify_tv_forced");
     let p = &verify_dir(&forced, None, &s(1000, 2.0, DisturbancePolicy::WorstCase)).unwrap().problems[0];
     assert_eq!(p.missed_target, Some(0));
     let unforced = solved(

@@ -753,3 +753,121 @@ fn solve_warns_on_stderr_when_an_active_set_march_did_not_converge() {
     assert!(o.status.success() && !warned(&o), "{}", stderr(&o));
     assert_eq!(json(&out.join("report.json"))["problems"][0]["converged"], true);
 }
+
+/// Splits a shell command line into words: whitespace apart, `'...'` and `"..."` quoted.
+fn shell_words(line: &str) -> Vec<String> {
+    let (mut words, mut word, mut quote, mut any) = (Vec::new(), String::new(), None, false);
+    for ch in line.chars() {
+        match (quote, ch) {
+            (Some(q), c) if c == q => quote = None,
+            (Some(_), c) => word.push(c),
+            (None, '\'' | '"') => {
+                quote = Some(ch);
+                any = true;
+            }
+            (None, c) if c.is_whitespace() => {
+                if any || !word.is_empty() {
+                    words.push(std::mem::take(&mut word));
+                }
+                any = false;
+            }
+            (None, c) => word.push(c),
+        }
+    }
+    if any || !word.is_empty() {
+        words.push(word);
+    }
+    words
+}
+
+/// The commands of a Markdown file's ```sh blocks (comments dropped, `&&` chains split), and
+/// its transcripts: `$ hjr ...` lines of plain blocks with the `error:` line printed after.
+fn documented_commands(text: &str) -> (Vec<String>, Vec<(String, String)>) {
+    let (mut commands, mut transcripts) = (Vec::new(), Vec::new());
+    let mut block: Option<String> = None;
+    let lines: Vec<&str> = text.lines().collect();
+    for (i, line) in lines.iter().enumerate() {
+        if let Some(fence) = line.trim_start().strip_prefix("```") {
+            block = if block.is_some() { None } else { Some(fence.trim().to_string()) };
+            continue;
+        }
+        match block.as_deref() {
+            Some("sh") => {
+                let command = line.split(" #").next().unwrap_or("").trim();
+                if !command.is_empty() && !command.starts_with('#') {
+                    commands.extend(command.split("&&").map(|c| c.trim().to_string()));
+                }
+            }
+            Some("") => {
+                if let Some(command) = line.strip_prefix("$ ").filter(|c| c.starts_with("hjr ")) {
+                    let printed = lines.get(i + 1).copied().unwrap_or("").to_string();
+                    transcripts.push((command.to_string(), printed));
+                }
+            }
+            _ => {}
+        }
+    }
+    (commands, transcripts)
+}
+
+#[test]
+fn every_command_of_the_readme_and_the_guide_runs() {
+    // Each `hjr` command of README.md and docs/*.md, in order, from a folder where `examples`
+    // is the repository's and `out/` is fresh: it must exit 0. The learning runs (minutes
+    // each) are the figure script's instead, which must run them as written; `cargo test
+    // --workspace` is this suite (`.ci/run`), and `--example NAME` runs in tests/examples.rs.
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
+    let work = scratch("documented_commands");
+    std::fs::create_dir_all(&work).unwrap();
+    std::os::unix::fs::symlink(root.join("examples").canonicalize().unwrap(), work.join("examples")).unwrap();
+    let figures = std::fs::read_to_string(root.join("examples/images/regenerate.sh")).unwrap();
+    let ci = std::fs::read_to_string(root.join(".ci/run")).unwrap();
+    let example_tests = std::fs::read_to_string(root.join("tests/examples.rs")).unwrap();
+    let mut files = vec![root.join("README.md")];
+    let mut docs: Vec<_> = std::fs::read_dir(root.join("docs")).unwrap().map(|e| e.unwrap().path()).collect();
+    docs.sort();
+    files.extend(docs);
+    let (mut ran, mut by_script) = (0, 0);
+    for file in &files {
+        let (commands, transcripts) = documented_commands(&std::fs::read_to_string(file).unwrap());
+        for command in commands {
+            let words = shell_words(&command);
+            let args: Vec<&str> = match words.iter().map(String::as_str).collect::<Vec<_>>()[..] {
+                ["cargo", "test", "--workspace"] => {
+                    assert!(ci.lines().any(|l| l.trim() == "cargo test --workspace"), ".ci/run");
+                    continue;
+                }
+                ["cargo", "run", "--release", "--example", name, ..] => {
+                    assert!(root.join(format!("examples/{name}.rs")).exists(), "{}: {command}", file.display());
+                    assert!(example_tests.contains(&format!("{name}::")), "{}: no test runs {name}", file.display());
+                    continue;
+                }
+                ["cargo", "run", "--release", "--", ref rest @ ..] => rest.to_vec(),
+                ["hjr", ref rest @ ..] => rest.to_vec(),
+                _ => panic!("{}: `{command}` is neither hjr nor a cargo command this test knows", file.display()),
+            };
+            if args.first() == Some(&"learn") {
+                // The figure script runs it: the same subcommand and config.
+                assert!(
+                    figures.lines().any(|l| l.contains(&format!("learn {}", args[1]))),
+                    "{}: `{command}` is not in examples/images/regenerate.sh",
+                    file.display()
+                );
+                by_script += 1;
+                continue;
+            }
+            let o = Command::new(env!("CARGO_BIN_EXE_hjr")).args(&args).current_dir(&work).output().unwrap();
+            assert!(o.status.success(), "{}: `{command}` failed: {}", file.display(), stderr(&o));
+            ran += 1;
+        }
+        for (command, printed) in transcripts {
+            let args = shell_words(&command);
+            let o = Command::new(env!("CARGO_BIN_EXE_hjr")).args(&args[1..]).current_dir(&work).output().unwrap();
+            assert_eq!(o.status.code(), Some(2), "{}: `{command}`", file.display());
+            assert_eq!(stderr(&o).trim(), printed.trim(), "{}: `{command}` prints otherwise", file.display());
+            ran += 1;
+        }
+    }
+    eprintln!("{ran} documented commands ran, {by_script} are the figure script's");
+    assert!(ran >= 20 && by_script >= 2, "{ran} ran, {by_script} by the figure script");
+}
