@@ -146,7 +146,7 @@ fn expr_error(edits: &[&str]) -> hjr::Error {
 
 #[test]
 fn expression_mistakes_name_the_term_the_position_and_what_was_expected() {
-    let cases: [(&[&str], &str, &[&str]); 8] = [
+    let cases: [(&[&str], &str, &[&str]); 9] = [
         (
             &["dynamics.f=[\"omega\", \"g / l * sin(theta\"]"],
             "dynamics.f[1]",
@@ -159,6 +159,7 @@ fn expression_mistakes_name_the_term_the_position_and_what_was_expected() {
         (&["dynamics.e=[[0, 1], [1]]"], "dynamics.e[1]", &["expected 2 terms"]),
         (&["dynamics.states=[\"theta\", \"t\"]"], "dynamics.states[1]", &["reserved"]),
         (&["dynamics.params={ g = 9.81, theta = 1.0 }"], "dynamics.params.theta", &["not a state"]),
+        (&["dynamics.params.gg=9.81"], "dynamics.params.gg", &["not read by any term", "misspelt"]),
     ];
     for (edits, key, words) in cases {
         let e = expr_error(edits);
@@ -168,7 +169,8 @@ fn expression_mistakes_name_the_term_the_position_and_what_was_expected() {
         }
     }
     // A term undefined somewhere on the grid is named with its node before the march.
-    let config = Config::from_toml(&model("pendulum.toml"), &["dynamics.g=[[0], [\"1 / theta\"]]".into()]).unwrap();
+    let config =
+        Config::from_toml(&model("pendulum.toml"), &["dynamics.g=[[0], [\"1 / (m * theta)\"]]".into()]).unwrap();
     let (system, problem) = config.resolve().unwrap();
     let e = system.solve(&problem, None, &mut hjr::Silent).unwrap_err();
     assert_eq!((e.kind, e.key.as_str()), (ErrorKind::Input, "dynamics"), "{e}");

@@ -129,7 +129,8 @@ enum Command {
         /// same way.
         #[arg(long, default_value = "worst")]
         disturbance: String,
-        /// Sample from {V <= -margin}.
+        /// Sample away from the set's edge: from {V <= -margin} (avoid tubes: outside from
+        /// {V >= margin}, inside from {V <= -margin}; forward sets: from {c_initial <= -margin}).
         #[arg(long, default_value_t = 0.0, allow_negative_numbers = true)]
         margin: f64,
         #[arg(long, default_value_t = 0)]
@@ -137,10 +138,16 @@ enum Command {
         /// Seconds the controller holds each input.
         #[arg(long, default_value_t = 0.01, allow_negative_numbers = true)]
         control_period: f64,
-        /// Also draw a few rollouts over the value slice (axes 0,1; the problem of --name or
-        /// the first) into this PNG.
+        /// Also draw a few rollouts over a value slice (the problem of --name or the first)
+        /// into this PNG.
         #[arg(long, value_name = "FILE.png")]
         plot: Option<PathBuf>,
+        /// The plot's two axes, as for `hjr plot`.
+        #[arg(long, default_value = "0,1")]
+        axes: String,
+        /// Where the plot slices the other axes, as for `hjr plot`: NAME=VALUE[,NAME=VALUE].
+        #[arg(long)]
+        at: Option<String>,
     },
     /// The safe-learning loop: fly, learn the disturbance, update the safe set while flying.
     Learn {
@@ -369,7 +376,7 @@ fn run(cli: Cli) -> hjr::Result<()> {
             learn::run(&config, &out, seed, &set, quiet)
         }
         Command::Gp(command) => gp::run(&command),
-        Command::Verify { dir, name, samples, horizon, disturbance, margin, seed, control_period, plot } => {
+        Command::Verify { dir, name, samples, horizon, disturbance, margin, seed, control_period, plot, axes, at } => {
             let policy = match disturbance.as_str() {
                 "worst" => hjr::safety::control::DisturbancePolicy::WorstCase,
                 "random" => hjr::safety::control::DisturbancePolicy::Random { seed },
@@ -426,6 +433,12 @@ fn run(cli: Cli) -> hjr::Result<()> {
                 control_period,
                 ..Default::default()
             };
+            if let Some(file) = &plot {
+                // Mistakes in the plot's slice are named before the rollouts, not after.
+                let solved = hjr::app::output::Report::read(&dir)?;
+                let first = name.clone().or_else(|| solved.problems.first().map(|p| p.name.clone()));
+                plot::check_slice(&dir, first.as_deref(), &axes, at.as_deref(), file)?;
+            }
             let report = hjr::app::verify_dir::verify_dir(&dir, name.as_deref(), &settings)?;
             for p in &report.problems {
                 if let Some(twin) = &p.same_as {
@@ -447,7 +460,7 @@ fn run(cli: Cli) -> hjr::Result<()> {
                         "no state in the tube was sampled".to_string()
                     } else {
                         format!(
-                            "{:.1}% of {} states in the tube escaped the disturbance's capturing strategy anyway",
+                            "{:.1}% of {} states in the tube escaped anyway (the disturbance, if any, playing its capturing strategy)",
                             100.0 * p.kept_safe_outside,
                             p.outside_samples
                         )
@@ -536,7 +549,7 @@ fn run(cli: Cli) -> hjr::Result<()> {
             if let Some(file) = plot {
                 let first =
                     report.problems.first().ok_or_else(|| hjr::Error::input("--plot", "nothing was verified"))?;
-                plot::plot_with_paths(&dir, Some(&first.name), "0,1", None, &file, &first.example_paths)?;
+                plot::plot_with_paths(&dir, Some(&first.name), &axes, at.as_deref(), &file, &first.example_paths)?;
                 println!("-> {}", file.display());
             }
             Ok(())

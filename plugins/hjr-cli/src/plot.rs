@@ -124,6 +124,19 @@ pub fn plot(dir: &Path, name: Option<&str>, axes: &str, at: Option<&str>, out: &
     plot_with_paths(dir, name, axes, at, out, &[])
 }
 
+/// Checks a slice plot's arguments without drawing: for commands that plot after a long run.
+pub fn check_slice(dir: &Path, name: Option<&str>, axes: &str, at: Option<&str>, out: &Path) -> Result<()> {
+    let (entry, grid, _) = Report::load(dir, name)?;
+    let names = if entry.grid.axes.len() == grid.ndim() {
+        entry.grid.axes.clone()
+    } else {
+        (0..grid.ndim()).map(|k| format!("x{k}")).collect()
+    };
+    let plotted = parse_axes(axes, &names)?;
+    slice_point(&grid, &names, at, plotted)?;
+    png_target(out, "--plot")
+}
+
 /// The slice plot with state trajectories (full states per step) projected onto its axes.
 pub fn plot_with_paths(
     dir: &Path,

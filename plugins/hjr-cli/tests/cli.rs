@@ -871,3 +871,43 @@ fn every_command_of_the_readme_and_the_guide_runs() {
     eprintln!("{ran} documented commands ran, {by_script} are the figure script's");
     assert!(ran >= 20 && by_script >= 2, "{ran} ran, {by_script} by the figure script");
 }
+
+#[test]
+fn a_dubins_car_written_from_the_docs_alone_solves_plots_and_verifies() {
+    // tests/data/dubins_from_docs.toml was written by someone who read README.md and docs/
+    // only (not examples/ or the code): the tour's commands on it, and the closed form. On
+    // the ray y = 0 heading at the disc (θ = π), turning hard from (x, 0) passes the origin at
+    // √(x² + 1) − 1, so the car is captured from x ≤ √1.25 = 1.118 (and from the disc's far
+    // edge, x ≥ −0.5, behind it).
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
+    let config = root.join("tests/data/dubins_from_docs.toml");
+    let out = scratch("dubins_from_docs");
+    let dir = out.to_str().unwrap();
+    let run = |args: &[&str]| {
+        let o = hjr(args);
+        assert!(o.status.success(), "{args:?}: {}", stderr(&o));
+        String::from_utf8_lossy(&o.stdout).into_owned()
+    };
+    run(&["solve", config.to_str().unwrap(), "--out", dir, "--quiet"]);
+    let png = out.join("dubins.png");
+    run(&["plot", dir, "--axes", "x,y", "--at", "theta=3.14159", "--out", png.to_str().unwrap()]);
+    assert!(std::fs::metadata(&png).unwrap().len() > 10_000);
+    let rollouts = out.join("rollouts.png");
+    let (rollouts, at) = (rollouts.to_str().unwrap(), "theta=3.14159");
+    let text = run(&["verify", dir, "--samples", "300", "--disturbance", "random", "--plot", rollouts, "--at", at]);
+    assert!(text.contains("0 of 300 rollouts from outside the tube"), "{text}");
+    // A slice mistake is named before the rollouts run.
+    std::fs::remove_file(out.join("verify.json")).unwrap();
+    let o = hjr(&["verify", dir, "--plot", rollouts, "--at", "theta=9"]);
+    assert!(o.status.code() == Some(2) && stderr(&o).contains("`--at`"), "{}", stderr(&o));
+    assert!(!out.join("verify.json").exists());
+    let ray = out.join("ray.npy");
+    run(&["slice", dir, "--axes", "x", "--at", "y=0,theta=3.14159", "--shape", "601", "--out", ray.to_str().unwrap()]);
+    let (_, v) = hjr::app::output::read_npy(&ray).unwrap();
+    let v = v.to_f64();
+    let x = |i: usize| -3.0 + 0.01 * i as f64;
+    let captured: Vec<f64> = (0..601).filter(|&i| v[i] <= 0.0).map(x).collect();
+    let (near, far) = (captured[0], captured[captured.len() - 1]);
+    // Measured: −0.50 and 1.10 on the 0.06 cells (the tube is 0.3 of a cell short ahead).
+    assert!((near + 0.5).abs() < 0.06 && (far - 1.118).abs() < 0.06, "captured on [{near}, {far}]");
+}

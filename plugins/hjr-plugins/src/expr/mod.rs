@@ -58,8 +58,8 @@ pub struct Expr {
     pub subsystems: Vec<Subsystem>,
 }
 
-/// Names the expressions of one model may use.
-struct ModelNames<'a>(&'a Expr);
+/// Names the expressions of one model may use, and the parameters they did use.
+struct ModelNames<'a>(&'a Expr, RefCell<std::collections::BTreeSet<String>>);
 
 /// Names an expression may not take for a state or parameter.
 const RESERVED: [&str; 2] = ["t", "pi"];
@@ -73,7 +73,10 @@ impl Names for ModelNames<'_> {
         match name {
             "t" => Some(Meaning::Input(spec.states.len())),
             "pi" => Some(Meaning::Number(std::f64::consts::PI)),
-            _ => spec.params.get(name).map(|v| Meaning::Number(*v)),
+            _ => spec.params.get(name).map(|v| {
+                self.1.borrow_mut().insert(name.to_string());
+                Meaning::Number(*v)
+            }),
         }
     }
     fn known(&self) -> String {
@@ -155,13 +158,20 @@ impl Expr {
 
     fn compile(&self) -> Result<Program> {
         self.check_names()?;
-        let names = ModelNames(self);
+        let names = ModelNames(self, RefCell::default());
         let mut trees: Vec<Tree> = Vec::new();
         for (key, term) in self.terms()? {
             let text = term.text();
             let tree = parse::parse(&text, &names)
                 .map_err(|e| Error::input(key, format!("`{text}`: at character {}, {}", e.at, e.message)))?;
             trees.push(tree);
+        }
+        // A parameter no term reads is most likely a misspelt one that a term meant to read.
+        if let Some(unused) = self.params.keys().find(|p| !names.1.borrow().contains(*p)) {
+            return Err(Error::input(
+                format!("params.{unused}"),
+                "not read by any term of f, g or e (a misspelt name?): use it or remove it",
+            ));
         }
         Ok(Program::compile(&trees, self.states.len()))
     }
