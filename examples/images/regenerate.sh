@@ -33,9 +33,10 @@ for m in dubins_avoid:theta=3.14 dubins_reach:theta=3.14 air3d:psi=3.14 car4d:th
 done
 
 $hjr learn examples/configs/learn_quad2d.toml --out $out/learn2d --quiet
-for f in training training_closeup wind_shift; do cp $out/learn2d/$f.png $img/learn2d_$f.png; done
+for f in training training_closeup wind_shift disturbance_over_altitude; do cp $out/learn2d/$f.png $img/learn2d_$f.png; done
 
 $hjr learn examples/configs/learn_quad10d.toml --out $out/learn10d --quiet
 cp $out/learn10d/trajectory.png $img/learn10d_trajectory.png
 cp $out/learn10d/axes.png $img/learn10d_axes.png
+cp $out/learn10d/learning.png $img/learn10d_learning.png
 echo "regenerated: $(ls $img/*.png | tr '\n' ' ')"

@@ -55,8 +55,7 @@ pub fn run(config: &Path, out: &Path, seed: Option<u64>, set: &[String], quiet: 
     write_atomically(&out.join("updates.csv"), |w| write_updates(w, &outcome.updates))?;
     let json = serde_json::to_string_pretty(&outcome.summary).map_err(|e| Error::io(out, e))?;
     write_atomically(&out.join("summary.json"), |w| w.write_all(json.as_bytes()))?;
-    let (floor, ceiling) = outcome.constraint_altitudes;
-    crate::learn_plot::figures(out, &config.name, &outcome.steps, floor, ceiling, config.wind.shift_time)?;
+    crate::learn_plot::figures(out, &config.name, &outcome, config.wind.shift_time)?;
     let s = &outcome.summary;
     println!(
         "{}: {} violations in {} steps; overrides {:.1}% -> {:.1}% (first/last tenth of training); tracking RMSE {:.3} -> {:.3} m; \

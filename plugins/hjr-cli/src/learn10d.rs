@@ -1,8 +1,10 @@
 //! `hjr learn` on the 10-D demo (`experiment = "quad10d"`): the log, the updates, the
-//! summary and two figures — the x–y trajectory seen from above, coloured by phase, and each
-//! axis's position with its subsystem's safe bounds over time.
+//! summary and three figures — the x–y trajectory seen from above, coloured by phase; each
+//! axis's position with its subsystem's safe bounds over time; and what was learned: each
+//! wind component measured against its subsystem's live bound, and each subsystem's safe set
+//! size with every update's request, landing or failure.
 
-use crate::learn_plot::{draw_atomically, Drawn};
+use crate::learn_plot::{draw_atomically, value_range, Drawn};
 use hjr::app::output::write_atomically;
 use hjr::{Error, Result};
 use hjr_learn::quad10d::{Outcome, Quad10DConfig, Step, UpdateRow};
@@ -100,7 +102,7 @@ fn write_log(w: &mut dyn Write, steps: &[Step]) -> std::io::Result<()> {
     header.extend(states.iter().map(|s| s.to_string()));
     header.extend(["Sx", "Sy", "Tz", "Sx_perf", "Sy_perf", "Tz_perf", "ref_x", "ref_y", "ref_z"].map(String::from));
     header.extend(["wind_x", "wind_y", "wind_z"].map(String::from));
-    for what in ["value", "level", "override", "outside", "safe_lo", "safe_hi"] {
+    for what in ["value", "level", "override", "outside", "safe_lo", "safe_hi", "d_meas", "d_lo", "d_hi"] {
         header.extend(SUBSYSTEMS.iter().map(|s| format!("{what}_{s}")));
     }
     writeln!(w, "{}", header.join(","))?;
@@ -111,6 +113,7 @@ fn write_log(w: &mut dyn Write, steps: &[Step]) -> std::io::Result<()> {
         row.extend(s.value.iter().chain(&s.level).map(|v| format!("{v:.6}")));
         row.extend(s.overridden.iter().chain(&s.outside).map(|&o| (o as u8).to_string()));
         row.extend(s.safe_lo.iter().chain(&s.safe_hi).map(|v| format!("{v:.4}")));
+        row.extend(s.d_meas.iter().chain(&s.d_lo).chain(&s.d_hi).map(|v| format!("{v:.5}")));
         writeln!(w, "{}", row.join(","))?;
     }
     Ok(())
@@ -164,6 +167,7 @@ const PHASES: [(&str, RGBColor); 3] = [
 fn figures(dir: &Path, name: &str, o: &Outcome) -> Result<()> {
     draw_atomically(&dir.join("trajectory.png"), (900, 900), |root| top_down(root, name, o))?;
     draw_atomically(&dir.join("axes.png"), (1200, 900), |root| per_axis(root, name, o))?;
+    draw_atomically(&dir.join("learning.png"), (1200, 1150), |root| learning(root, name, o))?;
     Ok(())
 }
 
@@ -202,51 +206,264 @@ fn top_down(root: &DrawingArea<BitMapBackend, plotters::coord::Shift>, name: &st
 }
 
 fn per_axis(root: &DrawingArea<BitMapBackend, plotters::coord::Shift>, name: &str, o: &Outcome) -> Drawn {
+    let root = root.titled(&format!("{name}: each axis over time"), ("sans-serif", 20))?;
     let rows = root.split_evenly((3, 1));
     let t1 = o.steps.last().map_or(1.0, |s| s.t);
     for (i, area) in rows.iter().enumerate() {
         let k = [0usize, 4, 8][i];
         let (lo, hi) = o.room[i];
+        let axis = SUBSYSTEMS[i];
         let mut chart = ChartBuilder::on(area)
-            .caption(
-                format!(
-                    "{name}: p{} (black), reference (dashed), subsystem {}'s safe span at its other states (green)",
-                    SUBSYSTEMS[i], SUBSYSTEMS[i]
-                ),
-                ("sans-serif", 16),
-            )
             .margin(8)
             .x_label_area_size(30)
             .y_label_area_size(50)
-            .build_cartesian_2d(0.0..t1, (lo - 0.3)..(hi + 0.3))?;
-        chart.configure_mesh().x_desc("t (s)").y_desc(format!("p{} (m)", SUBSYSTEMS[i])).draw()?;
-        for bound in [lo, hi] {
-            chart.draw_series(DashedLineSeries::new(
-                [(0.0, bound), (t1, bound)],
-                6,
-                4,
-                ShapeStyle::from(&RGBColor(120, 120, 120)),
-            ))?;
-        }
+            .build_cartesian_2d(0.0..t1, (lo - 0.3)..(hi + 0.3 + 0.6 * (hi - lo)))?;
+        chart.configure_mesh().x_desc("t (s)").y_desc(format!("p{axis} (m)")).draw()?;
+        let grey = RGBColor(120, 120, 120);
+        chart
+            .draw_series(
+                [lo, hi].map(|b| PathElement::new(vec![(0.0, b), (t1, b)], ShapeStyle::from(&grey).stroke_width(1))),
+            )?
+            .label(format!("constraint limits (the room: {lo:.1} to {hi:.1} m)"))
+            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 15, y)], grey));
         let green = RGBColor(30, 150, 60);
         for side in [0, 1] {
             let pieces = o.steps.iter().map(|s| (s.t, if side == 0 { s.safe_lo[i] } else { s.safe_hi[i] }));
-            chart.draw_series(pieces.filter(|p| p.1.is_finite()).map(|p| Circle::new(p, 1, green.filled())))?;
+            let series =
+                chart.draw_series(pieces.filter(|p| p.1.is_finite()).map(|p| Circle::new(p, 1, green.filled())))?;
+            if side == 0 {
+                series
+                    .label(format!("subsystem {axis}'s safe span at its other states"))
+                    .legend(move |(x, y)| Circle::new((x + 7, y), 3, green.filled()));
+            }
         }
-        chart.draw_series(DashedLineSeries::new(
-            o.steps.iter().map(|s| (s.t, s.reference[i])),
-            5,
-            5,
-            ShapeStyle::from(&BLACK),
-        ))?;
-        chart.draw_series(LineSeries::new(
-            o.steps.iter().map(|s| (s.t, s.x[k])),
-            ShapeStyle::from(&BLACK).stroke_width(2),
-        ))?;
-        chart.draw_series([PathElement::new(
-            vec![(o.wind_start, lo - 0.3), (o.wind_start, hi + 0.3)],
-            RGBColor(200, 120, 0),
-        )])?;
+        chart
+            .draw_series(DashedLineSeries::new(
+                o.steps.iter().map(|s| (s.t, s.reference[i])),
+                5,
+                5,
+                ShapeStyle::from(&BLACK),
+            ))?
+            .label("reference")
+            .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 15, y)], BLACK));
+        chart
+            .draw_series(LineSeries::new(
+                o.steps.iter().map(|s| (s.t, s.x[k])),
+                ShapeStyle::from(&BLACK).stroke_width(2),
+            ))?
+            .label(format!("p{axis}"))
+            .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 15, y)], BLACK.stroke_width(2)));
+        wind_start(&mut chart, o, (lo - 0.3, hi + 0.3 + 0.6 * (hi - lo)))?;
+        legend(&mut chart)?;
     }
     Ok(())
+}
+
+type Chart<'a, 'b> = ChartContext<
+    'a,
+    BitMapBackend<'b>,
+    Cartesian2d<plotters::coord::types::RangedCoordf64, plotters::coord::types::RangedCoordf64>,
+>;
+
+const WIND: RGBColor = RGBColor(200, 120, 0);
+
+fn wind_start<'a, 'b: 'a>(chart: &mut Chart<'a, 'b>, o: &Outcome, (lo, hi): (f64, f64)) -> Drawn {
+    chart
+        .draw_series([PathElement::new(vec![(o.wind_start, lo), (o.wind_start, hi)], WIND.stroke_width(2))])?
+        .label(format!("wind starts (t = {:.0} s)", o.wind_start))
+        .legend(|(x, y)| PathElement::new(vec![(x + 7, y - 6), (x + 7, y + 6)], WIND.stroke_width(2)));
+    Ok(())
+}
+
+fn legend<'a, 'b: 'a>(chart: &mut Chart<'a, 'b>) -> Drawn {
+    chart
+        .configure_series_labels()
+        .position(SeriesLabelPosition::UpperRight)
+        .background_style(WHITE.mix(0.85))
+        .border_style(BLACK)
+        .label_font(("sans-serif", 12))
+        .draw()?;
+    Ok(())
+}
+
+/// Each wind component measured against its subsystem's live bound, then the subsystems'
+/// safe-set sizes with every update's request, landing and failure.
+fn learning(root: &DrawingArea<BitMapBackend, plotters::coord::Shift>, name: &str, o: &Outcome) -> Drawn {
+    let root = root.titled(&format!("{name}: what was learned, and when it landed"), ("sans-serif", 20))?;
+    let (winds, shares) = root.split_vertically(780);
+    let rows = winds.split_evenly((3, 1));
+    let t1 = o.steps.last().map_or(1.0, |s| s.t);
+    for (i, area) in rows.iter().enumerate() {
+        let axis = SUBSYSTEMS[i];
+        let values = o.steps.iter().flat_map(|s| [s.d_meas[i], s.d_lo[i], s.d_hi[i], s.wind[i]]);
+        let (lo, hi) = value_range(values, |_, _| (-1.0, 1.0));
+        let (lo, hi) = (lo - 0.1 * (hi - lo), hi + 0.9 * (hi - lo));
+        let mut chart = ChartBuilder::on(area)
+            .margin(8)
+            .x_label_area_size(30)
+            .y_label_area_size(50)
+            .build_cartesian_2d(0.0..t1, lo..hi)?;
+        chart.configure_mesh().y_desc(format!("d{axis} (m/s²)")).draw()?;
+        let band = RGBColor(60, 150, 60);
+        let upper: Vec<(f64, f64)> = o.steps.iter().map(|s| (s.t, s.d_hi[i])).filter(|p| p.1.is_finite()).collect();
+        let lower: Vec<(f64, f64)> =
+            o.steps.iter().rev().map(|s| (s.t, s.d_lo[i])).filter(|p| p.1.is_finite()).collect();
+        chart
+            .draw_series([Polygon::new(
+                upper.iter().chain(&lower).copied().collect::<Vec<_>>(),
+                band.mix(0.25).filled(),
+            )])?
+            .label(format!("subsystem {axis}'s live bound at the state"))
+            .legend(move |(x, y)| Rectangle::new([(x, y - 5), (x + 15, y + 5)], band.mix(0.25).filled()));
+        let wind = RGBColor(150, 60, 160);
+        chart
+            .draw_series(LineSeries::new(o.steps.iter().map(|s| (s.t, s.wind[i])), wind.mix(0.5)))?
+            .label("wind applied (the simulation's truth)")
+            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 15, y)], wind.stroke_width(2)));
+        let measured = RGBColor(33, 102, 172);
+        let outside = RGBColor(200, 30, 40);
+        let inside = |s: &Step| (s.d_lo[i]..=s.d_hi[i]).contains(&s.d_meas[i]);
+        chart
+            .draw_series(
+                o.steps
+                    .iter()
+                    .step_by(10)
+                    .filter(|s| inside(s))
+                    .map(|s| Circle::new((s.t, s.d_meas[i]), 2, measured.filled())),
+            )?
+            .label("measured (every 10th step)")
+            .legend(move |(x, y)| Circle::new((x + 7, y), 3, measured.filled()));
+        chart
+            .draw_series(
+                o.steps
+                    .iter()
+                    .step_by(10)
+                    .filter(|s| !inside(s))
+                    .map(|s| Circle::new((s.t, s.d_meas[i]), 3, outside.filled())),
+            )?
+            .label("measured outside the live bound")
+            .legend(move |(x, y)| Circle::new((x + 7, y), 3, outside.filled()));
+        wind_start(&mut chart, o, (lo, hi))?;
+        legend(&mut chart)?;
+    }
+    let fractions = o.live_shares.iter().map(|l| l.safe_fraction);
+    let (lo, hi) = value_range(fractions, |lo, hi| (lo.min(0.5) - 0.05, hi.max(0.5) + 0.05));
+    let span = hi - lo;
+    let (lo, hi) = (lo - 0.6 * span, hi + 1.4 * span);
+    let mut chart = ChartBuilder::on(&shares)
+        .margin(8)
+        .x_label_area_size(35)
+        .y_label_area_size(50)
+        .build_cartesian_2d(0.0..t1, lo..hi)?;
+    chart.configure_mesh().x_desc("t (s)").y_desc("safe share").draw()?;
+    let colours = [RGBColor(40, 90, 200), RGBColor(30, 150, 60), RGBColor(150, 60, 160)];
+    for (i, colour) in colours.into_iter().enumerate() {
+        let name = o.live_shares.iter().find(|l| l.subsystem.ends_with(SUBSYSTEMS[i])).map(|l| l.subsystem.clone());
+        let Some(name) = name else { continue };
+        let mine: Vec<&hjr_learn::quad10d::LiveShare> = o.live_shares.iter().filter(|l| l.subsystem == name).collect();
+        let mut curve = Vec::new();
+        for (k, l) in mine.iter().enumerate() {
+            let end = mine.get(k + 1).map_or(t1, |n| n.t);
+            curve.extend([(l.t, l.safe_fraction), (end, l.safe_fraction)]);
+        }
+        chart
+            .draw_series(LineSeries::new(curve, colour.stroke_width(2)))?
+            .label(format!("subsystem {name}'s safe share of its grid; dots: landings"))
+            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 15, y)], colour.stroke_width(2)));
+        chart.draw_series(
+            o.updates
+                .iter()
+                .filter(|u| u.subsystem == name && !u.failed)
+                .map(|u| Circle::new((u.t_end, u.safe_fraction), 3, colour.filled())),
+        )?;
+    }
+    let strip = lo + 0.25 * span;
+    let grey = RGBColor(110, 110, 110);
+    let mut requested: Vec<f64> = o.updates.iter().map(|u| u.t_start).collect();
+    requested.dedup();
+    chart
+        .draw_series(requested.iter().map(|&t| TriangleMarker::new((t, strip), 4, grey.filled())))?
+        .label("update requested (every subsystem at once)")
+        .legend(move |(x, y)| TriangleMarker::new((x + 7, y), 4, grey.filled()));
+    let failed = RGBColor(200, 30, 40);
+    let failures: Vec<&UpdateRow> = o.updates.iter().filter(|u| u.failed).collect();
+    chart
+        .draw_series(failures.iter().map(|u| Cross::new((u.t_end, strip), 6, failed.stroke_width(2))))?
+        .label(format!("update failed ({}; reason beside it)", failures.len()))
+        .legend(move |(x, y)| Cross::new((x + 7, y), 5, failed.stroke_width(2)));
+    chart.draw_series(failures.iter().map(|u| {
+        let why: String = u.why.chars().take(48).collect();
+        Text::new(
+            format!("  {}: {why}", u.subsystem),
+            (u.t_end, strip + 0.2 * span),
+            ("sans-serif", 11).into_font().color(&failed),
+        )
+    }))?;
+    wind_start(&mut chart, o, (lo, hi))?;
+    legend(&mut chart)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use hjr_learn::quad10d::LiveShare;
+
+    #[test]
+    fn the_three_figures_are_drawn_with_failures_and_their_reasons() {
+        let step = |t: f64| Step {
+            t,
+            x: [0.1 * t, 0.0, 0.0, 0.0, -0.1 * t, 0.0, 0.0, 0.0, 1.0, 0.0],
+            u: [0.0; 3],
+            u_perf: [0.0; 3],
+            reference: [0.0, 0.0, 1.0],
+            wind: [0.05, -0.05, 0.0],
+            value: [-0.1; 3],
+            level: [if t > 1.0 { -0.05 } else { 0.0 }; 3],
+            overridden: [false; 3],
+            outside: [false; 3],
+            safe_lo: [-2.0, -2.0, 0.4],
+            safe_hi: [2.0, 2.0, 2.7],
+            d_meas: [0.04, if t > 1.5 { 0.5 } else { -0.04 }, 0.0],
+            d_lo: [-0.3; 3],
+            d_hi: [0.3; 3],
+        };
+        let row = |subsystem: &str, failed: bool| UpdateRow {
+            subsystem: subsystem.into(),
+            trigger: "schedule".into(),
+            t_start: 1.0,
+            t_end: if failed { 1.0 } else { 1.4 },
+            seconds: 0.4,
+            bound_seconds: 0.1,
+            steps: 20,
+            safe_fraction: if failed { f64::NAN } else { 0.18 },
+            failed,
+            why: if failed { "the set came out empty".into() } else { String::new() },
+            data: Vec::new(),
+            pinned: 0,
+            released: false,
+        };
+        let share =
+            |subsystem: &str, t: f64, safe_fraction: f64| LiveShare { subsystem: subsystem.into(), t, safe_fraction };
+        let outcome = Outcome {
+            steps: (0..=200).map(|i| step(i as f64 * 0.01)).collect(),
+            updates: vec![row("q_x", false), row("q_y", false), row("q_z", true)],
+            live_shares: vec![
+                share("q_x", 0.0, 0.2),
+                share("q_y", 0.0, 0.2),
+                share("q_z", 0.0, 0.48),
+                share("q_x", 1.4, 0.18),
+            ],
+            summary: Default::default(),
+            room: [(-2.5, 2.5), (-2.5, 2.5), (0.35, 2.8)],
+            wind_start: 0.5,
+            wind_corner: [2.0, 2.0, 2.0],
+        };
+        let dir = std::env::temp_dir().join(format!("hjr_learn10d_figures_{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        figures(&dir, "test", &outcome).unwrap();
+        for png in ["trajectory.png", "axes.png", "learning.png"] {
+            assert!(std::fs::metadata(dir.join(png)).unwrap().len() > 10_000, "{png}");
+        }
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
 }

@@ -483,7 +483,7 @@ fn learn_writes_its_log_updates_summary_and_figures() {
         assert!(summary[key].is_number(), "summary.json lacks {key}: {summary}");
     }
     assert_eq!(summary["violations"], 0);
-    for png in ["training_closeup.png", "training.png", "wind_shift.png"] {
+    for png in ["training_closeup.png", "training.png", "wind_shift.png", "disturbance_over_altitude.png"] {
         let bytes = std::fs::read(out.join(png)).unwrap();
         assert_eq!(&bytes[1..4], b"PNG", "{png}");
     }

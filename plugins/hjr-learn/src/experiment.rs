@@ -71,7 +71,7 @@ pub struct UpdateRow {
 }
 
 /// The run's figures (`summary.json`).
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, Default, PartialEq, Serialize)]
 pub struct Summary {
     /// Control steps that ended outside the constraint set.
     pub violations: usize,
@@ -110,7 +110,37 @@ pub struct Outcome {
     /// The lowest and highest altitude of the constraint set at rest (for figures).
     pub constraint_altitudes: (f64, f64),
     pub updates: Vec<UpdateRow>,
+    /// The safe sets the vehicle flew on: the initial one, then one per landing.
+    pub live_sets: Vec<LiveSet>,
     pub summary: Summary,
+}
+
+/// A safe set the vehicle flew on from time `t` (for figures): its share of the grid's nodes
+/// (`V ≤ 0`) and its disturbance bound along the grid's altitude nodes (at `vz = 0`; the GP
+/// reads the altitude).
+#[derive(Debug, Clone, PartialEq)]
+pub struct LiveSet {
+    pub t: f64,
+    pub safe_fraction: f64,
+    pub z: Vec<f64>,
+    pub d_lo: Vec<f64>,
+    pub d_hi: Vec<f64>,
+}
+
+impl LiveSet {
+    fn of(live: &hjr::safety::online::Live, t: f64) -> LiveSet {
+        let grid = &live.problem.grid;
+        let z = grid.axis_coordinates(0);
+        let (d_lo, d_hi) = z
+            .iter()
+            .map(|&z| {
+                let bound = live.problem.disturbance.at_point(grid, &[z, 0.0]);
+                (-bound.support_value(&[-1.0]), bound.support_value(&[1.0]))
+            })
+            .unzip();
+        let inside = live.values.iter().filter(|&&v| v <= 0.0).count();
+        LiveSet { t, safe_fraction: inside as f64 / live.values.len().max(1) as f64, z, d_lo, d_hi }
+    }
 }
 
 /// The altitudes of the grid's `z` nodes where `V(z, vz) ≤ level` (NaN when none).
@@ -332,6 +362,7 @@ pub fn run(config: &LearnConfig, progress: &mut dyn FnMut(f64, f64)) -> Result<O
     }
     let mut online = OnlineSafety::new(system.clone(), problem.clone(), values, true, config.learning.on_tighter)?;
     let mut live = online.live();
+    let mut live_sets = vec![LiveSet::of(&live, 0.0)];
     let mut needed = margin_needed(&system, &live, config.filter.margin, config.run.control_period)?;
     let filter = match config.filter.rule {
         FilterRule::Switch => SafetyFilter::switch(config.filter.margin),
@@ -360,6 +391,7 @@ pub fn run(config: &LearnConfig, progress: &mut dyn FnMut(f64, f64)) -> Result<O
         // Updates land: modelled time (deterministic) or whenever they finish (realtime).
         if let Some(p) = pending.take_if(|p| t >= p.lands_at) {
             live = p.live;
+            live_sets.push(LiveSet::of(&live, t));
             needed = needed.max(margin_needed(&system, &live, config.filter.margin, dt)?);
             let landing = contraction.land(learning.release, p.data.as_slice(), |x, d| covers(&live, x, d));
             ledger.landed(p.row, landing);
@@ -376,6 +408,7 @@ pub fn run(config: &LearnConfig, progress: &mut dyn FnMut(f64, f64)) -> Result<O
                 // recompute's report may come in the same poll, before or after it).
                 if swapped {
                     live = online.live();
+                    live_sets.push(LiveSet::of(&live, t));
                     needed = needed.max(margin_needed(&system, &live, config.filter.margin, dt)?);
                     let landing = contraction.land(learning.release, data.as_slice(), |x, d| covers(&live, x, d));
                     ledger.fitted(row, data, pinned);
@@ -496,7 +529,7 @@ pub fn run(config: &LearnConfig, progress: &mut dyn FnMut(f64, f64)) -> Result<O
         .collect();
     let constraint_altitudes =
         (inside.first().copied().unwrap_or(f64::NAN), inside.last().copied().unwrap_or(f64::NAN));
-    Ok(Outcome { steps: log, constraint_altitudes, updates: ledger.rows, summary })
+    Ok(Outcome { steps: log, constraint_altitudes, updates: ledger.rows, live_sets, summary })
 }
 
 /// The updates of a run: when each was requested, its rows, and the figures the summary

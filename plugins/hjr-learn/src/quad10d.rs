@@ -306,6 +306,31 @@ pub struct Step {
     /// other states as they are (NaN when none).
     pub safe_lo: [f64; 3],
     pub safe_hi: [f64; 3],
+    /// Per wind component (dx, dy, dz): the measured disturbance (the meter's moving average)
+    /// and the live bound on it at the state, from the subsystem it drives.
+    pub d_meas: [f64; 3],
+    pub d_lo: [f64; 3],
+    pub d_hi: [f64; 3],
+}
+
+/// A subsystem's safe set from time `t` on (its initial solve, then each landing): its share
+/// of the subsystem's grid (for figures).
+#[derive(Debug, Clone, PartialEq)]
+pub struct LiveShare {
+    pub subsystem: String,
+    pub t: f64,
+    pub safe_fraction: f64,
+}
+
+impl LiveShare {
+    fn of(subsystem: &str, live: &Live, t: f64) -> LiveShare {
+        let inside = live.values.iter().filter(|&&v| v <= 0.0).count();
+        LiveShare {
+            subsystem: subsystem.to_string(),
+            t,
+            safe_fraction: inside as f64 / live.values.len().max(1) as f64,
+        }
+    }
 }
 
 /// One landed (or failed) update of one subsystem.
@@ -333,7 +358,7 @@ pub struct UpdateRow {
     pub released: bool,
 }
 
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, Default, PartialEq, Serialize)]
 pub struct Summary {
     /// Control steps that ended outside the constraint set.
     pub violations: usize,
@@ -374,6 +399,8 @@ pub struct Summary {
 pub struct Outcome {
     pub steps: Vec<Step>,
     pub updates: Vec<UpdateRow>,
+    /// Each subsystem's safe sets flown on: the initial one, then one per landing.
+    pub live_shares: Vec<LiveShare>,
     pub summary: Summary,
     /// The constraint's bounds on `(px, py, pz)` (for figures).
     pub room: [(f64, f64); 3],
@@ -745,6 +772,7 @@ pub fn run(config: &Quad10DConfig, progress: &mut dyn FnMut(f64, f64)) -> Result
     let (mut log, mut rows): (Vec<Step>, Vec<UpdateRow>) = (Vec::with_capacity(periods), Vec::new());
     let mut violations = 0;
     let mut round_seconds: Vec<f64> = Vec::new();
+    let mut live_shares: Vec<LiveShare> = parts.iter().map(|p| LiveShare::of(&p.sub.name, &p.live, 0.0)).collect();
     for k in 0..periods {
         let t = k as f64 * dt;
         for part in parts.iter_mut() {
@@ -753,6 +781,7 @@ pub fn run(config: &Quad10DConfig, progress: &mut dyn FnMut(f64, f64)) -> Result
                 let needed = crate::experiment::margin_needed(&part.system, &p.live, config.filter.margin, dt)?;
                 part.margin_needed = part.margin_needed.max(needed);
                 part.live = p.live;
+                live_shares.push(LiveShare::of(&part.sub.name, &part.live, t));
                 let live = part.live.clone();
                 let landing = part.contraction.land(learning.release, p.data.as_slice(), |xs, d| {
                     live.problem.disturbance.at_point(&live.problem.grid, xs).contains(d, 1e-9)
@@ -799,6 +828,19 @@ pub fn run(config: &Quad10DConfig, progress: &mut dyn FnMut(f64, f64)) -> Result
         violations += (shape.value(&x) > 0.0) as usize;
         let d_meas = meter.push(&full, &before, &step_u, &x, dt)?;
         let mid: Vec<f64> = before.iter().zip(&x).map(|(a, b)| 0.5 * (a + b)).collect();
+        // Each wind component against the live bound of the subsystem it drives.
+        let (mut d_lo, mut d_hi) = ([f64::NAN; 3], [f64::NAN; 3]);
+        for part in &parts {
+            let xs: Vec<f64> = part.sub.states.iter().map(|&s| mid[s]).collect();
+            let bound = part.live.problem.disturbance.at_point(&part.live.problem.grid, &xs);
+            for (k, &j) in part.sub.disturbances.iter().enumerate().filter(|(_, &j)| j < 3) {
+                let mut e = vec![0.0; part.sub.disturbances.len()];
+                e[k] = 1.0;
+                d_hi[j] = bound.support_value(&e);
+                e[k] = -1.0;
+                d_lo[j] = -bound.support_value(&e);
+            }
+        }
         let mut contracted = false;
         let mut outside = [false; 3];
         if k % sample_stride == 0 && k >= learning.window {
@@ -905,6 +947,9 @@ pub fn run(config: &Quad10DConfig, progress: &mut dyn FnMut(f64, f64)) -> Result
             outside,
             safe_lo,
             safe_hi,
+            d_meas: [d_meas[0], d_meas[1], d_meas[2]],
+            d_lo,
+            d_hi,
         });
         if k % 100 == 0 {
             progress(t, run.duration);
@@ -956,7 +1001,15 @@ pub fn run(config: &Quad10DConfig, progress: &mut dyn FnMut(f64, f64)) -> Result
         wall_seconds: wall.elapsed().as_secs_f64(),
     };
     let room = [0usize, 4, 8].map(|k| room_extent(shape, k, &ranges));
-    Ok(Outcome { steps: log, updates: rows, summary, room, wind_start: wind.start_time, wind_corner: wind.corner })
+    Ok(Outcome {
+        steps: log,
+        updates: rows,
+        live_shares,
+        summary,
+        room,
+        wind_start: wind.start_time,
+        wind_corner: wind.corner,
+    })
 }
 
 /// The extent of the constraint set along state `k` with the other states at the middle of
