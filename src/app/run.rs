@@ -266,13 +266,30 @@ pub fn solve_file(
     warm_start: Option<&Path>,
     observer: &mut dyn Observer,
 ) -> Result<Report> {
+    let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
+    solve_toml(&text, &path.display().to_string(), overrides, out, warm_start, observer)
+}
+
+/// [`solve_file`] on a config's text; `source` names it where an error has no key.
+pub fn solve_toml(
+    text: &str,
+    source: &str,
+    overrides: &[String],
+    out: &Path,
+    warm_start: Option<&Path>,
+    observer: &mut dyn Observer,
+) -> Result<Report> {
     let clock = Instant::now();
-    let config = Config::from_file(path, overrides)?;
+    let config = Config::from_toml(text, overrides).map_err(|mut e| {
+        if e.key.is_empty() {
+            e.key = source.to_string();
+        }
+        e
+    })?;
     if out.exists() && !out.is_dir() {
         return Err(Error::input("--out", format!("{} exists and is not a directory", out.display())));
     }
-    let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
-    let effective = Config::effective_toml(&text, overrides)?;
+    let effective = Config::effective_toml(text, overrides)?;
     let solved = solve_config_from(&config, warm_start, observer)?;
     let report = write_outputs(out, &solved, clock.elapsed().as_secs_f64())?;
     crate::app::output::write_atomically(&out.join("config.toml"), |w| {

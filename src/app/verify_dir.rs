@@ -27,27 +27,62 @@ pub fn report_digest(dir: &std::path::Path) -> Result<String> {
     Ok(format!("{hash:016x}"))
 }
 
-/// Checks every viability problem of an output directory (or the one named `name`), using
-/// the config `hjr solve` saved there (`DIR/config.toml`); writes `DIR/verify.json`.
-pub fn verify_dir(dir: &std::path::Path, name: Option<&str>, settings: &Settings) -> Result<Report> {
+/// The bounds a solve used, by problem name, with the grid they lie on.
+type Recorded = std::collections::HashMap<String, (crate::numerics::grid::Grid, crate::numerics::field::NodeBoxes)>;
+
+/// What `hjr solve` saved in `dir`: its config (only the config's own grid: coarse levels
+/// need not be rebuilt), its report, and the bounds it solved (learned ones are read back,
+/// never refitted from today's data file).
+fn saved(dir: &std::path::Path) -> Result<(crate::app::config::Config, crate::app::output::Report, Recorded)> {
     let config_path = dir.join("config.toml");
     let text = std::fs::read_to_string(&config_path).map_err(|_| {
         Error::input(
             config_path.display().to_string(),
-            "missing: `hjr verify` reads the config that `hjr solve` saves beside its outputs (re-run the solve)",
+            "missing: hjr reads the config that `hjr solve` saves beside its outputs (re-run the solve)",
         )
     })?;
     let mut config = crate::app::config::Config::from_toml(&text, &[])?;
-    // Only the config's own grid is checked: coarse levels need not be rebuilt.
     config.solve.refine.clear();
     let report = crate::app::output::Report::read(dir)?;
-    // Check against the bounds that were solved, not a refit of today's data file.
-    let mut recorded = std::collections::HashMap::new();
+    let mut recorded = Recorded::new();
     for entry in &report.problems {
         if let Some(bounds) = entry.read_bounds(dir, &entry.grid.grid()?)? {
             recorded.insert(entry.name.clone(), (entry.grid.grid()?, bounds));
         }
     }
+    Ok((config, report, recorded))
+}
+
+/// The saved config's jobs with the bounds that were solved.
+fn jobs_as_solved(config: &crate::app::config::Config, recorded: &Recorded) -> Result<Vec<crate::app::resolve::Job>> {
+    config.jobs_with_bounds(&|name, grid| {
+        recorded
+            .get(name)
+            .filter(|(g, _)| g == grid)
+            .map(|(_, b)| crate::numerics::field::DisturbanceBounds::PerNode(b.clone()))
+    })
+}
+
+/// The problems of a solved directory as they were solved: the saved config and its jobs,
+/// with the disturbance bounds the solve used (for controllers and filters outside `hjr`).
+pub fn saved_jobs(dir: &std::path::Path) -> Result<(crate::app::config::Config, Vec<crate::app::resolve::Job>)> {
+    let (config, _, recorded) = saved(dir)?;
+    let jobs = jobs_as_solved(&config, &recorded)?;
+    Ok((config, jobs))
+}
+
+/// The rollouts' default length for a solved directory: the solve's horizon for a set that
+/// claims one (every mode but a time-invariant safe set), else 10 s.
+pub fn default_horizon(dir: &std::path::Path) -> Result<f64> {
+    let solved = crate::app::output::Report::read(dir)?;
+    let finite = |p: &crate::app::output::ProblemReport| p.mode != "viability" || !p.time_varying.is_empty();
+    Ok(solved.problems.iter().find(|p| finite(p)).map_or(10.0, |p| p.horizon))
+}
+
+/// Checks every viability problem of an output directory (or the one named `name`), using
+/// the config `hjr solve` saved there (`DIR/config.toml`); writes `DIR/verify.json`.
+pub fn verify_dir(dir: &std::path::Path, name: Option<&str>, settings: &Settings) -> Result<Report> {
+    let (config, report, recorded) = saved(dir)?;
     if let Some(n) = name {
         if !report.problems.iter().any(|p| p.name == n) {
             let names: Vec<&str> = report.problems.iter().map(|p| p.name.as_str()).collect();
@@ -74,12 +109,7 @@ pub fn verify_dir(dir: &std::path::Path, name: Option<&str>, settings: &Settings
     let full_shape =
         config.constraint.as_deref().ok_or_else(|| Error::input("constraint", "the saved config has no constraint"))?;
     let mut out: Vec<Verification> = Vec::new();
-    let jobs = config.jobs_with_bounds(&|name, grid| {
-        recorded
-            .get(name)
-            .filter(|(g, _)| g == grid)
-            .map(|(_, b)| crate::numerics::field::DisturbanceBounds::PerNode(b.clone()))
-    })?;
+    let jobs = jobs_as_solved(&config, &recorded)?;
     let mut parts_data: Vec<(crate::model::dynamics::Subsystem, &crate::app::resolve::Job, Vec<f64>)> = Vec::new();
     for (n, job) in jobs.iter().enumerate() {
         let problem = job.fine();
@@ -174,18 +204,13 @@ fn schedule<'a>(
 fn verify_tube_dir(
     dir: &std::path::Path,
     config: &crate::app::config::Config,
-    recorded: &std::collections::HashMap<String, (crate::numerics::grid::Grid, crate::numerics::field::NodeBoxes)>,
+    recorded: &Recorded,
     name: Option<&str>,
     settings: &Settings,
 ) -> Result<Report> {
     use crate::solve::problem::Mode;
     // Checked against the bounds that were solved, as for safe sets.
-    let mut jobs = config.jobs_with_bounds(&|name, grid| {
-        recorded
-            .get(name)
-            .filter(|(g, _)| g == grid)
-            .map(|(_, b)| crate::numerics::field::DisturbanceBounds::PerNode(b.clone()))
-    })?;
+    let mut jobs = jobs_as_solved(config, recorded)?;
     if jobs.len() != 1 {
         return Err(Error::input("solve.decompose", "only a viability solve is decomposed"));
     }

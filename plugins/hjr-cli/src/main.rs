@@ -394,14 +394,7 @@ fn run(cli: Cli) -> hjr::Result<()> {
             }
             let horizon = match horizon {
                 Some(h) => h,
-                None => {
-                    // A set that claims a horizon (every mode but a time-invariant safe set)
-                    // is checked for it.
-                    let solved = hjr::app::output::Report::read(&dir)?;
-                    let finite =
-                        |p: &hjr::app::output::ProblemReport| p.mode != "viability" || !p.time_varying.is_empty();
-                    solved.problems.iter().find(|p| finite(p)).map_or(10.0, |p| p.horizon)
-                }
+                None => hjr::app::verify_dir::default_horizon(&dir)?,
             };
             if !(horizon.is_finite() && horizon > 0.0) {
                 return Err(hjr::Error::input("--horizon", format!("expected seconds > 0, got {horizon}")));

@@ -833,8 +833,15 @@ fn every_command_of_the_readme_and_the_guide_runs() {
         for command in commands {
             let words = shell_words(&command);
             let args: Vec<&str> = match words.iter().map(String::as_str).collect::<Vec<_>>()[..] {
-                ["cargo", "test", "--workspace"] => {
+                ["cargo", "test", "--workspace"] | [".ci/run"] => {
                     assert!(ci.lines().any(|l| l.trim() == "cargo test --workspace"), ".ci/run");
+                    continue;
+                }
+                ["python3", "-m", "venv", ..] | [".venv/bin/pip", "install", ..] => {
+                    // The Python install (minutes: it builds the core). `.ci/run` builds the
+                    // same package with `maturin develop` and runs its tests, the README's
+                    // quick start among them.
+                    assert!(root.join("plugins/hjr-py/pyproject.toml").exists(), "{command}");
                     continue;
                 }
                 ["cargo", "run", "--release", "--example", name, ..] => {
