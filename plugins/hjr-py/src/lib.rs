@@ -416,6 +416,91 @@ fn verify(
     serde_json::to_string(&report).map_err(|e| input("verify", e.to_string()))
 }
 
+/// A Gaussian process fitted to measured disturbances (as `hjr gp fit` fits it).
+#[pyclass(module = "hjr._hjr", frozen)]
+struct Gp {
+    gp: Arc<hjr::gp::GaussianProcess>,
+    confidence: f64,
+    inputs: usize,
+    /// What `hjr gp fit` writes to `gp.json`: hyper-parameters, log marginal likelihood, counts.
+    #[pyo3(get)]
+    report_json: String,
+}
+
+/// Fits a GP to the samples of `data` (a CSV: state columns, then `d`, optionally `d_var`)
+/// over the state columns `inputs`.
+#[pyfunction]
+#[pyo3(signature = (data, inputs, confidence = 3.0, covariance = "squared_exponential", mean = "zero", restarts = 4, seed = 0, max_samples = 2000))]
+#[allow(clippy::too_many_arguments)]
+fn gp_fit(
+    py: Python<'_>,
+    data: PathBuf,
+    inputs: Vec<usize>,
+    confidence: f64,
+    covariance: &str,
+    mean: &str,
+    restarts: usize,
+    seed: u64,
+    max_samples: usize,
+) -> PyResult<Gp> {
+    use hjr::gp::{GaussianProcess, Settings, Table};
+    let named = |key: &str, value: &str, choices: &str| -> PyResult<serde_json::Value> {
+        let v = serde_json::Value::String(value.to_string());
+        if choices.split(", ").any(|c| c == value) {
+            Ok(v)
+        } else {
+            Err(input(key, format!("expected one of {choices}, got `{value}`")))
+        }
+    };
+    let settings = Settings {
+        covariance: serde_json::from_value(named("covariance", covariance, "squared_exponential, matern52")?)
+            .map_err(|e| input("covariance", e.to_string()))?,
+        mean: serde_json::from_value(named("mean", mean, "zero, constant")?)
+            .map_err(|e| input("mean", e.to_string()))?,
+        confidence,
+        restarts,
+        max_samples,
+        seed,
+        ..Settings::default()
+    };
+    settings.validate().map_err(raise)?;
+    let table = Table::read(&data).map_err(raise)?;
+    let samples = table.samples(&inputs, "inputs").map_err(raise)?;
+    let clock = std::time::Instant::now();
+    let gp = py.allow_threads(|| GaussianProcess::fit(&samples, settings.clone())).map_err(raise)?;
+    let report = serde_json::json!({
+        "inputs": inputs,
+        "input_columns": inputs.iter().map(|&k| table.state_columns[k].clone()).collect::<Vec<_>>(),
+        "covariance": settings.covariance,
+        "mean": settings.mean,
+        "confidence": confidence,
+        "hyper": gp.hyper,
+        "log_marginal": gp.log_marginal,
+        "samples_total": samples.len(),
+        "samples": gp.samples().len(),
+        "fit_seconds": clock.elapsed().as_secs_f64(),
+    });
+    Ok(Gp { gp: Arc::new(gp), confidence, inputs: inputs.len(), report_json: report.to_string() })
+}
+
+#[pymethods]
+impl Gp {
+    /// `(mean, std, lo, hi)` at points `(k,)` or `(n, k)` of the GP's inputs: the posterior
+    /// mean, the predictive std of a new measurement, and `mean ∓ confidence·std`.
+    fn predict<'py>(&self, py: Python<'py>, x: PyReadonlyArrayDyn<'py, f64>) -> PyResult<Vec<Py<PyAny>>> {
+        let (xs, _) = rows(&x, self.inputs, "x")?;
+        let predictions = py.allow_threads(|| self.gp.predict_batch(xs));
+        let mut columns: Vec<Vec<f64>> = (0..4).map(|_| Vec::with_capacity(predictions.len())).collect();
+        for p in &predictions {
+            let (lo, hi) = p.bounds(self.confidence);
+            for (c, v) in columns.iter_mut().zip([p.mean, p.std, lo, hi]) {
+                c.push(v);
+            }
+        }
+        Ok(columns.into_iter().map(|c| c.into_pyarray(py).into_any().unbind()).collect())
+    }
+}
+
 /// The package's version.
 #[pyfunction]
 fn version() -> &'static str {
@@ -428,6 +513,8 @@ fn _hjr(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<Problem>()?;
     m.add_class::<Solution>()?;
     m.add_class::<SafetyFilter>()?;
+    m.add_class::<Gp>()?;
+    m.add_function(wrap_pyfunction!(gp_fit, m)?)?;
     m.add_function(wrap_pyfunction!(solve_to, m)?)?;
     m.add_function(wrap_pyfunction!(load, m)?)?;
     m.add_function(wrap_pyfunction!(verify, m)?)?;

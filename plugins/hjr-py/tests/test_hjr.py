@@ -194,3 +194,28 @@ def test_the_example_agent_trains_under_the_filter_without_a_violation(capsys):
     spec.loader.exec_module(agent)
     assert agent.main(["--iterations", "2", "--population", "4", "--episode", "500"]) == 0
     assert "cem: 0 violations in 4500 steps" in capsys.readouterr().out
+
+
+def test_a_fitted_bound_is_what_a_later_solve_learns():
+    # The downdraft data of quad2d_gp.toml, fitted from Python, then solved with that bound:
+    # the same values as the shipped config that names the file directly.
+    import csv
+
+    rows = list(csv.DictReader(open(ROOT / "examples/data/wind_altitude.csv")))
+    z = np.array([float(r["z"]) for r in rows])
+    d = np.array([float(r["d"]) for r in rows])
+    shipped = hjr.solve(CONFIGS / "quad2d_gp.toml")
+    table = shipped.report["problems"][0]
+    bound = hjr.gp_fit(z, d, inputs=[0], prior=([-0.3], [0.3]), min_width=0.1)
+    assert bound.log_marginal == pytest.approx(bound.report["log_marginal"]) and len(bound.hyper["lengths"]) == 1
+    p = bound.predict(np.array([[1.5], [0.4]]))
+    assert p["lo"][0] < -1.0 and p["lo"][0] < p["mean"][0] < p["hi"][0]  # the downdraft at 1.5 m
+    assert p["lo"][1] < 0.0 < p["hi"][1]  # calm near the floor
+    again = hjr.solve(CONFIGS / "quad2d_gp.toml", disturbance=bound)
+    assert np.array_equal(again.values, shipped.values), table
+    with pytest.raises(hjr.HjrError) as e:
+        hjr.gp_fit(z, d[:-1])
+    assert e.value.key == "x"
+    with pytest.raises(hjr.HjrError) as e:
+        hjr.gp_fit(z, d, covariance="rbf")
+    assert e.value.key == "covariance"

@@ -28,7 +28,8 @@ import numpy as np
 from . import _hjr
 from ._hjr import HjrError
 
-__all__ = ["HjrError", "Solution", "Problem", "SafetyFilter", "solve", "load", "verify", "toml_dumps"]
+__all__ = ["HjrError", "Solution", "Problem", "SafetyFilter", "GaussianProcessBound", "solve", "load", "verify",
+           "gp_fit", "toml_dumps"]
 __version__ = _hjr.version()
 
 Config = Union[str, "os.PathLike[str]", Mapping[str, Any]]
@@ -88,8 +89,12 @@ def toml_dumps(config: Mapping[str, Any]) -> str:
 
 
 def _overrides(overrides: Mapping[str, Any]) -> list:
-    """`grid__shape=[51, 51]` or `{"grid.shape": [51, 51]}` as `--set` strings."""
-    return [f"{k.replace('__', '.')}={_toml_value(v, k)}" for k, v in overrides.items()]
+    """`grid__shape=[51, 51]` or `{"grid.shape": [51, 51]}` as `--set` strings (a fitted
+    `GaussianProcessBound` as its `[disturbance]` table)."""
+    def value(v):
+        return v.table if isinstance(v, GaussianProcessBound) else v
+
+    return [f"{k.replace('__', '.')}={_toml_value(value(v), k)}" for k, v in overrides.items()]
 
 
 class Problem:
@@ -288,3 +293,78 @@ def verify(solution: Union[Solution, str, "os.PathLike[str]"], samples: int = 10
     dir = solution.dir if isinstance(solution, Solution) else os.fspath(solution)
     return json.loads(_hjr.verify(dir, name, int(samples), horizon, disturbance, float(margin), int(seed),
                                   float(control_period)))
+
+
+class GaussianProcessBound:
+    """A Gaussian process fitted to measured disturbances, and the `[disturbance]` table that
+    makes a later solve learn the same bound: `hjr.solve(config, disturbance=bound)`.
+
+    The samples live in `data_file` (a CSV a solve reads again, with the same seed: the same
+    fit); a temporary one is removed with this object, so keep the object (or pass
+    `data_file=`) while solutions of it are loaded or filtered.
+    """
+
+    def __init__(self, inner, table: dict, data_file: str):
+        self._inner = inner
+        self.table = table
+        self.data_file = data_file
+        self.report: dict = json.loads(inner.report_json)
+
+    @property
+    def hyper(self) -> dict:
+        """Signal variance, length scales, noise variance and mean, as fitted."""
+        return self.report["hyper"]
+
+    @property
+    def log_marginal(self) -> float:
+        return self.report["log_marginal"]
+
+    def predict(self, x) -> dict:
+        """`mean`, `std`, `lo`, `hi` at points `(k,)` or `(n, k)` of the GP's inputs."""
+        x = np.ascontiguousarray(x, dtype=np.float64)
+        mean, std, lo, hi = self._inner.predict(x)
+        return {"mean": mean, "std": std, "lo": lo, "hi": hi}
+
+
+def gp_fit(x, d, inputs: Optional[Sequence[int]] = None, prior: Optional[Sequence[Sequence[float]]] = None,
+           confidence: float = 3.0, min_width: float = 0.0, covariance: str = "squared_exponential",
+           mean: str = "zero", restarts: int = 4, seed: int = 0, max_samples: int = 2000, d_var=None,
+           data_file: Optional[str] = None, **options: Any) -> GaussianProcessBound:
+    """Fits a GP to disturbances `d` (n,) measured at states `x` (n, k), as `hjr gp fit` does.
+
+    `inputs` are the model's state indices the columns of `x` are (default 0..k-1); `prior` is
+    `(lo, hi)`, the bound where the data do not reach (required by a solve); further
+    `[disturbance]` keys (`support_margin`, `support`, ...) pass through `options`.
+    """
+    x = np.asarray(x, dtype=np.float64)
+    d = np.asarray(d, dtype=np.float64).reshape(-1)
+    if x.ndim == 1:
+        x = x[:, None]
+    if x.ndim != 2 or x.shape[0] != d.shape[0] or x.shape[0] == 0:
+        raise _error("x", f"expected one row of states per disturbance, got x {x.shape} and d {d.shape}")
+    inputs = list(range(x.shape[1])) if inputs is None else [int(k) for k in inputs]
+    if len(inputs) != x.shape[1] or len(set(inputs)) != len(inputs) or min(inputs) < 0:
+        raise _error("inputs", f"expected {x.shape[1]} different state indices, got {inputs}")
+    width = max(inputs) + 1
+    columns = np.zeros((x.shape[0], width))
+    columns[:, inputs] = x
+    keep = None
+    if data_file is None:
+        keep = tempfile.mkdtemp(prefix="hjr-gp-")
+        data_file = os.path.join(keep, "samples.csv")
+    header = [f"x{k}" for k in range(width)] + ["d"] + (["d_var"] if d_var is not None else [])
+    body = [columns, d[:, None]] + ([np.asarray(d_var, dtype=np.float64).reshape(-1, 1)] if d_var is not None else [])
+    np.savetxt(data_file, np.hstack(body), delimiter=",", header=",".join(header), comments="", fmt="%.17g")
+    inner = _hjr.gp_fit(data_file, inputs, float(confidence), covariance, mean, int(restarts), int(seed),
+                        int(max_samples))
+    table = {"type": "GaussianProcess", "data": os.path.abspath(data_file), "inputs": inputs,
+             "confidence": float(confidence), "min_width": float(min_width), "covariance": covariance,
+             "mean": mean, "restarts": int(restarts), "seed": int(seed), "max_samples": int(max_samples)}
+    if prior is not None:
+        lo, hi = prior
+        table["prior"] = {"lo": list(np.atleast_1d(lo).astype(float)), "hi": list(np.atleast_1d(hi).astype(float))}
+    table.update(options)
+    bound = GaussianProcessBound(inner, table, data_file)
+    if keep is not None:
+        weakref.finalize(bound, shutil.rmtree, keep, True)
+    return bound

@@ -38,6 +38,20 @@ class SafetyFilter:
         self, x: np.ndarray, u_nominal: np.ndarray, level: float = 0.0
     ) -> Tuple[np.ndarray, Union[bool, np.ndarray], Union[float, np.ndarray]]: ...
 
+class Gp:
+    report_json: str
+    def predict(self, x: np.ndarray) -> list[np.ndarray]: ...
+
+def gp_fit(
+    data: Union[str, PathLike[str]],
+    inputs: list[int],
+    confidence: float = 3.0,
+    covariance: str = "squared_exponential",
+    mean: str = "zero",
+    restarts: int = 4,
+    seed: int = 0,
+    max_samples: int = 2000,
+) -> Gp: ...
 def solve_to(text: str, source: str, overrides: list[str], out: Union[str, PathLike[str]]) -> str: ...
 def load(dir: Union[str, PathLike[str]]) -> Solution: ...
 def verify(
