@@ -4,7 +4,7 @@
 //! wind component measured against its subsystem's live bound, and each subsystem's safe set
 //! size with every update's request, landing or failure.
 
-use crate::learn_plot::{draw_atomically, value_range, Drawn};
+use crate::learn_plot::{draw_atomically, value_range, Chart, Drawn};
 use hjr::app::output::write_atomically;
 use hjr::{Error, Result};
 use hjr_learn::quad10d::{Outcome, Quad10DConfig, Step, UpdateRow};
@@ -259,12 +259,6 @@ fn per_axis(root: &DrawingArea<BitMapBackend, plotters::coord::Shift>, name: &st
     Ok(())
 }
 
-type Chart<'a, 'b> = ChartContext<
-    'a,
-    BitMapBackend<'b>,
-    Cartesian2d<plotters::coord::types::RangedCoordf64, plotters::coord::types::RangedCoordf64>,
->;
-
 const WIND: RGBColor = RGBColor(200, 120, 0);
 
 fn wind_start<'a, 'b: 'a>(chart: &mut Chart<'a, 'b>, o: &Outcome, (lo, hi): (f64, f64)) -> Drawn {
@@ -276,14 +270,7 @@ fn wind_start<'a, 'b: 'a>(chart: &mut Chart<'a, 'b>, o: &Outcome, (lo, hi): (f64
 }
 
 fn legend<'a, 'b: 'a>(chart: &mut Chart<'a, 'b>) -> Drawn {
-    chart
-        .configure_series_labels()
-        .position(SeriesLabelPosition::UpperRight)
-        .background_style(WHITE.mix(0.85))
-        .border_style(BLACK)
-        .label_font(("sans-serif", 12))
-        .draw()?;
-    Ok(())
+    crate::learn_plot::legend_sized(chart, 12)
 }
 
 /// Each wind component measured against its subsystem's live bound, then the subsystems'

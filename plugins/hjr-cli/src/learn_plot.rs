@@ -168,17 +168,22 @@ fn context<'a, 'b: 'a>(chart: &mut Chart<'a, 'b>, steps: &[&Step], run: &Run, (l
 }
 
 /// A panel's chart: time (or altitude) against a value.
-type Chart<'a, 'b> = ChartContext<'a, BitMapBackend<'b>, Cartesian2d<RangedCoordf64, RangedCoordf64>>;
+pub(crate) type Chart<'a, 'b> = ChartContext<'a, BitMapBackend<'b>, Cartesian2d<RangedCoordf64, RangedCoordf64>>;
 
-fn legend<'a, 'b: 'a>(chart: &mut Chart<'a, 'b>) -> Drawn {
+/// A panel's legend, upper right, in `size`-point type.
+pub(crate) fn legend_sized<'a, 'b: 'a>(chart: &mut Chart<'a, 'b>, size: u32) -> Drawn {
     chart
         .configure_series_labels()
         .position(SeriesLabelPosition::UpperRight)
         .background_style(WHITE.mix(0.85))
         .border_style(BLACK)
-        .label_font(("sans-serif", 13))
+        .label_font(("sans-serif", size))
         .draw()?;
     Ok(())
+}
+
+fn legend<'a, 'b: 'a>(chart: &mut Chart<'a, 'b>) -> Drawn {
+    legend_sized(chart, 13)
 }
 
 fn altitude_panel(area: &DrawingArea<BitMapBackend, plotters::coord::Shift>, steps: &[&Step], run: &Run) -> Drawn {
