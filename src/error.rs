@@ -13,6 +13,9 @@ pub enum ErrorKind {
     Io,
     /// The numerics broke down (NaN in the value function, an empty set where one is needed).
     Numerical,
+    /// The disturbance bound leaves no safe set: a viability solve came out empty (every node
+    /// unsafe), so no input keeps the state in the constraint set against that bound.
+    NoSafeSet,
 }
 
 /// An error with the config key path (or file) it concerns and a human message.
@@ -40,6 +43,11 @@ impl Error {
         Error { kind: ErrorKind::Numerical, key: String::new(), message: message.into() }
     }
 
+    /// A bound under which no safe set exists ([`ErrorKind::NoSafeSet`]).
+    pub fn no_safe_set(message: impl Into<String>) -> Self {
+        Error { kind: ErrorKind::NoSafeSet, key: String::new(), message: message.into() }
+    }
+
     /// Re-roots the key under `prefix` (`lo` inside `grid` becomes `grid.lo`).
     pub fn under(mut self, prefix: &str) -> Self {
         if !prefix.is_empty() {
@@ -52,7 +60,7 @@ impl Error {
     pub fn exit_code(&self) -> i32 {
         match self.kind {
             ErrorKind::Input | ErrorKind::Io => 2,
-            ErrorKind::Numerical => 1,
+            ErrorKind::Numerical | ErrorKind::NoSafeSet => 1,
         }
     }
 }

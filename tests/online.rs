@@ -423,3 +423,23 @@ fn relax_after_a_bound_tighter_at_some_nodes_resets_only_there_and_stays_conserv
         safe_outside(&cold, &relaxed, 0.0)
     );
 }
+
+#[test]
+fn an_update_under_a_bound_beyond_the_control_reports_no_safe_set() {
+    // quad2d's thrust nets vz' in [-3.69, 3.78] m/s²: a disturbance of ±4 beats it both ways,
+    // so no state can stay in the altitude band. The update says so, and names the bound,
+    // instead of reporting a march that did not converge.
+    let (system, problem, values) = quad2d(41);
+    let mut online = OnlineSafety::new(system, problem, values.clone(), true, OnTighter::Cold).unwrap();
+    online.compare_cold = false;
+    let storm = |_: &hjr::Problem| Ok(DisturbanceBounds::Uniform(SetShape::Box { lo: vec![-4.0], hi: vec![4.0] }));
+    assert!(online.request("contraction", storm));
+    match &settle(&mut online)[..] {
+        [Event::Failed { error, .. }] => {
+            assert_eq!(error.kind, hjr::ErrorKind::NoSafeSet, "{error}");
+            assert!(error.message.contains("no safe set") && error.message.contains("d in [-4.000, 4.000]"), "{error}");
+        }
+        other => panic!("expected an update reporting no safe set, got {other:?}"),
+    }
+    assert_eq!((online.live().version, &online.live().values), (0, &values));
+}

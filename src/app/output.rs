@@ -179,6 +179,10 @@ pub struct ProblemReport {
     /// set depends on the extrapolation beyond the grid, not on the dynamics (grow the grid).
     #[serde(default)]
     pub touches_boundary: Vec<String>,
+    /// A viability solve whose set came out empty: the bound leaves no safe set (with the
+    /// bound's extremes).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub no_safe_set: Option<String>,
     /// Every face the set reached at some step of the march, and when it first did. A forward
     /// set or tube that reached a face lost what left through it: it is no outer bound.
     #[serde(default)]
@@ -390,6 +394,9 @@ impl ProblemReport {
             times_file: None,
             axis_files: Vec::new(),
             touches_boundary,
+            no_safe_set: (problem.mode == crate::solve::problem::Mode::Viability && outcome.safe_fraction == 0.0).then(
+                || format!("no safe set under this bound: every node is unsafe ({})", problem.disturbance.extremes()),
+            ),
             outer_bound: forward.then_some(face_contacts.is_empty() && outcome.dilated_cells > 0 && validated_outer),
             face_contacts,
             dilated_cells: outcome.dilated_cells,

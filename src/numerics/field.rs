@@ -98,6 +98,30 @@ impl DisturbanceBounds {
         }
     }
 
+    /// The bound's extremes over the grid, per component, for messages: `d0 in [lo, hi]`.
+    pub fn extremes(&self) -> String {
+        let hull = self.hull();
+        let dim = hull.dim();
+        if dim == 0 {
+            return "no disturbance".to_string();
+        }
+        let range = |j: usize| {
+            let mut e = vec![0.0; dim];
+            e[j] = 1.0;
+            let hi = hull.support_value(&e);
+            e[j] = -1.0;
+            (-hull.support_value(&e), hi)
+        };
+        (0..dim)
+            .map(|j| {
+                let (lo, hi) = range(j);
+                let name = if dim == 1 { "d".to_string() } else { format!("d{j}") };
+                format!("{name} in [{lo:.3}, {hi:.3}]")
+            })
+            .collect::<Vec<_>>()
+            .join(", ")
+    }
+
     /// A set holding the bound at every node (the bound itself when uniform).
     pub fn hull(&self) -> SetShape {
         match self {

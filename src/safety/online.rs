@@ -351,6 +351,17 @@ where
     let solve_clock = Instant::now();
     let from = start.as_ref().map(Prepared::start);
     let outcome = system.solve_from(&problem, from, &mut Silent)?;
+    // Every node unsafe: the march only grows V, so the set of every longer horizon is empty
+    // too. The bound leaves no safe set, which is not a convergence failure.
+    if problem.mode == crate::solve::problem::Mode::Viability && outcome.safe_fraction == 0.0 {
+        return Err(Error::no_safe_set(format!(
+            "no safe set under this bound: every node is unsafe by {:.3} s of horizon ({} steps); the bound reaches {} \
+             (more than the control can reject somewhere the state must pass)",
+            outcome.horizon,
+            outcome.steps,
+            problem.disturbance.extremes()
+        )));
+    }
     // Stopped by the horizon, a viability march lies between the old fixed point and the new
     // one: its set may be larger than the new bound allows. It is not swapped in; the value
     // function in force stays, and so does a contracted level.

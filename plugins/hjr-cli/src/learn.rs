@@ -83,11 +83,18 @@ pub fn run(config: &Path, out: &Path, seed: Option<u64>, set: &[String], quiet: 
             config.filter.margin, s.margin_needed, s.violations
         );
     }
-    if s.failed_updates > 0 {
+    if let Some(at) = s.first_no_safe_set_at {
+        eprintln!(
+            "warning: the learned bound leaves NO SAFE SET: {} updates came back empty, the first at t = {at:.2} s \
+             (updates.csv: why); the filter flew on the value function in force, whose guarantee those data break",
+            s.no_safe_set_updates
+        );
+    }
+    if s.failed_updates > s.no_safe_set_updates {
         eprintln!(
             "note: {} updates failed (e.g. did not converge by solve.horizon: their sets could be too large) and were \
              not used; the value function in force stayed, and so did a contracted level (updates.csv)",
-            s.failed_updates
+            s.failed_updates - s.no_safe_set_updates
         );
     }
     if s.pinned_samples_max > 0 {
@@ -104,7 +111,18 @@ pub fn run(config: &Path, out: &Path, seed: Option<u64>, set: &[String], quiet: 
             s.released_uncovered
         );
     }
-    Ok(())
+    check_violations(s.violations, s.first_violation_at, config.run.expect_violations)
+}
+
+/// A run with violations fails (exit 1, its outputs written) unless its config expects them.
+pub(crate) fn check_violations(violations: usize, first: Option<f64>, expected: bool) -> Result<()> {
+    match first {
+        Some(at) if violations > 0 && !expected => Err(Error::numerical(format!(
+            "{violations} control steps ended outside the constraint set, the first at t = {at:.2} s (the outputs \
+             are written); set run.expect_violations = true for a study that expects them"
+        ))),
+        _ => Ok(()),
+    }
 }
 
 fn write_log(w: &mut dyn Write, steps: &[Step]) -> std::io::Result<()> {
@@ -153,4 +171,19 @@ fn write_updates(w: &mut dyn Write, updates: &[UpdateRow]) -> std::io::Result<()
         )?;
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::check_violations;
+
+    #[test]
+    fn a_run_with_violations_fails_unless_its_config_expects_them() {
+        let e = check_violations(5, Some(1.234), false).unwrap_err();
+        assert_eq!(e.exit_code(), 1);
+        assert!(e.message.contains("5 control steps") && e.message.contains("t = 1.23 s"), "{e}");
+        assert!(e.message.contains("run.expect_violations = true"), "{e}");
+        assert!(check_violations(5, Some(1.234), true).is_ok());
+        assert!(check_violations(0, None, false).is_ok());
+    }
 }

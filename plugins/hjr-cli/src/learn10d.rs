@@ -86,14 +86,22 @@ pub fn run(config: &Quad10DConfig, out: &Path, quiet: bool) -> Result<()> {
             s.pinned_samples_max, config.learning.max_samples
         );
     }
-    if s.failed_updates > 0 {
+    if let Some(at) = s.first_no_safe_set_at {
+        eprintln!(
+            "warning: the learned bound leaves NO SAFE SET: {} subsystem updates came back empty, the first at t = \
+             {at:.2} s (updates.csv: why); the filters flew on the value functions in force, whose guarantee those \
+             data break",
+            s.no_safe_set_updates
+        );
+    }
+    if s.failed_updates > s.no_safe_set_updates {
         eprintln!(
             "note: {} subsystem updates failed (e.g. did not converge by solve.horizon: their sets could be too large) \
              and were not used; the value functions in force stayed, and so did contracted levels (updates.csv)",
-            s.failed_updates
+            s.failed_updates - s.no_safe_set_updates
         );
     }
-    Ok(())
+    crate::learn::check_violations(s.violations, s.first_violation_at, config.run.expect_violations)
 }
 
 fn write_log(w: &mut dyn Write, steps: &[Step]) -> std::io::Result<()> {
@@ -424,6 +432,7 @@ mod tests {
             steps: 20,
             safe_fraction: if failed { f64::NAN } else { 0.18 },
             failed,
+            no_safe_set: failed,
             why: if failed { "the set came out empty".into() } else { String::new() },
             data: Vec::new(),
             pinned: 0,

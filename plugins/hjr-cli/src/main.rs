@@ -181,6 +181,13 @@ fn run(cli: Cli) -> hjr::Result<()> {
             let report = hjr::app::run::solve_file(&config, &set, &out, warm_start.as_deref(), &mut observer)?;
             observer.finish();
             for p in &report.problems {
+                if let Some(why) = &p.no_safe_set {
+                    eprintln!(
+                        "warning: {}: {why}: no input keeps the state in the constraint set against it; narrow the \
+                         bound, add control authority or widen the constraint",
+                        p.name
+                    );
+                }
                 // Always on stderr, --quiet or not: the set there is the extrapolation's.
                 if !p.touches_boundary.is_empty() {
                     eprintln!(

@@ -89,6 +89,10 @@ pub struct Run {
     /// The altitude and speed the vehicle starts at.
     #[serde(default = "start")]
     pub start: [f64; 2],
+    /// A study that expects violations (a wind stronger than the control): `hjr learn` then
+    /// exits 0 with them; otherwise a run with violations exits 1.
+    #[serde(default)]
+    pub expect_violations: bool,
 }
 
 fn hundredth() -> f64 {

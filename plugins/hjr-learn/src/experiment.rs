@@ -75,6 +75,13 @@ pub struct UpdateRow {
 pub struct Summary {
     /// Control steps that ended outside the constraint set.
     pub violations: usize,
+    /// When the first control step that ended outside the constraint set ended (none: no
+    /// violation).
+    pub first_violation_at: Option<f64>,
+    /// Updates whose set came out empty (the learned bound left no safe set), and when the
+    /// first of them ended.
+    pub no_safe_set_updates: usize,
+    pub first_no_safe_set_at: Option<f64>,
     pub override_fraction_first_tenth: f64,
     pub override_fraction_last_tenth: f64,
     /// Tracking RMSE over the first and last tenth of training (before the wind shift).
@@ -385,6 +392,7 @@ pub fn run(config: &LearnConfig, progress: &mut dyn FnMut(f64, f64)) -> Result<O
     let refit_stride = ((learning.refit_every / dt).round() as usize).max(1);
     let mut x = run.start.to_vec();
     let mut violations = 0;
+    let mut first_violation: Option<f64> = None;
     let hyper: HyperStore = Arc::new(Mutex::new(None));
     for k in 0..periods {
         let t = k as f64 * dt;
@@ -430,7 +438,10 @@ pub fn run(config: &LearnConfig, progress: &mut dyn FnMut(f64, f64)) -> Result<O
         if !x.iter().all(|v| v.is_finite()) {
             return Err(Error::numerical("the simulated state left the representable range"));
         }
-        violations += (shape.value(&x) > 0.0) as usize;
+        if shape.value(&x) > 0.0 {
+            violations += 1;
+            first_violation.get_or_insert(t + dt);
+        }
         let d_meas = meter.push(&system, &before, &filtered.u, &x, dt)?[0];
         let mid: Vec<f64> = before.iter().zip(&x).map(|(a, b)| 0.5 * (a + b)).collect();
         let bound = live.problem.disturbance.at_point(&live.problem.grid, &mid);
@@ -521,8 +532,9 @@ pub fn run(config: &LearnConfig, progress: &mut dyn FnMut(f64, f64)) -> Result<O
         ledger.record(event, run.duration);
     }
     ledger.pinned_most = samples.pinned_most();
-    let summary =
+    let mut summary =
         summarize(&log, wind.shift_time, violations, &ledger, contractions, needed, wall.elapsed().as_secs_f64());
+    summary.first_violation_at = first_violation;
     let inside: Vec<f64> = (0..=2000)
         .map(|i| problem.grid.lo()[0] + (problem.grid.hi()[0] - problem.grid.lo()[0]) * i as f64 / 2000.0)
         .filter(|&z| shape.value(&[z, 0.0]) <= 0.0)
@@ -542,6 +554,9 @@ struct Ledger {
     warm: Vec<f64>,
     cold: Vec<f64>,
     failed: usize,
+    /// Failed updates whose set came out empty, and when the first of them ended.
+    no_safe_set: usize,
+    first_no_safe_set: Option<f64>,
     /// Measurements outside the old bound that a landing's release left outside the new one.
     released_uncovered: usize,
     pinned_most: usize,
@@ -562,6 +577,10 @@ impl Ledger {
             }
             Event::Failed { trigger, error } => {
                 self.failed += 1;
+                if error.kind == hjr::ErrorKind::NoSafeSet {
+                    self.no_safe_set += 1;
+                    self.first_no_safe_set.get_or_insert(t);
+                }
                 (trigger, 0.0, "failed", 0, f64::NAN, error.to_string())
             }
         };
@@ -624,6 +643,9 @@ fn summarize(
         update_latency_median: median,
         updates: ledger.warm.len(),
         failed_updates: ledger.failed,
+        no_safe_set_updates: ledger.no_safe_set,
+        first_no_safe_set_at: ledger.first_no_safe_set,
+        first_violation_at: None,
         contractions,
         released_uncovered: ledger.released_uncovered,
         pinned_samples_max: ledger.pinned_most,

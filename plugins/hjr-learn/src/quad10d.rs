@@ -141,6 +141,9 @@ pub struct Run {
     pub clock: Clock,
     #[serde(default = "four")]
     pub substeps: usize,
+    /// A study that expects violations: `hjr learn` then exits 0 with them.
+    #[serde(default)]
+    pub expect_violations: bool,
 }
 
 fn hundredth() -> f64 {
@@ -346,6 +349,8 @@ pub struct UpdateRow {
     pub steps: usize,
     pub safe_fraction: f64,
     pub failed: bool,
+    /// A failed update whose set came out empty: the learned bound leaves no safe set.
+    pub no_safe_set: bool,
     /// Why a failed update failed (empty otherwise).
     pub why: String,
     /// The indices (among all measurements sampled) of the samples the update's GPs were
@@ -377,6 +382,12 @@ pub struct Summary {
     pub update_seconds_max: f64,
     pub updates: usize,
     pub failed_updates: usize,
+    /// Subsystem updates whose set came out empty (the learned bound left that subsystem no
+    /// safe set), and when the first of them was found.
+    pub no_safe_set_updates: usize,
+    pub first_no_safe_set_at: Option<f64>,
+    /// When the first control step that ended outside the constraint set ended.
+    pub first_violation_at: Option<f64>,
     /// Subsystem updates whose bound had not moved at any node: the value in force was
     /// already their fixed point, so they landed without a solver step.
     pub unmoved_updates: usize,
@@ -771,6 +782,7 @@ pub fn run(config: &Quad10DConfig, progress: &mut dyn FnMut(f64, f64)) -> Result
     let refit_stride = ((learning.refit_every / dt).round() as usize).max(1);
     let (mut log, mut rows): (Vec<Step>, Vec<UpdateRow>) = (Vec::with_capacity(periods), Vec::new());
     let mut violations = 0;
+    let mut first_violation: Option<f64> = None;
     let mut round_seconds: Vec<f64> = Vec::new();
     let mut live_shares: Vec<LiveShare> = parts.iter().map(|p| LiveShare::of(&p.sub.name, &p.live, 0.0)).collect();
     for k in 0..periods {
@@ -825,7 +837,10 @@ pub fn run(config: &Quad10DConfig, progress: &mut dyn FnMut(f64, f64)) -> Result
         if !x.iter().all(|v| v.is_finite()) {
             return Err(Error::numerical("the simulated state left the representable range"));
         }
-        violations += (shape.value(&x) > 0.0) as usize;
+        if shape.value(&x) > 0.0 {
+            violations += 1;
+            first_violation.get_or_insert(t + dt);
+        }
         let d_meas = meter.push(&full, &before, &step_u, &x, dt)?;
         let mid: Vec<f64> = before.iter().zip(&x).map(|(a, b)| 0.5 * (a + b)).collect();
         // Each wind component against the live bound of the subsystem it drives.
@@ -899,6 +914,7 @@ pub fn run(config: &Quad10DConfig, progress: &mut dyn FnMut(f64, f64)) -> Result
                                 steps: r.steps,
                                 safe_fraction: r.safe_fraction,
                                 failed: false,
+                                no_safe_set: false,
                                 why: String::new(),
                                 data: snapshot.indices.clone(),
                                 pinned: snapshot.pinned,
@@ -922,6 +938,7 @@ pub fn run(config: &Quad10DConfig, progress: &mut dyn FnMut(f64, f64)) -> Result
                                 steps: 0,
                                 safe_fraction: f64::NAN,
                                 failed: true,
+                                no_safe_set: error.kind == hjr::ErrorKind::NoSafeSet,
                                 why: error.to_string(),
                                 data: Vec::new(),
                                 pinned: 0,
@@ -991,6 +1008,9 @@ pub fn run(config: &Quad10DConfig, progress: &mut dyn FnMut(f64, f64)) -> Result
         update_seconds_max: round_seconds.iter().copied().fold(f64::NAN, f64::max),
         updates: round_seconds.len(),
         failed_updates: rows.iter().filter(|r| r.failed).count(),
+        no_safe_set_updates: rows.iter().filter(|r| r.no_safe_set).count(),
+        first_no_safe_set_at: rows.iter().find(|r| r.no_safe_set).map(|r| r.t_end),
+        first_violation_at: first_violation,
         unmoved_updates: rows.iter().filter(|r| !r.failed && r.steps == 0).count(),
         landed_per_subsystem: per(&|p| p.landed),
         clock: run.clock,
