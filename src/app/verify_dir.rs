@@ -160,10 +160,7 @@ pub fn verify_dir(dir: &std::path::Path, name: Option<&str>, settings: &Settings
             .collect();
         out.push(verify_joint(&format!("{} (joint)", config.name), &full, &parts, full_shape, settings)?);
     }
-    let report = Report { solve: report_digest(dir)?, problems: out };
-    let json = serde_json::to_string_pretty(&report).map_err(|e| Error::io(dir, e))?;
-    crate::app::output::write_atomically(&dir.join("verify.json"), |w| std::io::Write::write_all(w, json.as_bytes()))?;
-    Ok(report)
+    written(dir, out)
 }
 
 /// A set the saved config must have, by its table's name.
@@ -246,7 +243,12 @@ fn verify_tube_dir(
             settings,
         )?,
     };
-    let report = Report { solve: report_digest(dir)?, problems: vec![checked] };
+    written(dir, vec![checked])
+}
+
+/// The verification of `dir`'s solve, written to `DIR/verify.json`.
+fn written(dir: &std::path::Path, problems: Vec<Verification>) -> Result<Report> {
+    let report = Report { solve: report_digest(dir)?, problems };
     let json = serde_json::to_string_pretty(&report).map_err(|e| Error::io(dir, e))?;
     crate::app::output::write_atomically(&dir.join("verify.json"), |w| std::io::Write::write_all(w, json.as_bytes()))?;
     Ok(report)

@@ -30,6 +30,18 @@ pub enum DisturbancePolicy {
 }
 
 impl DisturbancePolicy {
+    /// The policy a user names (`worst`, `random`, `gaussian`, `zero`); `key` names the option
+    /// in the refusal.
+    pub fn named(name: &str, seed: u64, key: &str) -> Result<Self> {
+        Ok(match name {
+            "worst" => DisturbancePolicy::WorstCase,
+            "random" => DisturbancePolicy::Random { seed },
+            "gaussian" => DisturbancePolicy::Gaussian { seed },
+            "zero" => DisturbancePolicy::Zero,
+            other => return Err(Error::input(key, format!("expected worst, random, gaussian or zero, got `{other}`"))),
+        })
+    }
+
     /// The same policy with its random stream (if any) reseeded.
     pub fn reseeded(self, seed: u64) -> Self {
         match self {

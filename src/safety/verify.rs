@@ -237,6 +237,20 @@ fn check_settings(settings: &Settings) -> Result<()> {
     Ok(())
 }
 
+/// The start of every check: the settings it can run with, and the mode it checks (`what`
+/// names that mode's sets in the refusal). Returns the check's clock.
+fn begin(problem: &Problem, settings: &Settings, checks: bool, what: &str) -> Result<Instant> {
+    let clock = Instant::now();
+    check_settings(settings)?;
+    if !checks {
+        return Err(Error::input(
+            "verify",
+            format!("{}: only {what} is checked here, not a {}", problem.name, problem.mode.set_words()),
+        ));
+    }
+    Ok(clock)
+}
+
 /// A set that changes with time is checked only with the value for the time left (the
 /// solve's `save_times`), and only for its horizon.
 fn check_time_varying(problem: &Problem, schedule: &Option<Schedule>, settings: &Settings) -> Result<()> {
@@ -297,14 +311,8 @@ pub fn verify(
     schedule: Option<Schedule>,
     settings: &Settings,
 ) -> Result<Verification> {
-    let clock = Instant::now();
-    check_settings(settings)?;
-    if problem.mode != crate::solve::problem::Mode::Viability {
-        return Err(Error::input(
-            "verify",
-            format!("only viability problems have a safe set to check, not {}", problem.mode.name()),
-        ));
-    }
+    let viability = problem.mode == crate::solve::problem::Mode::Viability;
+    let clock = begin(problem, settings, viability, "a safe set (viability)")?;
     check_time_varying(problem, &schedule, settings)?;
     let controller = SafetyController::following(system, problem, values, schedule)?;
     let time_indexed = controller.schedule.is_some();
@@ -396,11 +404,7 @@ pub fn verify_avoid(
     settings: &Settings,
 ) -> Result<Verification> {
     use crate::solve::problem::Mode;
-    let clock = Instant::now();
-    check_settings(settings)?;
-    if problem.mode != Mode::Avoid {
-        return Err(Error::input("verify", format!("{}: only an avoid tube is checked here", problem.name)));
-    }
+    let clock = begin(problem, settings, problem.mode == Mode::Avoid, "an avoid tube")?;
     check_within_horizon(problem, settings)?;
     check_time_varying(problem, &schedule, settings)?;
     let controller = SafetyController::following(system, problem, values, schedule)?;
@@ -473,14 +477,8 @@ pub fn verify_reach(
     settings: &Settings,
 ) -> Result<Verification> {
     use crate::solve::problem::Mode;
-    let clock = Instant::now();
-    check_settings(settings)?;
-    if !matches!(problem.mode, Mode::Reach | Mode::ReachAvoid) {
-        return Err(Error::input(
-            "verify",
-            format!("{}: only a reach or reach-avoid set is checked here", problem.name),
-        ));
-    }
+    let reach = matches!(problem.mode, Mode::Reach | Mode::ReachAvoid);
+    let clock = begin(problem, settings, reach, "a reach or reach-avoid set")?;
     check_time_varying(problem, &schedule, settings)?;
     let controller = SafetyController::following(system, problem, values, schedule)?;
     let time_indexed = controller.schedule.is_some();
@@ -553,11 +551,7 @@ pub fn verify_forward(
 ) -> Result<Verification> {
     use crate::numerics::hamiltonian::{Goal, Players};
     use crate::solve::problem::Mode;
-    let clock = Instant::now();
-    check_settings(settings)?;
-    if !problem.mode.forward() {
-        return Err(Error::input("verify", format!("{}: only a forward set or tube is checked here", problem.name)));
-    }
+    let clock = begin(problem, settings, problem.mode.forward(), "a forward set or tube")?;
     let horizon = problem.stop.horizon;
     let ticks = (settings.horizon / settings.control_period).round();
     if (ticks * settings.control_period - settings.horizon).abs() > 1e-9 * settings.horizon.max(1.0) {

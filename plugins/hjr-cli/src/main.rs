@@ -384,18 +384,7 @@ fn run(cli: Cli) -> hjr::Result<()> {
         }
         Command::Gp(command) => gp::run(&command),
         Command::Verify { dir, name, samples, horizon, disturbance, margin, seed, control_period, plot, axes, at } => {
-            let policy = match disturbance.as_str() {
-                "worst" => hjr::safety::control::DisturbancePolicy::WorstCase,
-                "random" => hjr::safety::control::DisturbancePolicy::Random { seed },
-                "gaussian" => hjr::safety::control::DisturbancePolicy::Gaussian { seed },
-                "zero" => hjr::safety::control::DisturbancePolicy::Zero,
-                other => {
-                    return Err(hjr::Error::input(
-                        "--disturbance",
-                        format!("expected worst, random, gaussian or zero, got `{other}`"),
-                    ))
-                }
-            };
+            let policy = hjr::safety::control::DisturbancePolicy::named(&disturbance, seed, "--disturbance")?;
             if samples == 0 {
                 return Err(hjr::Error::input("--samples", "expected at least 1 rollout, got 0"));
             }

@@ -376,14 +376,7 @@ fn verify(
     seed: u64,
     control_period: f64,
 ) -> PyResult<String> {
-    use hjr::safety::control::DisturbancePolicy;
-    let policy = match disturbance {
-        "worst" => DisturbancePolicy::WorstCase,
-        "random" => DisturbancePolicy::Random { seed },
-        "gaussian" => DisturbancePolicy::Gaussian { seed },
-        "zero" => DisturbancePolicy::Zero,
-        other => return Err(input("disturbance", format!("expected worst, random, gaussian or zero, got `{other}`"))),
-    };
+    let policy = hjr::safety::control::DisturbancePolicy::named(disturbance, seed, "disturbance").map_err(raise)?;
     if samples == 0 {
         return Err(input("samples", "expected at least 1 rollout, got 0"));
     }
