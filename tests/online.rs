@@ -7,6 +7,7 @@ use hjr::app::config::Config;
 use hjr::model::sets::SetShape;
 use hjr::numerics::field::{DisturbanceBounds, NodeBoxes};
 use hjr::numerics::stencil::GHOST;
+use hjr::safety::best_effort::Cause;
 use hjr::safety::online::{Event, OnlineSafety};
 use hjr::solve::warm_start::{prepare, BoundChange, BoundRecord, OnTighter, WarmStart};
 use hjr::{Error, Problem, Silent, System, Values};
@@ -435,11 +436,205 @@ fn an_update_under_a_bound_beyond_the_control_reports_no_safe_set() {
     let storm = |_: &hjr::Problem| Ok(DisturbanceBounds::Uniform(SetShape::Box { lo: vec![-4.0], hi: vec![4.0] }));
     assert!(online.request("contraction", storm));
     match &settle(&mut online)[..] {
-        [Event::Failed { error, .. }] => {
+        [Event::NoSafeSet(e)] => {
+            let error = &e.error;
             assert_eq!(error.kind, hjr::ErrorKind::NoSafeSet, "{error}");
             assert!(error.message.contains("no safe set") && error.message.contains("d in [-4.000, 4.000]"), "{error}");
+            // The march stopped at the first check with every node unsafe, well short of the
+            // horizon; no best effort was asked for, so no second march ran.
+            assert!(e.horizon < 10.0 && e.best_effort_steps == 0 && e.value.is_none(), "{}", e.horizon);
         }
-        other => panic!("expected an update reporting no safe set, got {other:?}"),
+        other => panic!("expected an update reporting no safe set, got {} events", other.len()),
     }
     assert_eq!((online.live().version, &online.live().values), (0, &values));
+}
+
+/// What one run of [`track_loop`] did.
+#[derive(Debug)]
+struct TrackRun {
+    first_violation: Option<f64>,
+    violations: usize,
+    first_no_safe_set: Option<f64>,
+    best_effort_steps: usize,
+    best_effort_from: Option<(f64, hjr::safety::best_effort::Cause)>,
+}
+
+/// A safe-learning loop on a track: `x'' = u + d`, `|u| ≤ 1`, `|x| ≤ 1`, solved for a calm
+/// `|d| ≤ 0.1`. The true wind blows right, beating the control beyond `x = 0.87`
+/// (`d = 1.5 (x − 0.2)` from 0.2, capped at 1.5), and is calm left of 0.2; at 12 s it
+/// strengthens to `5 (x − 0.2)` (beating the control beyond 0.4). A tracking controller
+/// swings the cart to ±0.95. The learner cannot localize (like a GP projected over the
+/// states a subsystem lacks): its bound is `[−0.1, 3·max d measured]` everywhere, so it
+/// leaves no safe set once the cart has met `d > 1/3` (at `x ≈ 0.42`). Updates land as soon as they are
+/// solved. Returns what happened in 30 s.
+fn track_loop(best_effort: bool) -> TrackRun {
+    use hjr::safety::best_effort::{out_of_time, BestEffort};
+    use hjr::safety::contraction::{Contraction, Release};
+    use hjr::safety::control::SafetyController;
+    use hjr::safety::filter::{Filtered, SafetyFilter};
+    let shape = ["grid.shape=[61, 61]", "disturbance.lo=[-0.1]", "disturbance.hi=[0.1]"].map(String::from);
+    let (system, problem) =
+        Config::from_toml(&common::example("double_integrator.toml"), &shape).unwrap().resolve().unwrap();
+    let initial = system.solve(&problem, None, &mut Silent).unwrap();
+    assert!(initial.converged);
+    let mut online =
+        OnlineSafety::new(system.clone(), problem, initial.values.to_f64(), true, OnTighter::Relax).unwrap();
+    online.compare_cold = false;
+    online.best_effort_margin = best_effort.then_some(0.1);
+    // At 12 s the wind right of 0.2 rises to the learned bound's worst case.
+    let wind = |x: f64, t: f64| ((if t < 12.0 { 1.5 } else { 5.0 }) * (x - 0.2)).clamp(0.0, 1.5);
+    let filter = SafetyFilter::switch(0.05);
+    let mut contraction = Contraction::default();
+    let mut effort = BestEffort::default();
+    let (dt, mut x, mut strongest) = (0.01, vec![0.0, 0.0], 0.0f64);
+    let mut run = TrackRun {
+        first_violation: None,
+        violations: 0,
+        first_no_safe_set: None,
+        best_effort_steps: 0,
+        best_effort_from: None,
+    };
+    for k in 0..3000 {
+        let t = k as f64 * dt;
+        let live = online.live();
+        let safety = SafetyController::new(&system, &live.problem, &live.values);
+        let reference = 0.95 * (std::f64::consts::TAU * t / 12.0).sin();
+        let u_perf = (4.0 * (reference - x[0]) - 3.0 * x[1]).clamp(-1.0, 1.0);
+        let filtered = match effort.input(&system, &x, &live, dt).unwrap() {
+            Some(u) => Filtered { u, overridden: true, value: safety.value(&x) },
+            None => filter.apply(&safety, contraction.level(), &x, &[u_perf]).unwrap(),
+        };
+        let d = wind(x[0], t);
+        for _ in 0..4 {
+            let h = dt / 4.0;
+            let (p, v) = (x[0], x[1]);
+            let a = |p: f64| filtered.u[0] + wind(p, t);
+            // Midpoint steps: the wind field is read where the cart is.
+            let (pm, vm) = (p + 0.5 * h * v, v + 0.5 * h * a(p));
+            x = vec![p + h * vm, v + h * a(pm)];
+        }
+        if x[0].abs() > 1.0 {
+            run.violations += 1;
+            run.first_violation.get_or_insert(t + dt);
+        }
+        if k % 5 != 0 {
+            continue;
+        }
+        strongest = strongest.max(d);
+        let bound = live.problem.disturbance.at_point(&live.problem.grid, &x);
+        let outside = contraction.observe(filtered.value, &x, &[d], &bound, 1e-9);
+        if best_effort && outside && effort.cause().is_none() && out_of_time(&system, &live, &x, &[d], 0.2, dt).unwrap()
+        {
+            effort.engage(Cause::OutOfTime, live.clone(), t);
+        }
+        if outside || k % 500 == 0 {
+            let (hi, seen) = ((3.0 * strongest).max(0.1), contraction.observed());
+            let learned =
+                move |_: &Problem| Ok(DisturbanceBounds::Uniform(SetShape::Box { lo: vec![-0.1], hi: vec![hi] }));
+            if online.request("contraction", learned) {
+                for event in settle(&mut online) {
+                    match event {
+                        Event::Swapped(_) => {
+                            let live = online.live();
+                            let landing = contraction.land(Release::Learned, 0..seen, |xs, d| {
+                                live.problem.disturbance.at_point(&live.problem.grid, xs).contains(d, 1e-9)
+                            });
+                            effort.landed(&live, landing.released);
+                        }
+                        Event::NoSafeSet(e) => {
+                            assert_eq!(e.error.kind, hjr::ErrorKind::NoSafeSet, "{}", e.error);
+                            // The best-effort value is −T_m, the worst case's time to push the
+                            // cart to within the margin 0.1 of out: from rest at 0, d = hi
+                            // against u = −1 pushes it right at hi − 1, so
+                            // T_m(0, 0) = √(2·0.9 / (hi − 1)).
+                            assert_eq!(e.value.is_some(), best_effort);
+                            if let Some(value) = &e.value {
+                                let at_rest = -value.problem.grid.interpolate(&value.values, &[0.0, 0.0]);
+                                let closed = (1.8 / (hi - 1.0)).sqrt();
+                                assert!(
+                                    (at_rest - closed).abs() < 0.05 * closed,
+                                    "T_m(0, 0) = {at_rest}, closed {closed}"
+                                );
+                                effort.engage(Cause::NoSafeSet, value.clone(), t);
+                            }
+                            run.first_no_safe_set.get_or_insert(t);
+                        }
+                        other => panic!("expected a landing or no safe set, got {other:?}"),
+                    }
+                }
+            }
+        }
+    }
+    (run.best_effort_steps, run.best_effort_from) = (effort.steps, effort.first);
+    run
+}
+
+#[test]
+fn a_loop_whose_wind_beats_the_control_reports_no_safe_set_and_best_effort_takes_over() {
+    let today = track_loop(false);
+    let effort = track_loop(true);
+    eprintln!("flying on the value in force: {today:?}\nbest effort: {effort:?}");
+    // Both runs learn that the bound leaves no safe set, at the same update, and say so
+    // (the best-effort value's closed form is checked as it arrives).
+    assert!(today.first_no_safe_set.is_some() && today.first_no_safe_set == effort.first_no_safe_set);
+    assert_eq!((today.best_effort_steps, today.best_effort_from), (0, None));
+    // Best effort takes over at the empty update and flies the rest of the run: no update
+    // with a safe set lands after it.
+    let Some((from, Cause::NoSafeSet)) = effort.best_effort_from else { panic!("{effort:?}") };
+    assert_eq!(Some(from), effort.first_no_safe_set);
+    // (It engages at the sample after step `from`'s input: every later step is best effort.)
+    assert_eq!(effort.best_effort_steps, 3000 - 1 - (from / 0.01).round() as usize, "{effort:?}");
+    // The value in force, its level contracted where the bound broke (x ≈ 0.45), holds the
+    // cart there, in the wind; when the wind rises to what the bound said it could, the cart
+    // is blown out. Best effort climbed the worst case's time to leave and had taken the
+    // cart to the calm side, where the stronger wind never reaches it.
+    let Some(blown) = today.first_violation else { panic!("expected the value in force to be blown out: {today:?}") };
+    assert!(blown > 12.0, "{today:?}");
+    assert!(effort.first_violation.map_or(true, |t| t > blown + 5.0), "best effort {effort:?} vs {today:?}");
+    assert!(effort.violations * 4 < today.violations, "{effort:?} vs {today:?}");
+}
+
+#[test]
+fn out_of_time_forecasts_a_held_disturbance_beyond_the_control() {
+    use hjr::safety::best_effort::out_of_time;
+    let (system, problem, values) = quad2d(41);
+    let live = hjr::safety::online::Live { problem, values, version: 0, converged: true };
+    // At 1 m and at rest: a held updraft of 5 m/s² beats the thrust (even u = 0 nets
+    // +1.31 m/s²) and reaches the ceiling at 2.8 m within √(2·1.8/1.31) = 1.66 s; no input
+    // gets it there in 0.2 s (at most 8.78 m/s² up: 0.18 m); a calm one never does.
+    assert!(out_of_time(&system, &live, &[1.0, 0.0], &[5.0], 2.0, 0.01).unwrap());
+    assert!(!out_of_time(&system, &live, &[1.0, 0.0], &[5.0], 0.2, 0.01).unwrap());
+    assert!(!out_of_time(&system, &live, &[1.0, 0.0], &[0.2], 5.0, 0.01).unwrap());
+    // Outside the constraint already: out.
+    assert!(out_of_time(&system, &live, &[3.0, 0.0], &[0.0], 0.0, 0.01).unwrap());
+}
+
+#[test]
+fn best_effort_ends_only_when_a_safe_set_that_learned_the_data_lands() {
+    use hjr::safety::best_effort::BestEffort;
+    use std::sync::Arc;
+    let (_, problem, values) = quad2d(21);
+    let live = |version| {
+        Arc::new(hjr::safety::online::Live {
+            problem: problem.clone(),
+            values: values.clone(),
+            version,
+            converged: true,
+        })
+    };
+    let mut effort = BestEffort::default();
+    // Out of time: a landing that did not learn the measurements keeps it, on the newer value.
+    effort.engage(Cause::OutOfTime, live(0), 1.0);
+    assert!(!effort.landed(&live(1), false));
+    assert_eq!((effort.cause(), effort.value().map(|v| v.version)), (Some(Cause::OutOfTime), Some(1)));
+    assert!(effort.landed(&live(2), true));
+    assert_eq!(effort.cause(), None);
+    // No safe set: an out-of-time forecast does not replace its better-informed value, and any
+    // landing with a safe set ends it.
+    effort.engage(Cause::NoSafeSet, live(7), 2.0);
+    effort.engage(Cause::OutOfTime, live(3), 2.5);
+    assert_eq!((effort.cause(), effort.value().map(|v| v.version)), (Some(Cause::NoSafeSet), Some(7)));
+    assert!(effort.landed(&live(4), false));
+    assert_eq!((effort.engagements, effort.first), (2, Some((1.0, Cause::OutOfTime))));
+    assert!(!effort.landed(&live(5), true), "nothing to end");
 }

@@ -461,6 +461,8 @@ impl Config {
                 time_steps: s.time_steps,
                 active_set,
                 infinite_horizon: s.infinite_horizon,
+                stop_when_empty: false,
+                exit_margin: 0.0,
             },
             precision,
             disturbance,

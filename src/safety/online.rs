@@ -72,8 +72,53 @@ pub enum Event {
     Swapped(UpdateReport),
     /// An update failed; the value function in force stays.
     Failed { trigger: String, error: Error },
+    /// An update's set came out empty: no safe set exists under its bound. The value function
+    /// in force stays, and its guarantee is broken by the data the bound was learned from;
+    /// [`Exhausted::value`] is the march's last value, for a best-effort controller.
+    NoSafeSet(Box<Exhausted>),
     /// The cold recompute of a landed update finished.
     Cold(ColdReport),
+}
+
+/// An update whose bound leaves no safe set.
+#[derive(Debug, Clone)]
+pub struct Exhausted {
+    pub trigger: String,
+    /// What the update reports ([`crate::ErrorKind::NoSafeSet`]: the horizon by which every
+    /// node was unsafe, and the bound's extremes).
+    pub error: Error,
+    pub bound_seconds: f64,
+    pub solve_seconds: f64,
+    /// Request to the verdict (the first march's end), GP work included.
+    pub verdict_seconds: f64,
+    /// Request to the best-effort value's being ready (the second march's end).
+    pub latency_seconds: f64,
+    pub steps: usize,
+    /// The horizon the verdict's march reached: the first check where every node was unsafe.
+    pub horizon: f64,
+    /// The verdict's steps and the best-effort march's, together (`steps`).
+    pub best_effort_steps: usize,
+    /// The best-effort value on the update's problem (its new bound, uniform steps;
+    /// `converged` false): `−T_m(x)`, where `T_m(x)` is the time a worst-case disturbance of
+    /// the bound needs to bring the state to within `best_effort_margin` of leaving the
+    /// constraint set against the best control (the horizon at which a cold march from `c`
+    /// first finds `V > −margin` at `x`; 0 within the margin). Its safety input `u*` climbs
+    /// `T_m`: it delays the worst case's approach for as long as the bound lets the controller
+    /// know ([`crate::safety::best_effort`] hands the states within the margin to the live
+    /// value).
+    /// `None` unless [`OnlineSafety::best_effort_margin`] asked for it.
+    pub value: Option<Arc<Live>>,
+}
+
+/// Equal reports: the same figures and the same value (its problem is not compared).
+impl PartialEq for Exhausted {
+    fn eq(&self, other: &Self) -> bool {
+        (&self.trigger, &self.error, self.steps, self.horizon)
+            == (&other.trigger, &other.error, other.steps, other.horizon)
+            && (self.bound_seconds, self.solve_seconds, self.latency_seconds)
+                == (other.bound_seconds, other.solve_seconds, other.latency_seconds)
+            && self.value.as_ref().map(|v| &v.values) == other.value.as_ref().map(|v| &v.values)
+    }
 }
 
 /// What [`OnlineSafety::wait_timeout`] took before the update finished or the time ran out.
@@ -90,6 +135,7 @@ pub struct Waited {
 enum Message {
     Warm(Box<(Live, UpdateReport)>),
     Failed(String, Error),
+    Empty(Box<Exhausted>),
     Cold(ColdReport),
 }
 
@@ -100,6 +146,10 @@ pub struct OnlineSafety {
     policy: OnTighter,
     /// Whether to solve each update cold too (for the comparison).
     pub compare_cold: bool,
+    /// Whether an update that finds no safe set also computes the best-effort value
+    /// ([`Exhausted::value`], a second march), and how far inside the constraint set (in
+    /// `c`'s units) that value counts the state as near leaving. `None`: no best effort.
+    pub best_effort_margin: Option<f64>,
     inbox: Option<Receiver<Message>>,
     worker: Option<JoinHandle<()>>,
 }
@@ -151,6 +201,7 @@ impl OnlineSafety {
             live: Arc::new(Live { problem, values, version: 0, converged }),
             policy,
             compare_cold: true,
+            best_effort_margin: None,
             inbox: None,
             worker: None,
         })
@@ -182,6 +233,7 @@ impl OnlineSafety {
         }
         let (send, inbox) = channel();
         let (system, live, policy, cold) = (self.system.clone(), self.live.clone(), self.policy, self.compare_cold);
+        let margin = self.best_effort_margin;
         let trigger = trigger.to_string();
         self.inbox = Some(inbox);
         self.worker = Some(std::thread::spawn(move || {
@@ -189,15 +241,21 @@ impl OnlineSafety {
             // Unwind safety: after a panic nothing the update touched is read again (the
             // live value function is shared read-only, and the cold solve runs only after a
             // warm one that returned).
-            let warm = catch_unwind(AssertUnwindSafe(|| update(&system, &live, policy, &trigger, bound, clock)))
-                .unwrap_or_else(|payload| Err(panicked(&trigger, payload.as_ref())));
+            let warm =
+                catch_unwind(AssertUnwindSafe(|| update(&system, &live, policy, &trigger, bound, margin, clock)))
+                    .unwrap_or_else(|payload| Err(panicked(&trigger, payload.as_ref())));
             let problem = match warm {
-                Ok((next, report)) => {
+                Ok(Updated::Landed(next, report)) => {
+                    let next = *next;
                     let problem = next.problem.clone();
                     if send.send(Message::Warm(Box::new((next, report)))).is_err() {
                         return;
                     }
                     problem
+                }
+                Ok(Updated::Empty(exhausted)) => {
+                    let _ = send.send(Message::Empty(exhausted));
+                    return;
                 }
                 Err(e) => {
                     let _ = send.send(Message::Failed(trigger, e));
@@ -281,6 +339,12 @@ impl OnlineSafety {
                 Event::Swapped(report)
             }
             Message::Failed(trigger, error) => Event::Failed { trigger, error },
+            Message::Empty(mut exhausted) => {
+                if let Some(value) = exhausted.value.as_mut() {
+                    Arc::make_mut(value).version = self.live.version;
+                }
+                Event::NoSafeSet(exhausted)
+            }
             Message::Cold(report) => Event::Cold(report),
         }
     }
@@ -297,6 +361,12 @@ fn panicked(trigger: &str, payload: &(dyn Any + Send)) -> Error {
     })
 }
 
+/// What an update that ran to its end found.
+enum Updated {
+    Landed(Box<Live>, UpdateReport),
+    Empty(Box<Exhausted>),
+}
+
 /// The warm-started update of `live` to the bound `bound` computes.
 fn update<F>(
     system: &System,
@@ -304,8 +374,9 @@ fn update<F>(
     policy: OnTighter,
     trigger: &str,
     bound: F,
+    margin: Option<f64>,
     clock: Instant,
-) -> Result<(Live, UpdateReport)>
+) -> Result<Updated>
 where
     F: FnOnce(&Problem) -> Result<DisturbanceBounds>,
 {
@@ -314,6 +385,8 @@ where
     let bound_seconds = clock.elapsed().as_secs_f64();
     let mut problem = old.clone();
     problem.disturbance = disturbance;
+    // An empty set is known at the first check that finds every node unsafe.
+    problem.stop.stop_when_empty = true;
     let warm = WarmStart {
         grid: old.grid.clone(),
         values: crate::numerics::scalar::Values::F64(live.values.clone()),
@@ -346,7 +419,7 @@ where
             safe_fraction,
             warm_start,
         };
-        return Ok((Live { problem, values, version: 0, converged: true }, report));
+        return Ok(Updated::Landed(Box::new(Live { problem, values, version: 0, converged: true }), report));
     }
     let solve_clock = Instant::now();
     let from = start.as_ref().map(Prepared::start);
@@ -354,13 +427,44 @@ where
     // Every node unsafe: the march only grows V, so the set of every longer horizon is empty
     // too. The bound leaves no safe set, which is not a convergence failure.
     if problem.mode == crate::solve::problem::Mode::Viability && outcome.safe_fraction == 0.0 {
-        return Err(Error::no_safe_set(format!(
+        let error = Error::no_safe_set(format!(
             "no safe set under this bound: every node is unsafe by {:.3} s of horizon ({} steps); the bound reaches {} \
              (more than the control can reject somewhere the state must pass)",
             outcome.horizon,
             outcome.steps,
             problem.disturbance.extremes()
-        )));
+        ));
+        // The best effort climbs the time a worst case needs to force each state out: a cold
+        // march from c in uniform (real) time, recording when each node turns unsafe.
+        let verdict_seconds = clock.elapsed().as_secs_f64();
+        let (value, best_effort_steps) = match margin {
+            Some(margin) => {
+                let mut timed = problem.clone();
+                timed.stop.time_steps = crate::solve::problem::TimeSteps::Uniform;
+                timed.stop.exit_margin = margin;
+                let exits = system.solve(&timed, None, &mut Silent)?;
+                let Some(near) = exits.exit_times_margin else {
+                    return Err(Error::numerical("the best-effort march recorded no exit times"));
+                };
+                timed.stop.stop_when_empty = false;
+                let values = near.iter().map(|t| -t).collect();
+                (Some(Arc::new(Live { problem: timed, values, version: 0, converged: false })), exits.steps)
+            }
+            None => (None, 0),
+        };
+        let (steps, horizon) = (outcome.steps + best_effort_steps, outcome.horizon);
+        return Ok(Updated::Empty(Box::new(Exhausted {
+            trigger: trigger.to_string(),
+            error,
+            bound_seconds,
+            solve_seconds: solve_clock.elapsed().as_secs_f64(),
+            verdict_seconds,
+            latency_seconds: clock.elapsed().as_secs_f64(),
+            steps,
+            horizon,
+            best_effort_steps,
+            value,
+        })));
     }
     // Stopped by the horizon, a viability march lies between the old fixed point and the new
     // one: its set may be larger than the new bound allows. It is not swapped in; the value
@@ -383,5 +487,7 @@ where
         safe_fraction: outcome.safe_fraction,
         warm_start,
     };
-    Ok((Live { problem, values: outcome.values.to_f64(), version: 0, converged: outcome.converged }, report))
+    problem.stop.stop_when_empty = false;
+    let live = Live { problem, values: outcome.values.to_f64(), version: 0, converged: outcome.converged };
+    Ok(Updated::Landed(Box::new(live), report))
 }

@@ -257,6 +257,10 @@ pub(crate) fn solve<D: Dynamics, T: Real>(
         active: threshold.map(|t| ActiveTiles::new(&tiles, grid, t, changed)),
         tiles,
         saved: Vec::new(),
+        exit: (problem.stop.stop_when_empty && problem.mode == Mode::Viability).then(|| {
+            [T::zero(), T::from_f64(-problem.stop.exit_margin)]
+                .map(|level| v.par_iter().map(|x| if *x > level { elapsed } else { f64::INFINITY }).collect())
+        }),
     };
     // min(M, ·) commutes with the max/inf/sup of the dynamic programming principle, so in the
     // continuum capping V at any M > 0 leaves {V ≤ 0} (and every {V ≤ −γ}) unchanged — and
@@ -328,7 +332,15 @@ pub(crate) fn solve<D: Dynamics, T: Real>(
         face_contacts: end.faces.contacts,
         dilated_cells,
         saved: saved.into_iter().map(|(_, frame)| T::into_values(frame)).collect(),
+        exit_times_margin: march.exit.as_mut().map(|[_, e]| reached(std::mem::take(e), end.tau)),
+        exit_times: march.exit.take().map(|[e, _]| reached(e, end.tau)),
     })
+}
+
+/// Exit times with the nodes that never left set to the horizon reached.
+fn reached(mut exit: Vec<f64>, tau: f64) -> Vec<f64> {
+    exit.iter_mut().filter(|x| x.is_infinite()).for_each(|x| *x = tau);
+    exit
 }
 
 /// Cells a forward set or tube is dilated by after its march (see [`Outcome::dilated_cells`]).
@@ -533,6 +545,9 @@ struct March<'a, D: Dynamics, T: Real> {
     active: Option<ActiveTiles>,
     /// `V` at each of the problem's save times reached so far, by index in `save_times`.
     saved: Vec<(usize, Vec<T>)>,
+    /// Per node, the horizon `V` first rose above 0 at, and above `−exit_margin`
+    /// (`StopRule::stop_when_empty`).
+    exit: Option<[Vec<f64>; 2]>,
 }
 
 /// How a march ended.
@@ -749,6 +764,15 @@ impl<D: Dynamics, T: Real> March<'_, D, T> {
                 next_save += 1;
             }
             faces.see(grid, v, tau);
+            if let Some(exits) = self.exit.as_mut() {
+                for (exit, level) in exits.iter_mut().zip([T::zero(), T::from_f64(-stop.exit_margin)]) {
+                    exit.par_iter_mut().zip(v.par_iter()).for_each(|(e, x)| {
+                        if e.is_infinite() && *x > level {
+                            *e = tau;
+                        }
+                    });
+                }
+            }
             if tau >= next_check {
                 let n = checks;
                 checks += 1;
@@ -779,6 +803,27 @@ impl<D: Dynamics, T: Real> March<'_, D, T> {
                     window: window.map(|(anchor, w)| (anchor, w.max_delta_band, w.membership_changes)),
                     finishing: finish.is_some(),
                 });
+                // Every node unsafe: a time-invariant viability value only grows with the
+                // horizon, so the set of every longer horizon is empty too.
+                let empty = stop.stop_when_empty
+                    && problem.mode == Mode::Viability
+                    && problem.time_varying.is_none()
+                    && v.par_iter().all(|x| *x > T::zero());
+                if empty {
+                    let finish = finish.map(|f| f.since(grid, frozen_at.as_deref(), v, stop)).transpose()?;
+                    let end = End {
+                        faces,
+                        tau,
+                        steps,
+                        converged: false,
+                        last,
+                        stage_seconds,
+                        node_updates,
+                        full_updates,
+                        finish,
+                    };
+                    return Ok(end);
+                }
                 let time = problem.time_at(tau);
                 let quiet = last.band_nodes > 0 && last.band_over == 0;
                 // Noise above the tolerance (see `looks_like_noise`).

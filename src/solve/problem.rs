@@ -168,6 +168,13 @@ pub struct StopRule {
     /// The answer must be the converged one (`solve.infinite_horizon`): a march that stops at
     /// the horizon unconverged is an error.
     pub infinite_horizon: bool,
+    /// A time-invariant viability march stops at the first check where every node is unsafe:
+    /// `V` only grows with the horizon there, so no longer horizon has a safe set either (the
+    /// online update asks for it; a solve of its own marches on to the horizon it was asked).
+    pub stop_when_empty: bool,
+    /// With `stop_when_empty`: [`Outcome::exit_times`] also records when `V` first rose
+    /// above `−exit_margin` (a state within that margin of leaving).
+    pub exit_margin: f64,
 }
 
 /// How a converging march with a non-monotone stencil (ENO, WENO) reaches a fixed point.
@@ -409,6 +416,15 @@ pub struct Outcome {
     pub dilated_cells: usize,
     /// `V` at each of [`Problem::save_times`], in that order (empty when none were asked).
     pub saved: Vec<Values>,
+    /// With [`StopRule::stop_when_empty`]: per node, the horizon at which `V` first rose
+    /// above 0 (0 where it started above; the horizon reached where it never did). With
+    /// uniform steps from `c` it is the time a worst-case disturbance needs to force the state
+    /// out of the constraint set against the best control: the best-effort controller
+    /// climbs it.
+    pub exit_times: Option<Vec<f64>>,
+    /// The same for the level `−StopRule::exit_margin`: when a worst case first brings the
+    /// state to within the margin of leaving.
+    pub exit_times_margin: Option<Vec<f64>>,
 }
 
 /// Where and how often a march switched to its settling finish.
@@ -483,6 +499,8 @@ mod tests {
             time_steps: TimeSteps::Uniform,
             active_set: ActiveSet::Off,
             infinite_horizon: false,
+            stop_when_empty: false,
+            exit_margin: 0.0,
         }
     }
 

@@ -1,6 +1,7 @@
 //! `hjr learn`: run the safe-learning loop and write its log, its updates and its summary.
 
 use hjr::app::output::write_atomically;
+use hjr::safety::best_effort::Cause;
 use hjr::{Error, Result};
 use hjr_learn::experiment::{Step, UpdateRow};
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
@@ -86,10 +87,16 @@ pub fn run(config: &Path, out: &Path, seed: Option<u64>, set: &[String], quiet: 
     if let Some(at) = s.first_no_safe_set_at {
         eprintln!(
             "warning: the learned bound leaves NO SAFE SET: {} updates came back empty, the first at t = {at:.2} s \
-             (updates.csv: why); the filter flew on the value function in force, whose guarantee those data break",
-            s.no_safe_set_updates
+             (updates.csv: why); {}",
+            s.no_safe_set_updates,
+            if config.filter.best_effort {
+                "the vehicle flew best effort until a safe set landed (log.csv: best_effort)"
+            } else {
+                "the filter flew on the value function in force, whose guarantee those data break (filter.best_effort = false)"
+            }
         );
     }
+    best_effort_warning(s.best_effort_from, s.best_effort_cause, &s.best_effort_steps.to_string());
     if s.failed_updates > s.no_safe_set_updates {
         eprintln!(
             "note: {} updates failed (e.g. did not converge by solve.horizon: their sets could be too large) and were \
@@ -114,6 +121,22 @@ pub fn run(config: &Path, out: &Path, seed: Option<u64>, set: &[String], quiet: 
     check_violations(s.violations, s.first_violation_at, config.run.expect_violations)
 }
 
+/// The loud line of a run that flew best effort: when it began, why, and for how long
+/// (`steps`: a count, or one per subsystem).
+pub(crate) fn best_effort_warning(from: Option<f64>, cause: Option<Cause>, steps: &str) {
+    if let (Some(at), Some(cause)) = (from, cause) {
+        eprintln!(
+            "warning: BEST EFFORT from t = {at:.2} s ({}): {steps} control steps flew the safety input of the latest \
+             value function, which guarantees nothing under these data (log.csv: best_effort)",
+            match cause {
+                Cause::NoSafeSet => "an update found no safe set",
+                Cause::OutOfTime =>
+                    "a measured disturbance, held, would carry the state out before an update could land",
+            }
+        );
+    }
+}
+
 /// A run with violations fails (exit 1, its outputs written) unless its config expects them.
 pub(crate) fn check_violations(violations: usize, first: Option<f64>, expected: bool) -> Result<()> {
     match first {
@@ -126,11 +149,11 @@ pub(crate) fn check_violations(violations: usize, first: Option<f64>, expected: 
 }
 
 fn write_log(w: &mut dyn Write, steps: &[Step]) -> std::io::Result<()> {
-    writeln!(w, "t,z,vz,ref,u_perf,u,override,value,level,d_meas,d_lo,d_hi,wind,z_safe_lo,z_safe_hi")?;
+    writeln!(w, "t,z,vz,ref,u_perf,u,override,value,level,d_meas,d_lo,d_hi,wind,z_safe_lo,z_safe_hi,best_effort")?;
     for s in steps {
         writeln!(
             w,
-            "{:.2},{:.6},{:.6},{:.6},{:.6},{:.6},{},{:.6},{:.6},{:.6},{:.6},{:.6},{:.6},{:.4},{:.4}",
+            "{:.2},{:.6},{:.6},{:.6},{:.6},{:.6},{},{:.6},{:.6},{:.6},{:.6},{:.6},{:.6},{:.4},{:.4},{}",
             s.t,
             s.z,
             s.vz,
@@ -145,7 +168,8 @@ fn write_log(w: &mut dyn Write, steps: &[Step]) -> std::io::Result<()> {
             s.d_hi,
             s.wind,
             s.z_safe_lo,
-            s.z_safe_hi
+            s.z_safe_hi,
+            s.best_effort as u8
         )?;
     }
     Ok(())

@@ -89,11 +89,18 @@ pub fn run(config: &Quad10DConfig, out: &Path, quiet: bool) -> Result<()> {
     if let Some(at) = s.first_no_safe_set_at {
         eprintln!(
             "warning: the learned bound leaves NO SAFE SET: {} subsystem updates came back empty, the first at t = \
-             {at:.2} s (updates.csv: why); the filters flew on the value functions in force, whose guarantee those \
-             data break",
-            s.no_safe_set_updates
+             {at:.2} s (updates.csv: why); {}",
+            s.no_safe_set_updates,
+            if config.filter.best_effort {
+                "those subsystems flew best effort until a safe set landed (log.csv: best_effort_*)"
+            } else {
+                "the filters flew on the value functions in force, whose guarantee those data break \
+                 (filter.best_effort = false)"
+            }
         );
     }
+    let per: Vec<String> = SUBSYSTEMS.iter().zip(s.best_effort_steps).map(|(n, k)| format!("{n} {k}")).collect();
+    crate::learn::best_effort_warning(s.best_effort_from, s.best_effort_cause, &per.join(", "));
     if s.failed_updates > s.no_safe_set_updates {
         eprintln!(
             "note: {} subsystem updates failed (e.g. did not converge by solve.horizon: their sets could be too large) \
@@ -110,7 +117,8 @@ fn write_log(w: &mut dyn Write, steps: &[Step]) -> std::io::Result<()> {
     header.extend(states.iter().map(|s| s.to_string()));
     header.extend(["Sx", "Sy", "Tz", "Sx_perf", "Sy_perf", "Tz_perf", "ref_x", "ref_y", "ref_z"].map(String::from));
     header.extend(["wind_x", "wind_y", "wind_z"].map(String::from));
-    for what in ["value", "level", "override", "outside", "safe_lo", "safe_hi", "d_meas", "d_lo", "d_hi"] {
+    for what in ["value", "level", "override", "outside", "safe_lo", "safe_hi", "d_meas", "d_lo", "d_hi", "best_effort"]
+    {
         header.extend(SUBSYSTEMS.iter().map(|s| format!("{what}_{s}")));
     }
     writeln!(w, "{}", header.join(","))?;
@@ -122,6 +130,7 @@ fn write_log(w: &mut dyn Write, steps: &[Step]) -> std::io::Result<()> {
         row.extend(s.overridden.iter().chain(&s.outside).map(|&o| (o as u8).to_string()));
         row.extend(s.safe_lo.iter().chain(&s.safe_hi).map(|v| format!("{v:.4}")));
         row.extend(s.d_meas.iter().chain(&s.d_lo).chain(&s.d_hi).map(|v| format!("{v:.5}")));
+        row.extend(s.best_effort.iter().map(|&b| (b as u8).to_string()));
         writeln!(w, "{}", row.join(","))?;
     }
     Ok(())
@@ -159,6 +168,8 @@ fn write_updates(w: &mut dyn Write, updates: &[UpdateRow]) -> std::io::Result<()
 fn phase(s: &Step, wind_start: f64) -> usize {
     if s.t < wind_start {
         0
+    } else if s.best_effort.iter().any(|&b| b) {
+        3
     } else if s.level.iter().any(|&l| l < 0.0) {
         1
     } else {
@@ -166,11 +177,17 @@ fn phase(s: &Step, wind_start: f64) -> usize {
     }
 }
 
-const PHASES: [(&str, RGBColor); 3] = [
+const PHASES: [(&str, RGBColor); 4] = [
     ("before the wind", RGBColor(40, 90, 200)),
     ("contracted", RGBColor(220, 60, 40)),
     ("after the update", RGBColor(30, 150, 60)),
+    ("best effort (some subsystem)", RGBColor(120, 30, 30)),
 ];
+
+/// The periods subsystem `i` flew in best effort.
+fn best_effort_spans(o: &Outcome, i: usize) -> Vec<(f64, f64)> {
+    crate::learn_plot::runs(o.steps.iter().map(|s| (s.t, s.best_effort[i])))
+}
 
 fn figures(dir: &Path, name: &str, o: &Outcome) -> Result<()> {
     draw_atomically(&dir.join("trajectory.png"), (900, 900), |root| top_down(root, name, o))?;
@@ -262,6 +279,11 @@ fn per_axis(root: &DrawingArea<BitMapBackend, plotters::coord::Shift>, name: &st
             .label(format!("p{axis}"))
             .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 15, y)], BLACK.stroke_width(2)));
         wind_start(&mut chart, o, (lo - 0.3, hi + 0.3 + 0.6 * (hi - lo)))?;
+        crate::learn_plot::shade_best_effort(
+            &mut chart,
+            &best_effort_spans(o, i),
+            (lo - 0.3, hi + 0.3 + 0.6 * (hi - lo)),
+        )?;
         legend(&mut chart)?;
     }
     Ok(())
@@ -339,6 +361,7 @@ fn learning(root: &DrawingArea<BitMapBackend, plotters::coord::Shift>, name: &st
             .label("measured outside the live bound")
             .legend(move |(x, y)| Circle::new((x + 7, y), 3, outside.filled()));
         wind_start(&mut chart, o, (lo, hi))?;
+        crate::learn_plot::shade_best_effort(&mut chart, &best_effort_spans(o, i), (lo, hi))?;
         legend(&mut chart)?;
     }
     let fractions = o.live_shares.iter().map(|l| l.safe_fraction);
@@ -421,6 +444,7 @@ mod tests {
             d_meas: [0.04, if t > 1.5 { 0.5 } else { -0.04 }, 0.0],
             d_lo: [-0.3; 3],
             d_hi: [0.3; 3],
+            best_effort: [false, t > 1.5, false],
         };
         let row = |subsystem: &str, failed: bool| UpdateRow {
             subsystem: subsystem.into(),

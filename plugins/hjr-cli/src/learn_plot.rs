@@ -99,22 +99,49 @@ pub(crate) fn draw_atomically(
 
 /// Consecutive runs of `pred` as `(start, end)` times.
 fn spans(steps: &[&Step], pred: impl Fn(&Step) -> bool) -> Vec<(f64, f64)> {
+    runs(steps.iter().map(|s| (s.t, pred(s))))
+}
+
+/// The `(start, end)` times of consecutive `true` flags in a time series.
+pub(crate) fn runs(flags: impl Iterator<Item = (f64, bool)>) -> Vec<(f64, f64)> {
     let mut out = Vec::new();
     let mut open: Option<f64> = None;
-    for s in steps {
-        match (pred(s), open) {
-            (true, None) => open = Some(s.t),
+    let mut last = None;
+    for (t, flag) in flags {
+        match (flag, open) {
+            (true, None) => open = Some(t),
             (false, Some(t0)) => {
-                out.push((t0, s.t));
+                out.push((t0, t));
                 open = None;
             }
             _ => {}
         }
+        last = Some(t);
     }
-    if let (Some(t0), Some(last)) = (open, steps.last()) {
-        out.push((t0, last.t));
+    if let (Some(t0), Some(last)) = (open, last) {
+        out.push((t0, last));
     }
     out
+}
+
+const BEST_EFFORT: RGBColor = RGBColor(200, 40, 40);
+
+/// Shades the periods flown in best effort over `[lo, hi]`, with a legend entry when there
+/// are any.
+pub(crate) fn shade_best_effort<'a, 'b: 'a>(
+    chart: &mut Chart<'a, 'b>,
+    spans: &[(f64, f64)],
+    (lo, hi): (f64, f64),
+) -> Drawn {
+    if spans.is_empty() {
+        return Ok(());
+    }
+    let style = BEST_EFFORT.mix(0.18).filled();
+    chart
+        .draw_series(spans.iter().map(|&(a, b)| Rectangle::new([(a, lo), (b, hi)], style)))?
+        .label("best effort (the safety input only: no guarantee)")
+        .legend(move |(x, y)| Rectangle::new([(x, y - 5), (x + 15, y + 5)], style));
+    Ok(())
 }
 
 /// A curve split where it is NaN (no safe altitude at that speed).
@@ -157,6 +184,7 @@ fn context<'a, 'b: 'a>(chart: &mut Chart<'a, 'b>, steps: &[&Step], run: &Run, (l
         )?
         .label("level contracted (L < 0)")
         .legend(move |(x, y)| Rectangle::new([(x, y - 5), (x + 15, y + 5)], CONTRACTED.filled()));
+    shade_best_effort(chart, &spans(steps, |s| s.best_effort), (lo, hi))?;
     let (from, to) = run.window;
     if run.shift > from && run.shift < to {
         chart
@@ -472,6 +500,7 @@ mod tests {
             wind: 0.0,
             z_safe_lo: if t == 0.2 { f64::NAN } else { 0.4 },
             z_safe_hi: 2.7,
+            best_effort: t >= 0.3,
         }
     }
 

@@ -132,6 +132,18 @@ impl Clock {
             Clock::Measured | Clock::Realtime => update.latency_seconds,
         }
     }
+
+    /// The same for an update whose set came out empty: when its verdict is known (its
+    /// first march's end) and when its best-effort value is ready (its second march's end).
+    pub fn latency_of_empty(self, update: &hjr::safety::online::Exhausted, seconds_per_step: f64) -> (f64, f64) {
+        match self {
+            Clock::Deterministic => (
+                (update.steps - update.best_effort_steps) as f64 * seconds_per_step,
+                update.steps as f64 * seconds_per_step,
+            ),
+            Clock::Measured | Clock::Realtime => (update.verdict_seconds, update.latency_seconds),
+        }
+    }
 }
 
 #[derive(Debug, Clone, Deserialize)]
@@ -142,11 +154,22 @@ pub struct Filter {
     /// Switch: the filter engages at `V ≥ L − margin`; QP: the band it is active in.
     #[serde(default = "tenth")]
     pub margin: f64,
+    /// Fly best effort (`hjr::safety::best_effort`) while the value function in force is
+    /// known to be unsound for the data: an update found no safe set, or no update can land
+    /// before a measured disturbance carries the state out. `false`: fly on the value in
+    /// force with its contracted level whatever the data say (for comparisons; the run
+    /// still names the empty sets).
+    #[serde(default = "yes")]
+    pub best_effort: bool,
+}
+
+fn yes() -> bool {
+    true
 }
 
 impl Default for Filter {
     fn default() -> Self {
-        Filter { rule: FilterRule::default(), margin: tenth() }
+        Filter { rule: FilterRule::default(), margin: tenth(), best_effort: true }
     }
 }
 

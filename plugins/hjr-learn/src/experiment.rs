@@ -17,9 +17,10 @@ use hjr::gp::{GaussianProcess, Hyper, Samples, Settings};
 use hjr::model::shape::Shape;
 use hjr::numerics::field::DisturbanceBounds;
 use hjr::numerics::rng::SplitMix as Rng;
+use hjr::safety::best_effort::{out_of_time, BestEffort, Cause};
 use hjr::safety::contraction::{Contraction, Landing};
 use hjr::safety::control::SafetyController;
-use hjr::safety::filter::SafetyFilter;
+use hjr::safety::filter::{Filtered, SafetyFilter};
 use hjr::safety::measure::DisturbanceMeter;
 use hjr::safety::online::{Event, Live, OnlineSafety};
 use hjr::{Error, Problem, Result, Silent, System};
@@ -46,6 +47,9 @@ pub struct Step {
     /// The altitudes the live set `{V ≤ level}` spans at the current vertical speed.
     pub z_safe_lo: f64,
     pub z_safe_hi: f64,
+    /// Flown in best effort (`hjr::safety::best_effort`): `u` is the best-effort value's
+    /// safety input, whatever the performance input.
+    pub best_effort: bool,
 }
 
 /// One update of the safe set.
@@ -82,6 +86,12 @@ pub struct Summary {
     /// first of them ended.
     pub no_safe_set_updates: usize,
     pub first_no_safe_set_at: Option<f64>,
+    /// Control steps flown in best effort, when it first engaged and why (`no_safe_set`,
+    /// `out_of_time`), and how many times it engaged.
+    pub best_effort_steps: usize,
+    pub best_effort_from: Option<f64>,
+    pub best_effort_cause: Option<hjr::safety::best_effort::Cause>,
+    pub best_effort_engagements: usize,
     pub override_fraction_first_tenth: f64,
     pub override_fraction_last_tenth: f64,
     /// Tracking RMSE over the first and last tenth of training (before the wind shift).
@@ -161,8 +171,8 @@ fn safe_altitudes(safety: &SafetyController, vz: f64, level: f64) -> (f64, f64) 
 }
 
 /// The loop's first value function: a converged viability solve, or an error (one cut off
-/// by the horizon may hold states the kernel does not).
-pub(crate) fn solve_initial(system: &System, problem: &Problem) -> Result<Vec<f64>> {
+/// by the horizon may hold states the kernel does not); with its steps and seconds.
+pub(crate) fn solve_initial(system: &System, problem: &Problem) -> Result<(Vec<f64>, usize, f64)> {
     let outcome = system.solve(problem, None, &mut Silent)?;
     if !outcome.converged {
         return Err(Error::input(
@@ -174,7 +184,7 @@ pub(crate) fn solve_initial(system: &System, problem: &Problem) -> Result<Vec<f6
             ),
         ));
     }
-    Ok(outcome.values.to_f64())
+    Ok((outcome.values.to_f64(), outcome.steps, outcome.seconds))
 }
 
 /// One classical Runge–Kutta step of `h` seconds of the true dynamics.
@@ -254,6 +264,8 @@ struct Pending {
     data: Vec<usize>,
     /// Its warm row in the ledger.
     row: usize,
+    /// The update found no safe set: `live` is its march's last value, for best effort.
+    empty: bool,
 }
 
 /// How far one control period can move `V` where the switch is about to engage (grid nodes
@@ -354,7 +366,7 @@ pub fn run(config: &LearnConfig, progress: &mut dyn FnMut(f64, f64)) -> Result<O
         .ok_or_else(|| Error::input("safety", "expected a viability config (with a [constraint])"))?;
     let (system, problem) = safety.resolve().map_err(within)?;
     flyable(config, &system, &problem, shape)?;
-    let values = solve_initial(&system, &problem)?;
+    let (values, initial_steps, initial_seconds) = solve_initial(&system, &problem)?;
     let at_start = problem.grid.interpolate(&values, &config.run.start);
     if at_start > 0.0 {
         return Err(Error::input(
@@ -368,6 +380,7 @@ pub fn run(config: &LearnConfig, progress: &mut dyn FnMut(f64, f64)) -> Result<O
         ));
     }
     let mut online = OnlineSafety::new(system.clone(), problem.clone(), values, true, config.learning.on_tighter)?;
+    online.best_effort_margin = config.filter.best_effort.then_some(config.filter.margin);
     let mut live = online.live();
     let mut live_sets = vec![LiveSet::of(&live, 0.0)];
     let mut needed = margin_needed(&system, &live, config.filter.margin, config.run.control_period)?;
@@ -394,21 +407,44 @@ pub fn run(config: &LearnConfig, progress: &mut dyn FnMut(f64, f64)) -> Result<O
     let mut violations = 0;
     let mut first_violation: Option<f64> = None;
     let hyper: HyperStore = Arc::new(Mutex::new(None));
+    let mut best_effort = BestEffort::default();
+    // How long an update takes from request to landing: the latest one's, the initial
+    // solve's before any.
+    let mut expected_latency = match run.clock {
+        Clock::Deterministic => initial_steps as f64 * learning.seconds_per_step,
+        Clock::Measured | Clock::Realtime => initial_seconds,
+    };
     for k in 0..periods {
         let t = k as f64 * dt;
         // Updates land: modelled time (deterministic) or whenever they finish (realtime).
         if let Some(p) = pending.take_if(|p| t >= p.lands_at) {
-            live = p.live;
-            live_sets.push(LiveSet::of(&live, t));
-            needed = needed.max(margin_needed(&system, &live, config.filter.margin, dt)?);
-            let landing = contraction.land(learning.release, p.data.as_slice(), |x, d| covers(&live, x, d));
-            ledger.landed(p.row, landing);
+            if p.empty {
+                if online.best_effort_margin.is_some() {
+                    best_effort.engage(Cause::NoSafeSet, p.live, t);
+                }
+            } else {
+                live = p.live;
+                live_sets.push(LiveSet::of(&live, t));
+                needed = needed.max(margin_needed(&system, &live, config.filter.margin, dt)?);
+                let landing = contraction.land(learning.release, p.data.as_slice(), |x, d| covers(&live, x, d));
+                ledger.landed(p.row, landing);
+                best_effort.landed(&live, landing.released);
+            }
         }
         if run.clock == Clock::Realtime {
             for event in online.poll() {
                 // A failed update ends too: the loop may request the next one.
                 let swapped = matches!(event, Event::Swapped(_));
-                let ended = swapped || matches!(event, Event::Failed { .. });
+                let ended = swapped || matches!(event, Event::Failed { .. } | Event::NoSafeSet(_));
+                if let Event::NoSafeSet(e) = &event {
+                    expected_latency = e.latency_seconds;
+                    if let Some(value) = &e.value {
+                        best_effort.engage(Cause::NoSafeSet, value.clone(), t);
+                    }
+                }
+                if let Event::Swapped(r) = &event {
+                    expected_latency = r.latency_seconds;
+                }
                 let (data, pinned) = if ended { in_flight.take().unwrap_or_default() } else { Default::default() };
                 let row = ledger.rows.len();
                 ledger.record(event, t);
@@ -421,6 +457,7 @@ pub fn run(config: &LearnConfig, progress: &mut dyn FnMut(f64, f64)) -> Result<O
                     let landing = contraction.land(learning.release, data.as_slice(), |x, d| covers(&live, x, d));
                     ledger.fitted(row, data, pinned);
                     ledger.landed(row, landing);
+                    best_effort.landed(&live, landing.released);
                 }
             }
         }
@@ -428,7 +465,11 @@ pub fn run(config: &LearnConfig, progress: &mut dyn FnMut(f64, f64)) -> Result<O
         let safety_now = SafetyController::new(&system, &live.problem, &live.values);
         let obs = Observation { z: x[0], vz: x[1], reference, reference_rate: config.reference.rate(t) };
         let u_perf = controller.act(&obs)?;
-        let filtered = filter.apply(&safety_now, contraction.level(), &x, &[u_perf])?;
+        let flown_best_effort = best_effort.cause().is_some();
+        let filtered = match best_effort.input(&system, &x, &live, dt)? {
+            Some(u) => Filtered { overridden: (u[0] - u_perf).abs() > 1e-9, u, value: safety_now.value(&x) },
+            None => filter.apply(&safety_now, contraction.level(), &x, &[u_perf])?,
+        };
         let (mean, std) = wind.distribution(x[0], t);
         let gust = mean + std * rng.normal();
         let before = x.clone();
@@ -465,6 +506,17 @@ pub fn run(config: &LearnConfig, progress: &mut dyn FnMut(f64, f64)) -> Result<O
             if contraction.observe(filtered.value, &mid, &[d_meas], &bound, 1e-9) {
                 contractions += 1;
                 trigger = Some("contraction");
+                // Can an update land before this disturbance, held, carries the state out?
+                // The next one starts when the one in flight ends.
+                if config.filter.best_effort && best_effort.cause().is_none() {
+                    let busy = pending
+                        .as_ref()
+                        .map_or(if in_flight.is_some() { expected_latency } else { 0.0 }, |p| p.lands_at - t);
+                    let within = busy + expected_latency;
+                    if out_of_time(&system, &live, &x, &[d_meas], within, dt)? {
+                        best_effort.engage(Cause::OutOfTime, live.clone(), t);
+                    }
+                }
             }
             samples.push(index, (mid[0], d_meas), |i| contraction.awaits_release(i));
         }
@@ -482,18 +534,37 @@ pub fn run(config: &LearnConfig, progress: &mut dyn FnMut(f64, f64)) -> Result<O
                 match run.clock {
                     Clock::Deterministic | Clock::Measured => {
                         let mut landing = None;
+                        let mut verdict_at = None;
                         for event in online.wait() {
-                            if let Event::Swapped(r) = &event {
-                                landing =
-                                    Some((t + run.clock.latency(r, learning.seconds_per_step), ledger.rows.len()));
+                            match &event {
+                                Event::Swapped(r) => {
+                                    let latency = run.clock.latency(r, learning.seconds_per_step);
+                                    expected_latency = latency;
+                                    landing = Some((t + latency, ledger.rows.len(), online.live(), false));
+                                }
+                                // The verdict lands when its march would have: best effort
+                                // waits for it as the vehicle would.
+                                Event::NoSafeSet(e) => {
+                                    let (verdict, ready) = run.clock.latency_of_empty(e, learning.seconds_per_step);
+                                    expected_latency = ready;
+                                    verdict_at = Some(t + verdict);
+                                    // Without best effort the verdict is all that lands.
+                                    let value = e.value.clone().unwrap_or_else(|| live.clone());
+                                    landing = Some((t + ready, ledger.rows.len(), value, true));
+                                }
+                                _ => {}
                             }
                             ledger.record(event, t);
                         }
-                        if let Some((lands_at, row)) = landing {
-                            ledger.rows[row].t_end = lands_at;
+                        if let Some((lands_at, row, live, empty)) = landing {
+                            // An empty update's row ends at its verdict; best effort begins
+                            // when its value is ready.
+                            ledger.rows[row].t_end = verdict_at.unwrap_or(lands_at);
                             let (data, pinned) = fitted;
-                            ledger.fitted(row, data.clone(), pinned);
-                            pending = Some(Pending { lands_at, live: online.live(), data, row });
+                            if !empty {
+                                ledger.fitted(row, data.clone(), pinned);
+                            }
+                            pending = Some(Pending { lands_at, live, data, row, empty });
                         }
                     }
                     Clock::Realtime => in_flight = Some(fitted),
@@ -517,6 +588,7 @@ pub fn run(config: &LearnConfig, progress: &mut dyn FnMut(f64, f64)) -> Result<O
             wind: gust,
             z_safe_lo,
             z_safe_hi,
+            best_effort: flown_best_effort,
         });
         if run.clock == Clock::Realtime {
             let ahead = (t + dt) - wall.elapsed().as_secs_f64();
@@ -535,6 +607,10 @@ pub fn run(config: &LearnConfig, progress: &mut dyn FnMut(f64, f64)) -> Result<O
     let mut summary =
         summarize(&log, wind.shift_time, violations, &ledger, contractions, needed, wall.elapsed().as_secs_f64());
     summary.first_violation_at = first_violation;
+    summary.best_effort_steps = best_effort.steps;
+    (summary.best_effort_from, summary.best_effort_cause) =
+        best_effort.first.map_or((None, None), |(t, c)| (Some(t), Some(c)));
+    summary.best_effort_engagements = best_effort.engagements;
     let inside: Vec<f64> = (0..=2000)
         .map(|i| problem.grid.lo()[0] + (problem.grid.hi()[0] - problem.grid.lo()[0]) * i as f64 / 2000.0)
         .filter(|&z| shape.value(&[z, 0.0]) <= 0.0)
@@ -554,9 +630,8 @@ struct Ledger {
     warm: Vec<f64>,
     cold: Vec<f64>,
     failed: usize,
-    /// Failed updates whose set came out empty, and when the first of them ended.
-    no_safe_set: usize,
-    first_no_safe_set: Option<f64>,
+    /// The rows of the updates whose set came out empty.
+    empty_rows: Vec<usize>,
     /// Measurements outside the old bound that a landing's release left outside the new one.
     released_uncovered: usize,
     pinned_most: usize,
@@ -577,11 +652,12 @@ impl Ledger {
             }
             Event::Failed { trigger, error } => {
                 self.failed += 1;
-                if error.kind == hjr::ErrorKind::NoSafeSet {
-                    self.no_safe_set += 1;
-                    self.first_no_safe_set.get_or_insert(t);
-                }
                 (trigger, 0.0, "failed", 0, f64::NAN, error.to_string())
+            }
+            Event::NoSafeSet(e) => {
+                self.failed += 1;
+                self.empty_rows.push(self.rows.len());
+                (e.trigger, e.latency_seconds, "failed", e.steps, 0.0, e.error.to_string())
             }
         };
         let t_start = self.requested.iter().rev().find(|(name, _)| *name == trigger).map_or(t, |(_, at)| *at);
@@ -643,8 +719,12 @@ fn summarize(
         update_latency_median: median,
         updates: ledger.warm.len(),
         failed_updates: ledger.failed,
-        no_safe_set_updates: ledger.no_safe_set,
-        first_no_safe_set_at: ledger.first_no_safe_set,
+        no_safe_set_updates: ledger.empty_rows.len(),
+        first_no_safe_set_at: ledger.empty_rows.iter().map(|&r| ledger.rows[r].t_end).min_by(f64::total_cmp),
+        best_effort_steps: 0,
+        best_effort_from: None,
+        best_effort_cause: None,
+        best_effort_engagements: 0,
         first_violation_at: None,
         contractions,
         released_uncovered: ledger.released_uncovered,

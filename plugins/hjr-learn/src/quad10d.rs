@@ -24,9 +24,10 @@ use hjr::model::sets::SetShape;
 use hjr::model::shape::Shape;
 use hjr::numerics::field::DisturbanceBounds;
 use hjr::numerics::rng::SplitMix as Rng;
+use hjr::safety::best_effort::{out_of_time, BestEffort, Cause};
 use hjr::safety::contraction::Contraction;
 use hjr::safety::control::SafetyController;
-use hjr::safety::filter::SafetyFilter;
+use hjr::safety::filter::{Filtered, SafetyFilter};
 use hjr::safety::measure::DisturbanceMeter;
 use hjr::safety::online::{Event, Live, OnlineSafety};
 use hjr::{AffineTerms, Error, Problem, Result, System};
@@ -314,6 +315,9 @@ pub struct Step {
     pub d_meas: [f64; 3],
     pub d_lo: [f64; 3],
     pub d_hi: [f64; 3],
+    /// Per subsystem: flown in best effort (`hjr::safety::best_effort`), its input the
+    /// best-effort value's safety input.
+    pub best_effort: [bool; 3],
 }
 
 /// A subsystem's safe set from time `t` on (its initial solve, then each landing): its share
@@ -388,6 +392,11 @@ pub struct Summary {
     pub first_no_safe_set_at: Option<f64>,
     /// When the first control step that ended outside the constraint set ended.
     pub first_violation_at: Option<f64>,
+    /// Per subsystem, the control steps flown in best effort; when any subsystem first
+    /// engaged it, and why (`no_safe_set`, `out_of_time`).
+    pub best_effort_steps: [usize; 3],
+    pub best_effort_from: Option<f64>,
+    pub best_effort_cause: Option<hjr::safety::best_effort::Cause>,
     /// Subsystem updates whose bound had not moved at any node: the value in force was
     /// already their fixed point, so they landed without a solver step.
     pub unmoved_updates: usize,
@@ -427,6 +436,8 @@ struct Pending {
     data: Vec<usize>,
     /// Its row in the updates.
     row: usize,
+    /// The update found no safe set: `live` is its march's last value, for best effort.
+    empty: bool,
 }
 
 /// One subsystem's share of the loop.
@@ -452,6 +463,10 @@ struct Part {
     overrides: usize,
     landed: usize,
     margin_needed: f64,
+    best_effort: BestEffort,
+    /// How long the subsystem's updates take from request to landing: the latest one's (the
+    /// initial solve's before any).
+    expected_latency: f64,
 }
 
 /// The LQR of a subsystem's model linearized at `op` (central differences of `f0 + G u`).
@@ -684,7 +699,7 @@ pub fn run(config: &Quad10DConfig, progress: &mut dyn FnMut(f64, f64)) -> Result
     (x0[0], x0[4], x0[8]) = (start[0], start[1], start[2]);
     let mut tracked = [false; 3];
     let mut parts: Vec<Part> = Vec::new();
-    let mut solved: Vec<Vec<f64>> = Vec::new();
+    let mut solved: Vec<(Vec<f64>, usize, f64)> = Vec::new();
     for (n, job) in jobs.iter().enumerate() {
         let Some(sub) = job.subsystem.clone() else {
             return Err(Error::input("safety", "expected a decomposed safety config (solve.decompose = true)"));
@@ -697,11 +712,16 @@ pub fn run(config: &Quad10DConfig, progress: &mut dyn FnMut(f64, f64)) -> Result
         }
         // Identical subsystems (x and y at first) are solved once.
         let twin = (0..n).find(|&i| hjr::app::run::same_job(&jobs[i], job));
-        let values = match twin {
+        let initial = match twin {
             Some(i) => solved[i].clone(),
             None => crate::experiment::solve_initial(&job.system, &job.fine)?,
         };
-        solved.push(values.clone());
+        solved.push(initial.clone());
+        let (values, initial_steps, initial_seconds) = initial;
+        let expected_latency = match run.clock {
+            Clock::Deterministic => initial_steps as f64 * learning.seconds_per_step,
+            Clock::Measured | Clock::Realtime => initial_seconds,
+        };
         let axis = tracked_axis(&sub)?;
         if std::mem::replace(&mut tracked[axis], true) {
             return Err(Error::input("safety", format!("subsystem {}: a second subsystem on the same axis", sub.name)));
@@ -739,6 +759,7 @@ pub fn run(config: &Quad10DConfig, progress: &mut dyn FnMut(f64, f64)) -> Result
         };
         let mut online = OnlineSafety::new(job.system.clone(), job.fine.clone(), values, true, learning.on_tighter)?;
         online.compare_cold = false;
+        online.best_effort_margin = config.filter.best_effort.then_some(config.filter.margin);
         let live = online.live();
         let margin_needed = crate::experiment::margin_needed(&job.system, &live, config.filter.margin, dt)?;
         parts.push(Part {
@@ -757,6 +778,8 @@ pub fn run(config: &Quad10DConfig, progress: &mut dyn FnMut(f64, f64)) -> Result
             overrides: 0,
             landed: 0,
             margin_needed,
+            best_effort: BestEffort::default(),
+            expected_latency,
         });
     }
     if tracked != [true; 3] {
@@ -789,6 +812,12 @@ pub fn run(config: &Quad10DConfig, progress: &mut dyn FnMut(f64, f64)) -> Result
         let t = k as f64 * dt;
         for part in parts.iter_mut() {
             if let Some(p) = part.pending.take_if(|p| t >= p.lands_at) {
+                if p.empty {
+                    if part.online.best_effort_margin.is_some() {
+                        part.best_effort.engage(Cause::NoSafeSet, p.live, t);
+                    }
+                    continue;
+                }
                 part.landed += 1;
                 let needed = crate::experiment::margin_needed(&part.system, &p.live, config.filter.margin, dt)?;
                 part.margin_needed = part.margin_needed.max(needed);
@@ -799,10 +828,12 @@ pub fn run(config: &Quad10DConfig, progress: &mut dyn FnMut(f64, f64)) -> Result
                     live.problem.disturbance.at_point(&live.problem.grid, xs).contains(d, 1e-9)
                 });
                 rows[p.row].released = landing.released;
+                part.best_effort.landed(&part.live, landing.released);
             }
         }
         let [p_ref, v_ref, a_ref] = reference.at(t);
         let mut step_u = [0.0; 3];
+        let mut flown_best_effort = [false; 3];
         let (mut u_perf, mut value, mut level, mut overridden) = ([0.0; 3], [0.0; 3], [0.0; 3], [false; 3]);
         let (mut safe_lo, mut safe_hi) = ([f64::NAN; 3], [f64::NAN; 3]);
         for (i, part) in parts.iter_mut().enumerate() {
@@ -818,7 +849,11 @@ pub fn run(config: &Quad10DConfig, progress: &mut dyn FnMut(f64, f64)) -> Result
             let u = part.hover + feedforward - (&part.regulator.gain * error)[0];
             let u = u.clamp(part.control.0, part.control.1);
             let safety = SafetyController::new(&part.system, &part.live.problem, &part.live.values);
-            let filtered = filter.apply(&safety, part.contraction.level(), &xs, &[u])?;
+            flown_best_effort[i] = part.best_effort.cause().is_some();
+            let filtered = match part.best_effort.input(&part.system, &xs, &part.live, dt)? {
+                Some(b) => Filtered { overridden: (b[0] - u).abs() > 1e-9, u: b, value: safety.value(&xs) },
+                None => filter.apply(&safety, part.contraction.level(), &xs, &[u])?,
+            };
             let c = part.sub.controls[0];
             step_u[c] = filtered.u[0];
             u_perf[c] = u;
@@ -873,6 +908,16 @@ pub fn run(config: &Quad10DConfig, progress: &mut dyn FnMut(f64, f64)) -> Result
                     part.contractions += 1;
                     contracted = true;
                     outside[i] = true;
+                    // Can an update land before this disturbance, held, carries the state
+                    // out? The next one starts when the one in flight ends.
+                    if config.filter.best_effort && part.best_effort.cause().is_none() {
+                        let busy = part.pending.as_ref().map_or(0.0, |p| p.lands_at - t);
+                        let within = busy + part.expected_latency;
+                        let now: Vec<f64> = part.sub.states.iter().map(|&s| x[s]).collect();
+                        if out_of_time(&part.system, &part.live, &now, &ds, within, dt)? {
+                            part.best_effort.engage(Cause::OutOfTime, part.live.clone(), t);
+                        }
+                    }
                 }
             }
             let sample = ([mid[0], mid[4], mid[8]], [d_meas[0], d_meas[1], d_meas[2]]);
@@ -902,7 +947,8 @@ pub fn run(config: &Quad10DConfig, progress: &mut dyn FnMut(f64, f64)) -> Result
                 for event in part.online.wait() {
                     match event {
                         Event::Swapped(r) => {
-                            let lands_at = t + run.clock.latency(&r, learning.seconds_per_step);
+                            part.expected_latency = run.clock.latency(&r, learning.seconds_per_step);
+                            let lands_at = t + part.expected_latency;
                             slowest = slowest.max(r.bound_seconds + r.solve_seconds);
                             rows.push(UpdateRow {
                                 subsystem: part.sub.name.clone(),
@@ -925,6 +971,39 @@ pub fn run(config: &Quad10DConfig, progress: &mut dyn FnMut(f64, f64)) -> Result
                                 live: part.online.live(),
                                 data: snapshot.indices.clone(),
                                 row: rows.len() - 1,
+                                empty: false,
+                            });
+                        }
+                        // The verdict lands when its march would have: best effort waits
+                        // for it as the vehicle would.
+                        Event::NoSafeSet(e) => {
+                            let (verdict, ready) = run.clock.latency_of_empty(&e, learning.seconds_per_step);
+                            part.expected_latency = ready;
+                            let lands_at = t + ready;
+                            rows.push(UpdateRow {
+                                subsystem: part.sub.name.clone(),
+                                trigger: e.trigger.clone(),
+                                t_start: t,
+                                // The verdict; best effort begins at `lands_at`, when its value is ready.
+                                t_end: t + verdict,
+                                seconds: e.solve_seconds,
+                                bound_seconds: e.bound_seconds,
+                                steps: e.steps,
+                                safe_fraction: 0.0,
+                                failed: true,
+                                no_safe_set: true,
+                                why: e.error.to_string(),
+                                data: snapshot.indices.clone(),
+                                pinned: snapshot.pinned,
+                                released: false,
+                            });
+                            part.pending = Some(Pending {
+                                lands_at,
+                                // Without best effort the verdict is all that lands.
+                                live: e.value.clone().unwrap_or_else(|| part.live.clone()),
+                                data: snapshot.indices.clone(),
+                                row: rows.len() - 1,
+                                empty: true,
                             });
                         }
                         Event::Failed { trigger, error } => {
@@ -967,6 +1046,7 @@ pub fn run(config: &Quad10DConfig, progress: &mut dyn FnMut(f64, f64)) -> Result
             d_meas: [d_meas[0], d_meas[1], d_meas[2]],
             d_lo,
             d_hi,
+            best_effort: flown_best_effort,
         });
         if k % 100 == 0 {
             progress(t, run.duration);
@@ -1011,6 +1091,13 @@ pub fn run(config: &Quad10DConfig, progress: &mut dyn FnMut(f64, f64)) -> Result
         no_safe_set_updates: rows.iter().filter(|r| r.no_safe_set).count(),
         first_no_safe_set_at: rows.iter().find(|r| r.no_safe_set).map(|r| r.t_end),
         first_violation_at: first_violation,
+        best_effort_steps: per(&|p| p.best_effort.steps),
+        best_effort_from: parts.iter().filter_map(|p| p.best_effort.first).map(|f| f.0).min_by(f64::total_cmp),
+        best_effort_cause: parts
+            .iter()
+            .filter_map(|p| p.best_effort.first)
+            .min_by(|a, b| a.0.total_cmp(&b.0))
+            .map(|f| f.1),
         unmoved_updates: rows.iter().filter(|r| !r.failed && r.steps == 0).count(),
         landed_per_subsystem: per(&|p| p.landed),
         clock: run.clock,
