@@ -678,6 +678,9 @@ impl<D: Dynamics, T: Real> March<'_, D, T> {
         let mut faces = Faces::new(grid);
         faces.see(grid, v, tau);
         let mut anchors = (problem.converges() && stop.tolerance > 0.0).then(|| Anchors::new(v, tiles.len()));
+        // Set where the march settles; it also ends, unconverged, at the horizon or on an
+        // empty set (`StopRule::stop_when_empty`).
+        let mut converged = false;
         // The save times the march lands on exactly, as it lands on checks.
         let saves = problem.save_taus();
         let mut next_save = 0;
@@ -810,19 +813,7 @@ impl<D: Dynamics, T: Real> March<'_, D, T> {
                     && problem.time_varying.is_none()
                     && v.par_iter().all(|x| *x > T::zero());
                 if empty {
-                    let finish = finish.map(|f| f.since(grid, frozen_at.as_deref(), v, stop)).transpose()?;
-                    let end = End {
-                        faces,
-                        tau,
-                        steps,
-                        converged: false,
-                        last,
-                        stage_seconds,
-                        node_updates,
-                        full_updates,
-                        finish,
-                    };
-                    return Ok(end);
+                    break;
                 }
                 let time = problem.time_at(tau);
                 let quiet = last.band_nodes > 0 && last.band_over == 0;
@@ -864,24 +855,13 @@ impl<D: Dynamics, T: Real> March<'_, D, T> {
                 let long_enough = switched_at.map_or(true, |s| n - s >= FINISH_MIN_CHECKS);
                 let settled = long_enough && window.is_some_and(|(_, w)| stop.settled(&last, &w, interval));
                 if problem.converges() && settled && (finish.is_some() || !finishes) {
-                    let finish = finish.map(|f| f.since(grid, frozen_at.as_deref(), v, stop)).transpose()?;
-                    let end = End {
-                        faces,
-                        tau,
-                        steps,
-                        converged: true,
-                        last,
-                        stage_seconds,
-                        node_updates,
-                        full_updates,
-                        finish,
-                    };
-                    return Ok(end);
+                    converged = true;
+                    break;
                 }
             }
         }
         let finish = finish.map(|f| f.since(grid, frozen_at.as_deref(), v, stop)).transpose()?;
-        Ok(End { faces, tau, steps, converged: false, last, stage_seconds, node_updates, full_updates, finish })
+        Ok(End { faces, tau, steps, converged, last, stage_seconds, node_updates, full_updates, finish })
     }
 }
 

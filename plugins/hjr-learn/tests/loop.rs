@@ -463,3 +463,33 @@ fn the_10d_demo_refuses_a_safety_config_it_cannot_fly() {
         assert!(e.to_string().contains(words), "{set:?}: {e}");
     }
 }
+
+#[test]
+fn a_fan_beyond_the_thrust_engages_best_effort_before_the_first_violation_and_logs_it() {
+    // An updraft of 5 m/s² at every altitude from 6 s: even u = 0 rises at 1.31 m/s², so the
+    // vehicle reaches the ceiling whatever it does. The first measurement beyond the bound,
+    // held, carries it out before an update could land: best effort ("out of time") flies the
+    // safety input from then on, and says so in the log and the summary.
+    let storm = [PD, "run.duration=12.0", "wind.shift_time=6.0", "wind.fan_mean=5.0", "wind.fan_decay=100.0"];
+    let on = run(&config(&storm), &mut |_, _| {}).unwrap();
+    let s = &on.summary;
+    let (Some(from), Some(hit)) = (s.best_effort_from, s.first_violation_at) else { panic!("{s:?}") };
+    assert_eq!(s.best_effort_cause, Some(hjr::safety::best_effort::Cause::OutOfTime));
+    assert!((6.0..hit).contains(&from), "best effort from {from} s, first violation {hit} s");
+    let flown = on.steps.iter().filter(|st| st.best_effort).count();
+    assert_eq!(flown, s.best_effort_steps);
+    // It holds from the forecast to the first violation (no update that learned the wind
+    // landed in between); a later landing that learned it ends it, as it should.
+    let between: Vec<bool> =
+        on.steps.iter().filter(|st| st.t > from + 0.05 && st.t < hit).map(|st| st.best_effort).collect();
+    assert!(
+        !between.is_empty() && between.iter().all(|&b| b),
+        "{} of {} steps",
+        between.iter().filter(|&&b| b).count(),
+        between.len()
+    );
+    // Without it, the same wind: no best-effort step, and (physics-limited) no later violation.
+    let off = run(&config(&[&storm[..], &["filter.best_effort=false"]].concat()), &mut |_, _| {}).unwrap();
+    assert_eq!((off.summary.best_effort_steps, off.summary.best_effort_from), (0, None));
+    assert!(off.summary.first_violation_at.is_some_and(|t| t <= hit + 0.05), "{:?}", off.summary);
+}
