@@ -462,7 +462,7 @@ impl Config {
                 active_set,
                 infinite_horizon: s.infinite_horizon,
                 stop_when_empty: false,
-                exit_margin: 0.0,
+                exit_margin: None,
             },
             precision,
             disturbance,

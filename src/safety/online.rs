@@ -441,7 +441,7 @@ where
             Some(margin) => {
                 let mut timed = problem.clone();
                 timed.stop.time_steps = crate::solve::problem::TimeSteps::Uniform;
-                timed.stop.exit_margin = margin;
+                timed.stop.exit_margin = Some(margin);
                 let exits = system.solve(&timed, None, &mut Silent)?;
                 let Some(near) = exits.exit_times_margin else {
                     return Err(Error::numerical("the best-effort march recorded no exit times"));

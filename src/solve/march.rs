@@ -257,8 +257,8 @@ pub(crate) fn solve<D: Dynamics, T: Real>(
         active: threshold.map(|t| ActiveTiles::new(&tiles, grid, t, changed)),
         tiles,
         saved: Vec::new(),
-        exit: (problem.stop.stop_when_empty && problem.mode == Mode::Viability).then(|| {
-            [T::zero(), T::from_f64(-problem.stop.exit_margin)]
+        exit: problem.stop.exit_margin.filter(|_| problem.mode == Mode::Viability).map(|margin| {
+            [T::zero(), T::from_f64(-margin)]
                 .map(|level| v.par_iter().map(|x| if *x > level { elapsed } else { f64::INFINITY }).collect())
         }),
     };
@@ -546,7 +546,7 @@ struct March<'a, D: Dynamics, T: Real> {
     /// `V` at each of the problem's save times reached so far, by index in `save_times`.
     saved: Vec<(usize, Vec<T>)>,
     /// Per node, the horizon `V` first rose above 0 at, and above `−exit_margin`
-    /// (`StopRule::stop_when_empty`).
+    /// (`StopRule::exit_margin`).
     exit: Option<[Vec<f64>; 2]>,
 }
 
@@ -768,7 +768,8 @@ impl<D: Dynamics, T: Real> March<'_, D, T> {
             }
             faces.see(grid, v, tau);
             if let Some(exits) = self.exit.as_mut() {
-                for (exit, level) in exits.iter_mut().zip([T::zero(), T::from_f64(-stop.exit_margin)]) {
+                let margin = stop.exit_margin.unwrap_or(0.0);
+                for (exit, level) in exits.iter_mut().zip([T::zero(), T::from_f64(-margin)]) {
                     exit.par_iter_mut().zip(v.par_iter()).for_each(|(e, x)| {
                         if e.is_infinite() && *x > level {
                             *e = tau;

@@ -172,9 +172,10 @@ pub struct StopRule {
     /// `V` only grows with the horizon there, so no longer horizon has a safe set either (the
     /// online update asks for it; a solve of its own marches on to the horizon it was asked).
     pub stop_when_empty: bool,
-    /// With `stop_when_empty`: [`Outcome::exit_times`] also records when `V` first rose
-    /// above `−exit_margin` (a state within that margin of leaving).
-    pub exit_margin: f64,
+    /// `Some(m)`: a viability march records per node when `V` first rose above 0 and above
+    /// `−m` ([`Outcome::exit_times`], [`Outcome::exit_times_margin`]); two passes over the
+    /// grid per step, so only the best-effort march asks.
+    pub exit_margin: Option<f64>,
 }
 
 /// How a converging march with a non-monotone stencil (ENO, WENO) reaches a fixed point.
@@ -416,7 +417,7 @@ pub struct Outcome {
     pub dilated_cells: usize,
     /// `V` at each of [`Problem::save_times`], in that order (empty when none were asked).
     pub saved: Vec<Values>,
-    /// With [`StopRule::stop_when_empty`]: per node, the horizon at which `V` first rose
+    /// With [`StopRule::exit_margin`]: per node, the horizon at which `V` first rose
     /// above 0 (0 where it started above; the horizon reached where it never did). With
     /// uniform steps from `c` it is the time a worst-case disturbance needs to force the state
     /// out of the constraint set against the best control: the best-effort controller
@@ -500,7 +501,7 @@ mod tests {
             active_set: ActiveSet::Off,
             infinite_horizon: false,
             stop_when_empty: false,
-            exit_margin: 0.0,
+            exit_margin: None,
         }
     }
 
