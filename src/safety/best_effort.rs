@@ -129,13 +129,18 @@ impl BestEffort {
 /// Whether, from `x`, the live value's safety input with the disturbance held at `d` (a
 /// measurement that left the bound) leaves the constraint set within `within` seconds: then
 /// no update that lands after `within` can help, and the loop should fly best effort now.
-/// Leaving the grid counts as leaving (nothing is known there). Rolled out with RK4, the
+/// Leaving the grid along a non-periodic axis counts as leaving (nothing is known there).
+/// Rolled out with RK4, the
 /// input held for each `period`.
 pub fn out_of_time(system: &System, live: &Live, x: &[f64], d: &[f64], within: f64, period: f64) -> Result<bool> {
     let problem = &live.problem;
     let grid = &problem.grid;
     let safety = SafetyController::new(system, problem, &live.values);
-    let off_grid = |y: &[f64]| y.iter().enumerate().any(|(k, &v)| !(grid.lo()[k]..=grid.hi()[k]).contains(&v));
+    // A periodic axis wraps (the interpolation reads it modulo its period): only the others
+    // can be left.
+    let off_grid = |y: &[f64]| {
+        y.iter().enumerate().any(|(k, &v)| !grid.is_periodic(k) && !(grid.lo()[k]..=grid.hi()[k]).contains(&v))
+    };
     let outside = |y: &[f64]| off_grid(y) || grid.interpolate(&problem.set_values, y) > 0.0;
     if outside(x) {
         return Ok(true);
