@@ -610,6 +610,55 @@ fn out_of_time_forecasts_a_held_disturbance_beyond_the_control() {
 }
 
 #[test]
+fn out_of_time_lets_a_periodic_axis_wrap_but_not_the_others() {
+    use hjr::safety::best_effort::out_of_time;
+    // A cart on a track (`|x| ≤ 1`) that also spins at 2 rad/s on a periodic angle: the angle
+    // passes π within 0.1 s and wraps, which is no exit, where the held push d = 2 beats the
+    // control (|u| ≤ 1) and carries the cart out of the track within 2 s.
+    let config = r#"
+name = "cylinder"
+[dynamics]
+type = "Expr"
+states = ["x", "theta"]
+f = [0, 2]
+g = [[1], [0]]
+e = [[1], [0]]
+control = { type = "Box", lo = [-1.0], hi = [1.0] }
+[disturbance]
+type = "Box"
+lo = [-0.5]
+hi = [0.5]
+[constraint]
+type = "Box"
+lo = [-1.0, -inf]
+hi = [1.0, inf]
+[grid]
+lo = [-1.5, -3.141592653589793]
+hi = [1.5, 3.141592653589793]
+shape = [31, 24]
+periodic = [1]
+[scheme]
+spatial = "weno5"
+time = "rk3"
+[solve]
+mode = "viability"
+horizon = 5.0
+tolerance = 1e-3
+"#;
+    let (system, problem) = Config::from_toml(config, &[]).unwrap().resolve().unwrap();
+    let initial = system.solve(&problem, None, &mut Silent).unwrap();
+    assert!(initial.converged);
+    let live = hjr::safety::online::Live { problem, values: initial.values.to_f64(), version: 0, converged: true };
+    // |x'| = |u + d| ≤ 1.5 within the bound: the safety input holds the cart at 0; the angle
+    // leaves [−π, π) many times in 2 s and is back every time.
+    assert!(!out_of_time(&system, &live, &[0.0, 3.0], &[0.0], 2.0, 0.01).unwrap());
+    assert!(!out_of_time(&system, &live, &[0.0, 3.0], &[0.5], 2.0, 0.01).unwrap());
+    // Held at 2, the push beats the control by 1 m/s: out of the track (and the x range) in
+    // about 1 s.
+    assert!(out_of_time(&system, &live, &[0.0, 3.0], &[2.0], 2.0, 0.01).unwrap());
+}
+
+#[test]
 fn best_effort_ends_only_when_a_safe_set_that_learned_the_data_lands() {
     use hjr::safety::best_effort::BestEffort;
     use std::sync::Arc;
