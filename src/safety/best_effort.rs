@@ -130,8 +130,7 @@ impl BestEffort {
 /// measurement that left the bound) leaves the constraint set within `within` seconds: then
 /// no update that lands after `within` can help, and the loop should fly best effort now.
 /// Leaving the grid along a non-periodic axis counts as leaving (nothing is known there).
-/// Rolled out with RK4, the
-/// input held for each `period`.
+/// Rolled out with RK4, the input held for each `period`.
 pub fn out_of_time(system: &System, live: &Live, x: &[f64], d: &[f64], within: f64, period: f64) -> Result<bool> {
     let problem = &live.problem;
     let grid = &problem.grid;

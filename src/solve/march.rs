@@ -258,8 +258,10 @@ pub(crate) fn solve<D: Dynamics, T: Real>(
         tiles,
         saved: Vec::new(),
         exit: problem.stop.exit_margin.filter(|_| problem.mode == Mode::Viability).map(|margin| {
-            [T::zero(), T::from_f64(-margin)]
-                .map(|level| v.par_iter().map(|x| if *x > level { elapsed } else { f64::INFINITY }).collect())
+            let levels = [T::zero(), T::from_f64(-margin)];
+            let times =
+                levels.map(|level| v.par_iter().map(|x| if *x > level { elapsed } else { f64::INFINITY }).collect());
+            (levels, times)
         }),
     };
     // min(M, ·) commutes with the max/inf/sup of the dynamic programming principle, so in the
@@ -332,8 +334,8 @@ pub(crate) fn solve<D: Dynamics, T: Real>(
         face_contacts: end.faces.contacts,
         dilated_cells,
         saved: saved.into_iter().map(|(_, frame)| T::into_values(frame)).collect(),
-        exit_times_margin: march.exit.as_mut().map(|[_, e]| reached(std::mem::take(e), end.tau)),
-        exit_times: march.exit.take().map(|[e, _]| reached(e, end.tau)),
+        exit_times_margin: march.exit.as_mut().map(|(_, [_, e])| reached(std::mem::take(e), end.tau)),
+        exit_times: march.exit.take().map(|(_, [e, _])| reached(e, end.tau)),
     })
 }
 
@@ -545,9 +547,9 @@ struct March<'a, D: Dynamics, T: Real> {
     active: Option<ActiveTiles>,
     /// `V` at each of the problem's save times reached so far, by index in `save_times`.
     saved: Vec<(usize, Vec<T>)>,
-    /// Per node, the horizon `V` first rose above 0 at, and above `−exit_margin`
-    /// (`StopRule::exit_margin`).
-    exit: Option<[Vec<f64>; 2]>,
+    /// The levels 0 and `−exit_margin` (`StopRule::exit_margin`), and per node the horizon `V`
+    /// first rose above each.
+    exit: Option<([T; 2], [Vec<f64>; 2])>,
 }
 
 /// How a march ended.
@@ -767,9 +769,8 @@ impl<D: Dynamics, T: Real> March<'_, D, T> {
                 next_save += 1;
             }
             faces.see(grid, v, tau);
-            if let Some(exits) = self.exit.as_mut() {
-                let margin = stop.exit_margin.unwrap_or(0.0);
-                for (exit, level) in exits.iter_mut().zip([T::zero(), T::from_f64(-margin)]) {
+            if let Some((levels, exits)) = self.exit.as_mut() {
+                for (exit, &level) in exits.iter_mut().zip(levels.iter()) {
                     exit.par_iter_mut().zip(v.par_iter()).for_each(|(e, x)| {
                         if e.is_infinite() && *x > level {
                             *e = tau;
