@@ -1,7 +1,7 @@
 //! Each upwind scheme's order of accuracy on a smooth periodic function: the max error of
 //! both one-sided derivatives must fall by 2^order when the grid is halved. And each
-//! Runge–Kutta scheme's order in time, through whole solves. And every build of the fused
-//! kernel gives the same values bit for bit.
+//! Runge–Kutta scheme's order in time, through whole solves. And the fused kernel's vector
+//! builds give the same values bit for bit, the portable build the same within rounding.
 
 mod common;
 
@@ -150,13 +150,15 @@ fn runge_kutta_schemes_have_their_order_in_time() {
     }
 }
 
-/// The kernel's builds (AVX-512, AVX2, portable: whichever this CPU runs) compute the same
-/// operations in the same order, so their values must be equal bit for bit: per-node
-/// disturbance boxes (the corner
-/// wind's GP bound) with local and global dissipation, f64 and f32, and a converging solve
-/// through the monotone finish (its frozen correction is the kernel's source term).
+/// The kernel's builds (AVX-512, AVX2, portable: whichever this CPU runs). The vector builds
+/// compute the same fused operations in the same order, so their values must be equal bit
+/// for bit; the portable build leaves WENO5's multiply-adds unfused, so its values may differ
+/// by rounding, and must stay within a tolerance of theirs with every label and the
+/// convergence verdict the same. Cases: per-node disturbance boxes (the corner wind's GP
+/// bound) with local and global dissipation, f64 and f32, and a converging solve through the
+/// monotone finish (its frozen correction is the kernel's source term).
 #[test]
-fn every_kernel_build_gives_the_same_values_bit_for_bit() {
+fn the_kernel_builds_agree_bit_for_bit_or_within_rounding() {
     use hjr::numerics::{set_kernel, KernelBuild};
     let text = common::example("quad10d_small.toml");
     // The x subsystem of the quadrotor, under its config's corner wind: a GP bound, per node.
@@ -187,9 +189,20 @@ fn every_kernel_build_gives_the_same_values_bit_for_bit() {
                 match &first {
                     None => first = Some((choice, v, outcome.converged)),
                     Some((base, w, converged)) => {
-                        let differ = v.iter().zip(w).filter(|(a, b)| a.to_bits() != b.to_bits()).count();
-                        assert_eq!(differ, 0, "case {c}: {choice:?} differs from {base:?} at {differ} nodes");
                         assert_eq!(outcome.converged, *converged, "case {c}: {choice:?}");
+                        let labels = v.iter().zip(w).filter(|(a, b)| (**a <= 0.0) != (**b <= 0.0)).count();
+                        assert_eq!(labels, 0, "case {c}: {choice:?} labels {labels} nodes unlike {base:?}");
+                        if choice == KernelBuild::Portable {
+                            let most = v.iter().zip(w).fold(0.0f64, |m, (a, b)| m.max((a - b).abs()));
+                            eprintln!("case {c}: portable against {base:?}: max |dV| {most:.3e}");
+                            // Measured on the AVX2 host (2026-12-24): 3.5e-15, 8.9e-7 (f32) and
+                            // 2.9e-14 (through the finish).
+                            let tolerance = if c == 1 { 1e-5 } else { 1e-10 };
+                            assert!(most <= tolerance, "case {c}: portable differs by {most:e}");
+                        } else {
+                            let differ = v.iter().zip(w).filter(|(a, b)| a.to_bits() != b.to_bits()).count();
+                            assert_eq!(differ, 0, "case {c}: {choice:?} differs from {base:?} at {differ} nodes");
+                        }
                     }
                 }
             }

@@ -72,9 +72,11 @@ pub(crate) struct Stage<'b, T> {
     pub cap: T,
 }
 
-/// A build of the row kernel: the same code compiled for three instruction sets. Their
-/// values are equal bit for bit (no build contracts `a·b + c` into a fused multiply-add, and
-/// every per-node operation runs in the same order), which `tests/spatial_order.rs` checks.
+/// A build of the row kernel: the same code compiled for three instruction sets. The two
+/// vector builds (both with FMA) contract WENO5's products and sums into fused multiply-adds
+/// ([`Spatial::apply_fused`]) and run every per-node operation in the same order, so their
+/// values are equal bit for bit; the portable build computes the unfused operations, and its
+/// values differ from theirs by rounding. `tests/spatial_order.rs` checks both.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum KernelBuild {
     /// AVX-512F/VL with AVX2 and FMA: eight f64 lanes and 32 vector registers.
@@ -304,7 +306,7 @@ impl<D: Dynamics> Operator<'_, D> {
             // SAFETY: as above.
             #[cfg(target_arch = "x86_64")]
             KernelBuild::Avx2 => unsafe { self.row_avx2(span, stage, s, out) },
-            _ => self.row(span, stage, s, out),
+            _ => self.row::<T, false>(span, stage, s, out),
         }
     }
 
@@ -312,14 +314,14 @@ impl<D: Dynamics> Operator<'_, D> {
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx512f,avx512vl,avx2,fma")]
     unsafe fn row_avx512<T: Real>(&self, span: Span, stage: &Stage<T>, s: &mut Scratch<T>, out: &mut [T]) {
-        self.row(span, stage, s, out)
+        self.row::<T, true>(span, stage, s, out)
     }
 
     /// The row code compiled for AVX2 + FMA: the stencils vectorize four f64 wide.
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2,fma")]
     unsafe fn row_avx2<T: Real>(&self, span: Span, stage: &Stage<T>, s: &mut Scratch<T>, out: &mut [T]) {
-        self.row(span, stage, s, out)
+        self.row::<T, true>(span, stage, s, out)
     }
 
     fn scratch<T: Real>(&self, row_len: usize) -> Scratch<T> {
@@ -344,7 +346,7 @@ impl<D: Dynamics> Operator<'_, D> {
     ///
     /// [`combine`]: Self::combine
     #[inline(always)]
-    fn row<T: Real>(&self, span: Span, stage: &Stage<T>, s: &mut Scratch<T>, out: &mut [T]) {
+    fn row<T: Real, const FUSED: bool>(&self, span: Span, stage: &Stage<T>, s: &mut Scratch<T>, out: &mut [T]) {
         let Span { row: r, a, b } = span;
         let g = self.grid;
         let d = g.ndim();
@@ -390,7 +392,7 @@ impl<D: Dynamics> Operator<'_, D> {
             };
             let w: Window<T> = [pick(-3), pick(-2), pick(-1), pick(0), pick(1), pick(2), pick(3)];
             let inv_dx = T::from_f64(1.0 / g.spacing()[k]);
-            self.spatial.apply(&w, inv_dx, &mut s.left[k][..m], &mut s.right[k][..m]);
+            self.spatial.apply_fused::<T, FUSED>(&w, inv_dx, &mut s.left[k][..m], &mut s.right[k][..m]);
         }
         // The contiguous axis: pad the row itself.
         {
@@ -411,7 +413,7 @@ impl<D: Dynamics> Operator<'_, D> {
             let p = &s.padded[a..];
             let w: Window<T> = [&p[0..], &p[1..], &p[2..], &p[3..], &p[4..], &p[5..], &p[6..]];
             let inv_dx = T::from_f64(1.0 / g.spacing()[k]);
-            self.spatial.apply(&w, inv_dx, &mut s.left[k][..m], &mut s.right[k][..m]);
+            self.spatial.apply_fused::<T, FUSED>(&w, inv_dx, &mut s.left[k][..m], &mut s.right[k][..m]);
         }
         self.combine(start, a, stage, s, &mut out[a..b]);
     }

@@ -58,12 +58,21 @@ impl Spatial {
 
     #[inline(always)]
     pub fn apply<T: Real>(self, w: &Window<T>, inv_dx: T, left: &mut [T], right: &mut [T]) {
+        self.apply_fused::<T, false>(w, inv_dx, left, right)
+    }
+
+    /// [`apply`](Self::apply), with WENO5's products and sums contracted into fused
+    /// multiply-adds where `FUSED` (the vector builds of the kernel, whose CPUs have FMA): a
+    /// quarter fewer operations, values within rounding of the unfused ones (`FUSED = false`
+    /// is `apply` exactly).
+    #[inline(always)]
+    pub fn apply_fused<T: Real, const FUSED: bool>(self, w: &Window<T>, inv_dx: T, left: &mut [T], right: &mut [T]) {
         match self {
             Spatial::First => first_order(w, inv_dx, left, right),
             Spatial::Eno2 => eno2(w, inv_dx, left, right),
             Spatial::Eno3 => eno3(w, inv_dx, left, right),
             Spatial::Weno3 => weno3(w, inv_dx, left, right),
-            Spatial::Weno5 => weno5(w, inv_dx, left, right),
+            Spatial::Weno5 => weno5::<T, FUSED>(w, inv_dx, left, right),
         }
     }
 }
@@ -205,27 +214,41 @@ pub fn weno3<T: Real>(w: &Window<T>, inv_dx: T, left: &mut [T], right: &mut [T])
 /// second); the squared differences behind ε are shared the same way. Four symmetric parts
 /// instead of six, six squares instead of ten.
 #[inline(always)]
-fn weno5_pair<T: Real>(d1: T, d2: T, d3: T, d4: T, d5: T, d6: T) -> (T, T) {
+fn weno5_pair<T: Real, const FUSED: bool>(d1: T, d2: T, d3: T, d4: T, d5: T, d6: T) -> (T, T) {
     let k = |v: f64| c::<T>(v);
     let sq = |a: T| a * a;
     let two = k(2.0);
-    let sym = |a: T, b: T, c: T| k(13.0 / 12.0) * sq(a - two * b + c);
+    let sym = |a: T, b: T, c: T| {
+        if FUSED {
+            let t = (-two).mul_add(b, a) + c;
+            (k(13.0 / 12.0) * t) * t
+        } else {
+            k(13.0 / 12.0) * sq(a - two * b + c)
+        }
+    };
     let (a1, a2, a3, a4) = (sym(d1, d2, d3), sym(d2, d3, d4), sym(d3, d4, d5), sym(d4, d5, d6));
     let quarter = k(0.25);
     // One-sided parts: `(a − 4b + 3c)²/4` leads into the node, `(a − c)²/4` is centred.
-    let lead = |a: T, b: T, c: T| quarter * sq(a - k(4.0) * b + k(3.0) * c);
+    let lead = |a: T, b: T, c: T| {
+        if FUSED {
+            let t = k(3.0).mul_add(c, k(-4.0).mul_add(b, a));
+            (quarter * t) * t
+        } else {
+            quarter * sq(a - k(4.0) * b + k(3.0) * c)
+        }
+    };
     let centred = |a: T, c: T| quarter * sq(a - c);
     // ε scaled by the data (Osher–Fedkiw): keeps the weights meaningful at any magnitude.
     let middle = larger(larger(sq(d2), sq(d3)), larger(sq(d4), sq(d5)));
     let eps_left = k(1e-6) * larger(middle, sq(d1)) + T::TINY;
     let eps_right = k(1e-6) * larger(middle, sq(d6)) + T::TINY;
-    let left = weno5_weigh(
-        eno_candidates(d1, d2, d3, d4, d5),
+    let left = weno5_weigh::<T, FUSED>(
+        eno_candidates::<T, FUSED>(d1, d2, d3, d4, d5),
         [a1 + lead(d1, d2, d3), a2 + centred(d2, d4), a3 + lead(d5, d4, d3)],
         eps_left,
     );
-    let right = weno5_weigh(
-        eno_candidates(d6, d5, d4, d3, d2),
+    let right = weno5_weigh::<T, FUSED>(
+        eno_candidates::<T, FUSED>(d6, d5, d4, d3, d2),
         [a4 + lead(d6, d5, d4), a3 + centred(d5, d3), a2 + lead(d2, d3, d4)],
         eps_right,
     );
@@ -234,8 +257,15 @@ fn weno5_pair<T: Real>(d1: T, d2: T, d3: T, d4: T, d5: T, d6: T) -> (T, T) {
 
 /// The three third-order ENO candidates from `v1..v5` (upwind first).
 #[inline(always)]
-fn eno_candidates<T: Real>(v1: T, v2: T, v3: T, v4: T, v5: T) -> [T; 3] {
+fn eno_candidates<T: Real, const FUSED: bool>(v1: T, v2: T, v3: T, v4: T, v5: T) -> [T; 3] {
     let k = |v: f64| c::<T>(v);
+    if FUSED {
+        return [
+            k(11.0 / 6.0).mul_add(v3, k(-7.0 / 6.0).mul_add(v2, k(1.0 / 3.0) * v1)),
+            k(1.0 / 3.0).mul_add(v4, k(5.0 / 6.0).mul_add(v3, k(-1.0 / 6.0) * v2)),
+            k(-1.0 / 6.0).mul_add(v5, k(5.0 / 6.0).mul_add(v4, k(1.0 / 3.0) * v3)),
+        ];
+    }
     [
         k(1.0 / 3.0) * v1 - k(7.0 / 6.0) * v2 + k(11.0 / 6.0) * v3,
         k(-1.0 / 6.0) * v2 + k(5.0 / 6.0) * v3 + k(1.0 / 3.0) * v4,
@@ -245,7 +275,7 @@ fn eno_candidates<T: Real>(v1: T, v2: T, v3: T, v4: T, v5: T) -> [T; 3] {
 
 /// The WENO5 combination of the candidates `phi` with smoothness indicators `s`.
 #[inline(always)]
-fn weno5_weigh<T: Real>(phi: [T; 3], s: [T; 3], eps: T) -> T {
+fn weno5_weigh<T: Real, const FUSED: bool>(phi: [T; 3], s: [T; 3], eps: T) -> T {
     let k = |v: f64| c::<T>(v);
     let sq = |a: T| a * a;
     let (q1, q2, q3) = (sq(s[0] + eps), sq(s[1] + eps), sq(s[2] + eps));
@@ -255,17 +285,23 @@ fn weno5_weigh<T: Real>(phi: [T; 3], s: [T; 3], eps: T) -> T {
         let a1 = k(0.1) * q2 * q3;
         let a2 = k(0.6) * q1 * q3;
         let a3 = k(0.3) * q1 * q2;
+        if FUSED {
+            return a3.mul_add(phi[2], a2.mul_add(phi[1], a1 * phi[0])) / (a1 + a2 + a3);
+        }
         (a1 * phi[0] + a2 * phi[1] + a3 * phi[2]) / (a1 + a2 + a3)
     } else {
         let a1 = k(0.1) / q1;
         let a2 = k(0.6) / q2;
         let a3 = k(0.3) / q3;
+        if FUSED {
+            return a3.mul_add(phi[2], a2.mul_add(phi[1], a1 * phi[0])) / (a1 + a2 + a3);
+        }
         (a1 * phi[0] + a2 * phi[1] + a3 * phi[2]) / (a1 + a2 + a3)
     }
 }
 
 #[inline(always)]
-pub fn weno5<T: Real>(w: &Window<T>, inv_dx: T, left: &mut [T], right: &mut [T]) {
+pub fn weno5<T: Real, const FUSED: bool>(w: &Window<T>, inv_dx: T, left: &mut [T], right: &mut [T]) {
     let n = left.len();
     let [m3, m2, m1, z, p1, p2, p3] = rows(w, n);
     let right = &mut right[..n];
@@ -276,7 +312,7 @@ pub fn weno5<T: Real>(w: &Window<T>, inv_dx: T, left: &mut [T], right: &mut [T])
         let d4 = (p1[i] - z[i]) * inv_dx;
         let d5 = (p2[i] - p1[i]) * inv_dx;
         let d6 = (p3[i] - p2[i]) * inv_dx;
-        (left[i], right[i]) = weno5_pair(d1, d2, d3, d4, d5, d6);
+        (left[i], right[i]) = weno5_pair::<T, FUSED>(d1, d2, d3, d4, d5, d6);
     }
 }
 
@@ -318,17 +354,35 @@ mod tests {
                     _ => scale * if rng.uniform() < 0.5 { 0.0 } else { rng.uniform() },
                 })
                 .collect();
-            let (left, right) = weno5_pair(d[0], d[1], d[2], d[3], d[4], d[5]);
             let want_left = textbook([d[0], d[1], d[2], d[3], d[4]]);
             let want_right = textbook([d[5], d[4], d[3], d[2], d[1]]);
             let size = d.iter().fold(0.0f64, |m, x| m.max(x.abs()));
-            for (got, want) in [(left, want_left), (right, want_right)] {
-                assert!((got - want).abs() <= 1e-12 * size, "case {case}: {got} vs {want} from {d:?}");
-            }
-            let (l32, r32) = weno5_pair(d[0] as f32, d[1] as f32, d[2] as f32, d[3] as f32, d[4] as f32, d[5] as f32);
-            if (1e-4..=1e4).contains(&scale) {
-                for (got, want) in [(l32 as f64, want_left), (r32 as f64, want_right)] {
-                    assert!((got - want).abs() <= 2e-5 * size, "f32 case {case}: {got} vs {want} from {d:?}");
+            let f = d.iter().map(|&x| x as f32).collect::<Vec<_>>();
+            // Unfused (the portable build, and `Spatial::apply`) and fused (the vector builds).
+            let pairs = [
+                (weno5_pair::<f64, false>(d[0], d[1], d[2], d[3], d[4], d[5]), {
+                    let (l, r) = weno5_pair::<f32, false>(f[0], f[1], f[2], f[3], f[4], f[5]);
+                    (l as f64, r as f64)
+                }),
+                (weno5_pair::<f64, true>(d[0], d[1], d[2], d[3], d[4], d[5]), {
+                    let (l, r) = weno5_pair::<f32, true>(f[0], f[1], f[2], f[3], f[4], f[5]);
+                    (l as f64, r as f64)
+                }),
+            ];
+            for (fused, ((left, right), (l32, r32))) in pairs.into_iter().enumerate() {
+                for (got, want) in [(left, want_left), (right, want_right)] {
+                    assert!(
+                        (got - want).abs() <= 1e-12 * size,
+                        "case {case}, fused {fused}: {got} vs {want} from {d:?}"
+                    );
+                }
+                if (1e-4..=1e4).contains(&scale) {
+                    for (got, want) in [(l32, want_left), (r32, want_right)] {
+                        assert!(
+                            (got - want).abs() <= 2e-5 * size,
+                            "f32 case {case}, fused {fused}: {got} vs {want} from {d:?}"
+                        );
+                    }
                 }
             }
         }
