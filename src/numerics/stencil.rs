@@ -62,8 +62,8 @@ impl Spatial {
     }
 
     /// [`apply`](Self::apply), with WENO5's products and sums contracted into fused
-    /// multiply-adds where `FUSED` (the vector builds of the kernel, whose CPUs have FMA): a
-    /// quarter fewer operations, values within rounding of the unfused ones (`FUSED = false`
+    /// multiply-adds where `FUSED` (the vector builds of the kernel, whose CPUs have FMA): about
+    /// a fifth fewer operations, values within rounding of the unfused ones (`FUSED = false`
     /// is `apply` exactly).
     #[inline(always)]
     pub fn apply_fused<T: Real, const FUSED: bool>(self, w: &Window<T>, inv_dx: T, left: &mut [T], right: &mut [T]) {
@@ -279,25 +279,19 @@ fn weno5_weigh<T: Real, const FUSED: bool>(phi: [T; 3], s: [T; 3], eps: T) -> T 
     let k = |v: f64| c::<T>(v);
     let sq = |a: T| a * a;
     let (q1, q2, q3) = (sq(s[0] + eps), sq(s[1] + eps), sq(s[2] + eps));
-    if T::WIDE_EXPONENT {
+    let (a1, a2, a3) = if T::WIDE_EXPONENT {
         // αᵢ = dᵢ/qᵢ scaled by q1·q2·q3: one division per evaluation instead of four.
         // Safe in f64: each qᵢ ≥ TINY² = 1e-140, so products of two stay normal.
-        let a1 = k(0.1) * q2 * q3;
-        let a2 = k(0.6) * q1 * q3;
-        let a3 = k(0.3) * q1 * q2;
-        if FUSED {
-            return a3.mul_add(phi[2], a2.mul_add(phi[1], a1 * phi[0])) / (a1 + a2 + a3);
-        }
-        (a1 * phi[0] + a2 * phi[1] + a3 * phi[2]) / (a1 + a2 + a3)
+        (k(0.1) * q2 * q3, k(0.6) * q1 * q3, k(0.3) * q1 * q2)
     } else {
-        let a1 = k(0.1) / q1;
-        let a2 = k(0.6) / q2;
-        let a3 = k(0.3) / q3;
-        if FUSED {
-            return a3.mul_add(phi[2], a2.mul_add(phi[1], a1 * phi[0])) / (a1 + a2 + a3);
-        }
-        (a1 * phi[0] + a2 * phi[1] + a3 * phi[2]) / (a1 + a2 + a3)
-    }
+        (k(0.1) / q1, k(0.6) / q2, k(0.3) / q3)
+    };
+    let sum = if FUSED {
+        a3.mul_add(phi[2], a2.mul_add(phi[1], a1 * phi[0]))
+    } else {
+        a1 * phi[0] + a2 * phi[1] + a3 * phi[2]
+    };
+    sum / (a1 + a2 + a3)
 }
 
 #[inline(always)]
