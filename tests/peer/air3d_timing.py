@@ -3,8 +3,8 @@
 The same problem as examples/configs/air3d.toml: the avoid tube of |(x, y)| <= 5 over
 2.8 s on Box([-6, -10, 0], [20, 10, 2 pi]), periodic in the heading, at the grid shapes
 given on the command line (default 51x40x50 and 101x80x100). Each shape is solved once to
-compile (JIT) and then `--repeats` times; the wall time of each timed solve and the share
-of nodes inside the tube are printed. Run from the repository root, with a Python that has
+compile (JIT) and then `--repeats` times with the same objects (no new compilation); the
+wall time of each timed solve and the share of nodes inside the tube are printed. Run from the repository root, with a Python that has
 hj_reachability 0.7.0 and jax (CPU):
 
     python tests/peer/air3d_timing.py [--repeats 3] [--shapes 51,40,50 101,80,100]
@@ -26,7 +26,9 @@ import hj_reachability as hj
 HORIZON = 2.8
 
 
-def solve(shape):
+def problem(shape):
+    """Grid, dynamics, settings and initial values, built once per shape: `hj.step` treats the
+    dynamics as a static argument hashed by identity, so a new instance compiles again."""
     grid = hj.Grid.from_lattice_parameters_and_boundary_conditions(
         hj.sets.Box(np.array([-6.0, -10.0, 0.0]), np.array([20.0, 10.0, 2 * np.pi])),
         shape,
@@ -37,6 +39,10 @@ def solve(shape):
         "very_high", hamiltonian_postprocessor=hj.solver.backwards_reachable_tube
     )
     values = jnp.linalg.norm(grid.states[..., :2], axis=-1) - 5.0
+    return settings, dynamics, grid, values
+
+
+def solve(settings, dynamics, grid, values):
     start = time.perf_counter()
     out = hj.step(settings, dynamics, grid, 0.0, values, -HORIZON, progress_bar=False)
     out = np.asarray(out.block_until_ready())
@@ -51,11 +57,11 @@ def main():
     print(f"hj_reachability {hj.__version__}, jax {jax.__version__}, {platform.processor() or platform.machine()}, "
           f"{jnp.zeros(1).dtype}")
     for text in args.shapes:
-        shape = tuple(int(n) for n in text.split(","))
-        first, _ = solve(shape)  # compiles
+        case = problem(tuple(int(n) for n in text.split(",")))
+        first, _ = solve(*case)  # compiles
         times, inside = [], None
         for _ in range(args.repeats):
-            seconds, inside = solve(shape)
+            seconds, inside = solve(*case)
             times.append(seconds)
         print(f"{text}: first (with JIT) {first:.2f} s; after JIT median {statistics.median(times):.2f} s "
               f"({', '.join(f'{t:.2f}' for t in times)}); inside the tube {inside:.4f}")
