@@ -124,6 +124,11 @@ pub struct ProblemReport {
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub active_threshold: Option<f64>,
     pub seconds: f64,
+    /// Of `seconds`, those spent in the Runge–Kutta stages (the kernel, with the active set's
+    /// choice of tiles), all levels together; the rest is set-up, probing, convergence checks
+    /// and bookkeeping.
+    #[serde(default)]
+    pub stage_seconds: f64,
     /// What `{V ≤ 0}` is in this mode: `safe set`, `capture tube`, `reach tube`, `reach set`.
     #[serde(default)]
     pub set: String,
@@ -307,6 +312,10 @@ pub struct LevelReport {
     #[serde(default)]
     pub full_updates: u64,
     pub seconds: f64,
+    /// Of `seconds`, those spent in the Runge–Kutta stages (the kernel, with the active set's
+    /// choice of tiles); the rest is set-up, probing, convergence checks and bookkeeping.
+    #[serde(default)]
+    pub stage_seconds: f64,
 }
 
 impl ProblemReport {
@@ -360,6 +369,7 @@ impl ProblemReport {
             }),
             active_threshold: outcome.active_threshold,
             seconds: outcome.seconds,
+            stage_seconds: outcome.stage_seconds,
             set: problem.mode.set_words().to_string(),
             set_fraction: outcome.safe_fraction,
             time_varying: problem.time_varying.as_ref().map_or_else(Vec::new, |tv| {

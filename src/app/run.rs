@@ -29,6 +29,7 @@ impl Solved {
     pub fn report(&self) -> ProblemReport {
         let mut r = ProblemReport::new(&self.problem, self.system.state_names(), &self.outcome);
         r.seconds = self.levels.iter().map(|l| l.seconds).sum();
+        r.stage_seconds = self.levels.iter().map(|l| l.stage_seconds).sum();
         r.node_updates = self.levels.iter().map(|l| l.node_updates).sum();
         r.full_updates = self.levels.iter().map(|l| l.full_updates).sum();
         r.node_share = crate::app::output::share(r.node_updates, r.full_updates);
@@ -75,6 +76,7 @@ pub fn solve_job(
             node_updates: outcome.node_updates,
             full_updates: outcome.full_updates,
             seconds: outcome.seconds,
+            stage_seconds: outcome.stage_seconds,
         });
         Ok(outcome)
     };
@@ -132,7 +134,13 @@ pub fn solve_config_from(config: &Config, previous: Option<&Path>, observer: &mu
                     levels: source
                         .levels
                         .iter()
-                        .map(|l| LevelReport { seconds: 0.0, node_updates: 0, full_updates: 0, ..l.clone() })
+                        .map(|l| LevelReport {
+                            seconds: 0.0,
+                            stage_seconds: 0.0,
+                            node_updates: 0,
+                            full_updates: 0,
+                            ..l.clone()
+                        })
                         .collect(),
                     warm_start: source.warm_start.clone(),
                     same_as: Some(source.problem.name.clone()),

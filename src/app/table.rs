@@ -20,6 +20,10 @@ pub struct Row {
     pub phase: String,
     pub method: String,
     pub seconds: f64,
+    /// Of `seconds`, those spent in the Runge–Kutta stages (the kernel); the rest is set-up,
+    /// probing, convergence checks and bookkeeping.
+    #[serde(default)]
+    pub stage_seconds: f64,
     pub steps: usize,
     /// Nodes × stages computed (what a full march computes: steps × stages × nodes).
     #[serde(default)]
@@ -241,6 +245,7 @@ pub fn computation_table_with(
                 let row = Row {
                     subsystem: name.clone(),
                     seconds: 0.0,
+                    stage_seconds: 0.0,
                     steps: 0,
                     node_updates: 0,
                     node_share: 0.0,
@@ -255,6 +260,7 @@ pub fn computation_table_with(
             phase: phase.into(),
             method: method.into(),
             seconds: s.levels.iter().map(|l| l.seconds).sum(),
+            stage_seconds: s.levels.iter().map(|l| l.stage_seconds).sum(),
             steps: s.levels.iter().map(|l| l.steps).sum(),
             node_updates: s.levels.iter().map(|l| l.node_updates).sum(),
             node_share: crate::app::output::share(

@@ -354,8 +354,9 @@ fn run(cli: Cli) -> hjr::Result<()> {
                     let how = match &r.same_as {
                         Some(twin) => format!("same as {twin}"),
                         None => format!(
-                            "{:.2} s, {} steps, {}",
+                            "{:.2} s ({:.0} % in the Runge–Kutta stages), {} steps, {}",
                             r.seconds,
+                            100.0 * r.stage_seconds / r.seconds.max(f64::MIN_POSITIVE),
                             r.steps,
                             if r.converged { "converged" } else { "not converged" }
                         ),

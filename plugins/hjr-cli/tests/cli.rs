@@ -47,6 +47,7 @@ fn solve_writes_a_report_and_a_numpy_value_file() {
         "steps",
         "stages_per_step",
         "seconds",
+        "stage_seconds",
         "safe_fraction",
         "max_delta_band",
     ] {
@@ -249,6 +250,9 @@ fn table_prints_markdown_and_writes_every_row_once_per_identical_subsystem() {
         assert!(["initial", "update", "local_update"].contains(&r["phase"].as_str().unwrap()));
         assert!(["prior", "warm", "new"].contains(&r["method"].as_str().unwrap()));
         assert!(r["same_as"].is_string() || r["node_updates"].as_u64().unwrap() > 0, "{r}");
+        // The stages are part of the solve's time, and a solve that marched spent some in them.
+        let (seconds, stages) = (r["seconds"].as_f64().unwrap(), r["stage_seconds"].as_f64().unwrap());
+        assert!(stages <= seconds && (r["same_as"].is_string() || stages > 0.0), "{r}");
     }
     // y poses exactly x's initial and global-update problems: reported as x's, solved once;
     // its wind (dy) differs from x's (dx), so its local update is solved.
