@@ -283,8 +283,13 @@ fn run(cli: Cli) -> hjr::Result<()> {
                         ),
                         None => clock,
                     };
+                    // A twin's march is its source's: its own cost is nothing, not 0 % of a march.
+                    let cost = match &p.same_as {
+                        Some(twin) => format!("the march of {twin}"),
+                        None => format!("{:.0} % of the node updates, {:.2} s", 100.0 * p.node_share, p.seconds),
+                    };
                     println!(
-                        "{}: {} {}, {clock}, {} steps, {} {:.4} of the nodes, max |dV| in band {delta}, {:.0} % of the node updates, {:.2} s -> {}",
+                        "{}: {} {}, {clock}, {} steps, {} {:.4} of the nodes, max |dV| in band {delta}, {cost} -> {}",
                         p.name,
                         p.mode,
                         match (p.converged, p.time_varying.is_empty()) {
@@ -302,8 +307,6 @@ fn run(cli: Cli) -> hjr::Result<()> {
                         p.steps,
                         p.set,
                         p.set_fraction,
-                        100.0 * p.node_share,
-                        p.seconds,
                         out.join(&p.value_file).display()
                     );
                 }

@@ -415,13 +415,16 @@ fn a_verification_belongs_to_one_solve_and_identical_subsystems_share_it() {
             &example("quad10d.toml"),
             "--out",
             dir,
-            "--quiet",
             "--set",
             "grid.shape=[9,9,9,9,9,9,9,9,21,21]",
         ]);
         assert!(o.status.success(), "{}", stderr(&o));
+        String::from_utf8_lossy(&o.stdout).into_owned()
     };
-    solve();
+    // The twin's line names the march it shares instead of a cost of its own.
+    let printed = solve();
+    let y_line = printed.lines().find(|l| l.starts_with("quad10d_y: viability")).unwrap_or_default();
+    assert!(y_line.contains("the march of quad10d_x") && !y_line.contains("% of the node updates"), "{printed}");
     let o = hjr(&["verify", dir, "--samples", "20", "--horizon", "1"]);
     assert!(o.status.success(), "{}", stderr(&o));
     let stdout = String::from_utf8_lossy(&o.stdout).into_owned();
