@@ -410,14 +410,7 @@ fn a_verification_belongs_to_one_solve_and_identical_subsystems_share_it() {
     let out = scratch("verify_twins");
     let dir = out.to_str().unwrap();
     let solve = || {
-        let o = hjr(&[
-            "solve",
-            &example("quad10d.toml"),
-            "--out",
-            dir,
-            "--set",
-            "grid.shape=[9,9,9,9,9,9,9,9,21,21]",
-        ]);
+        let o = hjr(&["solve", &example("quad10d.toml"), "--out", dir, "--set", "grid.shape=[9,9,9,9,9,9,9,9,21,21]"]);
         assert!(o.status.success(), "{}", stderr(&o));
         String::from_utf8_lossy(&o.stdout).into_owned()
     };
