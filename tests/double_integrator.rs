@@ -37,16 +37,6 @@ fn weno5_safe_set_matches_the_closed_form() {
 }
 
 #[test]
-fn the_semi_lagrangian_scheme_settles_in_few_steps_on_the_closed_form() {
-    // Measured: 22 of 40,401 (0.054 %), none optimistic, converged in 48 steps of 0.1 s
-    // (WENO5 + RK3: 7 nodes, 1,397 steps).
-    let (wrong, optimistic) = misclassified(&[r#"scheme={type="SemiLagrangian", step=0.1}"#], 0.8);
-    assert!(wrong <= 30 && optimistic == 0, "{wrong} of 40,401 misclassified, {optimistic} optimistic");
-    let (_, outcome) = solve(&example("double_integrator.toml"), &[r#"scheme={type="SemiLagrangian", step=0.1}"#]);
-    assert!(outcome.converged && outcome.steps <= 60, "{} steps", outcome.steps);
-}
-
-#[test]
 fn a_larger_disturbance_shrinks_the_set_as_the_closed_form_says() {
     // Measured: 15, none optimistic.
     let (wrong, optimistic) = misclassified(&["disturbance.lo=[-0.5]", "disturbance.hi=[0.5]"], 0.5);

@@ -393,16 +393,8 @@ impl ProblemReport {
                 Values::F64(_) => "f64".into(),
                 Values::F32(_) => "f32".into(),
             },
-            scheme: match s.semi_lagrangian {
-                Some(sl) => format!(
-                    "semilagrangian/step={}/path_samples={}/control_samples={}",
-                    outcome.time_step, sl.path_samples, sl.control_samples
-                ),
-                None => {
-                    format!("LaxFriedrichs/{}/{}/{:?}/cfl={}", s.spatial.name(), s.time.name(), s.dissipation, s.cfl)
-                        .to_lowercase()
-                }
-            },
+            scheme: format!("LaxFriedrichs/{}/{}/{:?}/cfl={}", s.spatial.name(), s.time.name(), s.dissipation, s.cfl)
+                .to_lowercase(),
             disturbance: Some(crate::solve::warm_start::BoundRecord::of_bounds(&problem.disturbance)),
             levels: Vec::new(),
             warm_start: None,

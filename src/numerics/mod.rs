@@ -12,7 +12,6 @@ pub mod rng;
 pub mod sampling;
 pub mod scalar;
 pub mod scheme;
-pub mod semi_lagrangian;
 pub mod stencil;
 pub mod tiles;
 pub mod time_integration;

@@ -2,7 +2,6 @@
 
 use crate::error::{Error, Result};
 use crate::numerics::boundary::Boundary;
-use crate::numerics::semi_lagrangian::SemiLagrangianSettings;
 use crate::numerics::stencil::Spatial;
 use crate::numerics::time_integration::Integrator;
 use serde::{Deserialize, Serialize};
@@ -25,10 +24,6 @@ pub struct SchemeSettings {
     pub dissipation: DissipationKind,
     pub cfl: f64,
     pub boundary: Boundary,
-    /// The semi-Lagrangian scheme instead of Lax–Friedrichs (`spatial`, `time`,
-    /// `dissipation` and `cfl` are then unused).
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub semi_lagrangian: Option<SemiLagrangianSettings>,
 }
 
 impl SchemeSettings {
@@ -40,7 +35,6 @@ impl SchemeSettings {
             dissipation: DissipationKind::Global,
             cfl: 0.75,
             boundary: Boundary::default(),
-            semi_lagrangian: None,
         }
     }
 
@@ -104,55 +98,6 @@ impl Scheme for LaxFriedrichs {
             dissipation: self.dissipation,
             cfl: self.cfl,
             boundary: self.boundary,
-            semi_lagrangian: None,
-        })
-    }
-}
-
-/// The semi-Lagrangian scheme ([`crate::numerics::semi_lagrangian`]): steps not bound by
-/// the CFL condition, for converged viability sets of time-invariant problems.
-#[derive(Debug, Clone, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct SemiLagrangian {
-    /// Seconds per step.
-    pub step: f64,
-    #[serde(default = "path_samples")]
-    pub path_samples: usize,
-    #[serde(default = "control_samples")]
-    pub control_samples: usize,
-}
-
-fn path_samples() -> usize {
-    8
-}
-fn control_samples() -> usize {
-    2
-}
-
-#[typetag::serde]
-impl Scheme for SemiLagrangian {
-    fn settings(&self) -> Result<SchemeSettings> {
-        if !(self.step.is_finite() && self.step > 0.0) {
-            return Err(Error::input("step", format!("expected seconds per step > 0, got {}", self.step)));
-        }
-        if self.path_samples == 0 {
-            return Err(Error::input("path_samples", "expected at least 1 point per step"));
-        }
-        if self.control_samples < 2 {
-            return Err(Error::input("control_samples", "expected at least 2 samples per control axis (its bounds)"));
-        }
-        Ok(SchemeSettings {
-            // The march's monotone path: one stage a step, no settling finish.
-            spatial: Spatial::First,
-            time: Integrator::Rk1,
-            dissipation: DissipationKind::Global,
-            cfl: 1.0,
-            boundary: Boundary::default(),
-            semi_lagrangian: Some(SemiLagrangianSettings {
-                step: self.step,
-                path_samples: self.path_samples,
-                control_samples: self.control_samples,
-            }),
         })
     }
 }

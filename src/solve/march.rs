@@ -13,7 +13,6 @@ use crate::numerics::sampling::{sample, Role};
 use crate::numerics::scalar::Real;
 use crate::numerics::scalar::Values;
 use crate::numerics::scheme::DissipationKind;
-use crate::numerics::semi_lagrangian::{Feet, SemiLagrangianSettings};
 use crate::numerics::stencil::Spatial;
 use crate::numerics::tiles::Tiles;
 use crate::numerics::time_integration::Integrator;
@@ -169,17 +168,8 @@ pub(crate) fn solve<D: Dynamics, T: Real>(
     let disturbance = &hull;
     let scheme = problem.scheme;
     let local_steps = problem.stop.time_steps == TimeSteps::Local;
-    if let Some(sl) = &scheme.semi_lagrangian {
-        semi_lagrangian_fits(problem, sl)?;
-    }
     let prober = Prober { grid, model, control, disturbance, node_boxes, problem };
-    let (Probe { alpha, max_rate, sparsity, rates }, cfl_step) = prober.over_step(0.0, local_steps);
-    // The semi-Lagrangian scheme's own step, shortened to divide the check interval (its feet
-    // hold for one step length).
-    let time_step = match &scheme.semi_lagrangian {
-        Some(sl) => problem.stop.check_every / (problem.stop.check_every / sl.step - 1e-9).ceil().max(1.0),
-        None => cfl_step,
-    };
+    let (Probe { alpha, max_rate, sparsity, rates }, time_step) = prober.over_step(0.0, local_steps);
     // Local steps: node i advances by dt·ratio_i, its own CFL step (the config check makes
     // sure the dissipation is local, so each node's bound covers its own coefficients).
     let ratios: Option<Vec<T>> = rates.map(|r| local_step_ratios(&r, max_rate));
@@ -245,26 +235,7 @@ pub(crate) fn solve<D: Dynamics, T: Real>(
     problem.check_save_times(elapsed)?;
     let mut v = initial()?;
     let tiles = Tiles::new(grid);
-    // A semi-Lagrangian foot reaches many cells away, past any tile's neighbours: every node
-    // is computed every step.
-    let threshold = match scheme.semi_lagrangian {
-        Some(_) => None,
-        None => crate::solve::active::threshold(problem, time_step),
-    };
-    let feet = match &scheme.semi_lagrangian {
-        Some(sl) => Some(Feet::build(
-            grid,
-            model,
-            control,
-            disturbance,
-            node_boxes,
-            limits.set(problem),
-            sl,
-            time_step,
-            problem.time_at(0.0),
-        )?),
-        None => None,
-    };
+    let threshold = crate::solve::active::threshold(problem, time_step);
     // A global dissipation coefficient moves with any bound: a local change seeds the active
     // set only with local dissipation.
     let changed = match op.dissipation {
@@ -273,7 +244,6 @@ pub(crate) fn solve<D: Dynamics, T: Real>(
     };
     let mut march = March {
         op,
-        feet,
         prober: moving_model.then_some(prober),
         problem,
         ratios,
@@ -367,50 +337,6 @@ pub(crate) fn solve<D: Dynamics, T: Real>(
         exit_times_margin: march.exit.as_mut().map(|(_, [_, e])| reached(std::mem::take(e), end.tau)),
         exit_times: march.exit.take().map(|(_, [e, _])| reached(e, end.tau)),
     })
-}
-
-/// The semi-Lagrangian scheme answers one question: the converged viability set of a
-/// time-invariant problem, marched in uniform steps of its own length.
-fn semi_lagrangian_fits(problem: &Problem, sl: &SemiLagrangianSettings) -> Result<()> {
-    let refuse = |key: &str, why: &str| Err(Error::input(key, why.to_string()));
-    if problem.mode != Mode::Viability {
-        return refuse(
-            "solve.mode",
-            "the semi-Lagrangian scheme computes viability sets only; use the Lax–Friedrichs scheme for tubes, reach \
-             sets and reach-avoid",
-        );
-    }
-    if problem.time_varying.is_some() {
-        return refuse(
-            "scheme",
-            "the semi-Lagrangian scheme finds its feet once, for a time-invariant problem; this one changes with time",
-        );
-    }
-    if problem.stop.time_steps == TimeSteps::Local {
-        return refuse(
-            "solve.time_steps",
-            "the semi-Lagrangian scheme takes steps of scheme.step seconds at every node; set solve.time_steps = \
-             \"uniform\"",
-        );
-    }
-    if problem.stop.tolerance.is_nan() || problem.stop.tolerance <= 0.0 {
-        return refuse(
-            "solve.tolerance",
-            "the semi-Lagrangian scheme answers the converged question; set a tolerance > 0 (its steps are no time \
-             march of the PDE at a finite horizon)",
-        );
-    }
-    if sl.step > problem.stop.check_every * (1.0 + 1e-9) {
-        return Err(Error::input(
-            "scheme.step",
-            format!(
-                "a step of {} s is longer than solve.check_every = {} s, and the march checks between steps: set \
-                 solve.check_every to the step or a multiple of it",
-                sl.step, problem.stop.check_every
-            ),
-        ));
-    }
-    Ok(())
 }
 
 /// Exit times with the nodes that never left set to the horizon reached.
@@ -605,8 +531,6 @@ impl<T: Real> Limits<T> {
 /// The march's fixed parts and buffers.
 struct March<'a, D: Dynamics, T: Real> {
     op: Operator<'a, D>,
-    /// The semi-Lagrangian scheme's feet, in place of the operator's stages.
-    feet: Option<Feet>,
     /// Re-probes a time-varying model every step (`None`: the first probe holds).
     prober: Option<Prober<'a, D>>,
     problem: &'a Problem,
@@ -785,12 +709,6 @@ impl<D: Dynamics, T: Real> March<'_, D, T> {
             let dt = (self.time_step * step_scale * substeps)
                 .min(next_check - tau)
                 .min(save_at.map_or(f64::INFINITY, |s| s - tau));
-            // A semi-Lagrangian step has one length (its feet's): within rounding of the check,
-            // it lands on it instead of leaving a sliver for a step of its own.
-            let dt = match &self.feet {
-                Some(_) if next_check - tau <= self.time_step * (1.0 + 1e-6) => next_check - tau,
-                _ => dt,
-            };
             let dt_t = T::from_f64(dt / substeps);
             if let Some(next) = self.limits.next(problem, tau, dt)? {
                 self.limits = next;
@@ -819,10 +737,6 @@ impl<D: Dynamics, T: Real> March<'_, D, T> {
                 let keep = T::from_f64(keep);
                 let time = problem.time_at(tau + stage_times[s] * dt);
                 let active = Active { tiles, on, change: if last_stage { change.as_deref_mut() } else { None } };
-                if let Some(feet) = &self.feet {
-                    feet.step(v, s1, floor, ceiling, cap);
-                    continue;
-                }
                 let stage = |src, base| Stage { src, base, keep, dt: dt_t, time, ratios, floor, ceiling, cap };
                 // Stage sources and targets alternate between the two scratch buffers: stage 0
                 // writes s1, odd stages read s1 and write s2, even ones read s2 and write s1.
