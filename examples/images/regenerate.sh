@@ -40,7 +40,11 @@ cp $out/learn10d/trajectory.png $img/learn10d_trajectory.png
 cp $out/learn10d/axes.png $img/learn10d_axes.png
 cp $out/learn10d/learning.png $img/learn10d_learning.png
 
-# The fan into the corner's walls: no safe set, best effort, violations expected.
-$hjr learn examples/configs/learn_quad10d.toml --set 'wind.direction=[-1.0, -1.0, 0.0]' --set run.expect_violations=true --out $out/learn10d_walls --quiet
-cp $out/learn10d_walls/learning.png $img/learn10d_walls_learning.png
+# The fan into the corner's walls: the escape climbs above it; without it, no safe set, best
+# effort, violations expected.
+$hjr learn examples/configs/learn_quad10d.toml --set 'wind.direction=[-1.0, -1.0, 0.0]' --out $out/learn10d_walls --quiet
+cp $out/learn10d_walls/axes.png $img/learn10d_walls_axes.png
+$hjr learn examples/configs/learn_quad10d.toml --set 'wind.direction=[-1.0, -1.0, 0.0]' --set 'escape.when="never"' \
+  --set run.expect_violations=true --out $out/learn10d_walls_never --quiet
+cp $out/learn10d_walls_never/learning.png $img/learn10d_walls_learning.png
 echo "regenerated: $(ls $img/*.png | tr '\n' ' ')"

@@ -7,7 +7,7 @@
 use crate::learn_plot::{draw_atomically, value_range, Chart, Drawn};
 use hjr::app::output::write_atomically;
 use hjr::{Error, Result};
-use hjr_learn::quad10d::{Outcome, Quad10DConfig, Step, UpdateRow};
+use hjr_learn::quad10d::{EscapeWhen, Outcome, Quad10DConfig, Step, UpdateRow};
 use plotters::prelude::*;
 use std::io::Write;
 use std::path::Path;
@@ -101,6 +101,17 @@ pub fn run(config: &Quad10DConfig, out: &Path, quiet: bool) -> Result<()> {
     }
     let per: Vec<String> = SUBSYSTEMS.iter().zip(s.best_effort_steps).map(|(n, k)| format!("{n} {k}")).collect();
     crate::learn::best_effort_warning(s.best_effort_from, s.best_effort_cause, &per.join(", "));
+    if let (Some(from), Some(altitude), Some(escape)) = (s.escape_from, outcome.escape_altitude, &config.escape) {
+        let why = match escape.when {
+            EscapeWhen::BestEffort => "x or y flew best effort",
+            _ => "a measurement had left x's or y's bound (no update that learned it had landed)",
+        };
+        eprintln!(
+            "note: ESCAPE from t = {from:.2} s: for {} control steps {why}, and z flew to escape.altitude = \
+             {altitude} m instead of the figure-eight (log.csv: escape)",
+            s.escape_steps
+        );
+    }
     if s.failed_updates > s.no_safe_set_updates {
         eprintln!(
             "note: {} subsystem updates failed (e.g. did not converge by solve.horizon: their sets could be too large) \
@@ -121,6 +132,7 @@ fn write_log(w: &mut dyn Write, steps: &[Step]) -> std::io::Result<()> {
     {
         header.extend(SUBSYSTEMS.iter().map(|s| format!("{what}_{s}")));
     }
+    header.push("escape".into());
     writeln!(w, "{}", header.join(","))?;
     for s in steps {
         let mut row = vec![format!("{:.2}", s.t)];
@@ -131,6 +143,7 @@ fn write_log(w: &mut dyn Write, steps: &[Step]) -> std::io::Result<()> {
         row.extend(s.safe_lo.iter().chain(&s.safe_hi).map(|v| format!("{v:.4}")));
         row.extend(s.d_meas.iter().chain(&s.d_lo).chain(&s.d_hi).map(|v| format!("{v:.5}")));
         row.extend(s.best_effort.iter().map(|&b| (b as u8).to_string()));
+        row.push((s.escape as u8).to_string());
         writeln!(w, "{}", row.join(","))?;
     }
     Ok(())
@@ -278,6 +291,9 @@ fn per_axis(root: &DrawingArea<BitMapBackend, plotters::coord::Shift>, name: &st
             ))?
             .label(format!("p{axis}"))
             .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 15, y)], BLACK.stroke_width(2)));
+        if let (2, Some(altitude)) = (i, o.escape_altitude) {
+            escape(&mut chart, o, altitude)?;
+        }
         wind_start(&mut chart, o, (lo - 0.3, hi + 0.3 + 0.6 * (hi - lo)))?;
         crate::learn_plot::shade_best_effort(
             &mut chart,
@@ -290,6 +306,22 @@ fn per_axis(root: &DrawingArea<BitMapBackend, plotters::coord::Shift>, name: &st
 }
 
 const WIND: RGBColor = RGBColor(200, 120, 0);
+
+/// The escape altitude, drawn where z tracked it.
+fn escape<'a, 'b: 'a>(chart: &mut Chart<'a, 'b>, o: &Outcome, altitude: f64) -> Drawn {
+    let spans = crate::learn_plot::runs(o.steps.iter().map(|s| (s.t, s.escape)));
+    if spans.is_empty() {
+        return Ok(());
+    }
+    let blue = RGBColor(40, 90, 200);
+    chart
+        .draw_series(spans.iter().map(|&(a, b)| {
+            PathElement::new(vec![(a, altitude), (b, altitude)], ShapeStyle::from(&blue).stroke_width(4))
+        }))?
+        .label(format!("z's target while escaping (a lateral bound broken): {altitude} m"))
+        .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 15, y)], blue.stroke_width(4)));
+    Ok(())
+}
 
 fn wind_start<'a, 'b: 'a>(chart: &mut Chart<'a, 'b>, o: &Outcome, (lo, hi): (f64, f64)) -> Drawn {
     chart
@@ -445,6 +477,7 @@ mod tests {
             d_lo: [-0.3; 3],
             d_hi: [0.3; 3],
             best_effort: [false, t > 1.5, false],
+            escape: t > 1.2,
         };
         let row = |subsystem: &str, failed: bool| UpdateRow {
             subsystem: subsystem.into(),
@@ -477,6 +510,7 @@ mod tests {
             room: [(-2.5, 2.5), (-2.5, 2.5), (0.35, 2.8)],
             wind_start: 0.5,
             wind_corner: [2.0, 2.0, 2.0],
+            escape_altitude: Some(2.4),
         };
         let dir = std::env::temp_dir().join(format!("hjr_learn10d_figures_{}", std::process::id()));
         std::fs::create_dir_all(&dir).unwrap();

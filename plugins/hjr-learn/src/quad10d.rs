@@ -55,6 +55,9 @@ pub struct Quad10DConfig {
     pub run: Run,
     #[serde(default)]
     pub filter: Filter,
+    /// The vertical escape while a lateral bound is broken (none: the figure-eight throughout).
+    #[serde(default)]
+    pub escape: Option<Escape>,
     pub wind: CornerWind,
     #[serde(default)]
     pub reference: FigureEight,
@@ -64,6 +67,46 @@ pub struct Quad10DConfig {
     pub learning: Learning,
     #[serde(default)]
     pub gp: GpOptions,
+}
+
+/// A failsafe that uses the freedom the decomposition leaves: while the data break a lateral
+/// subsystem's bound, the vertical subsystem's nominal input tracks `altitude` at rest
+/// instead of the figure-eight. Its own filter still guards it, so z's guarantee is
+/// untouched; the lateral subsystems cannot see the altitude (their bound is the worst case
+/// over it), so hjr does not know where the wind is weaker: `altitude` is the user's
+/// knowledge (in the demo's room the fan stands on the floor).
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Escape {
+    /// The altitude flown to (m): inside the room, and where z's initial safe set holds the
+    /// vehicle at rest with `filter.margin` to spare.
+    pub altitude: f64,
+    #[serde(default)]
+    pub when: EscapeWhen,
+}
+
+/// When the escape engages.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Deserialize, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum EscapeWhen {
+    /// While x's or y's level is contracted (a measurement left its bound, until an update
+    /// that learned it lands) or that subsystem flies best effort.
+    #[default]
+    Contracted,
+    /// Only while x or y flies best effort.
+    BestEffort,
+    /// Never: the figure-eight throughout (for comparisons).
+    Never,
+}
+
+impl EscapeWhen {
+    fn engages(self, contracted: bool, best_effort: bool) -> bool {
+        match self {
+            EscapeWhen::Contracted => contracted || best_effort,
+            EscapeWhen::BestEffort => best_effort,
+            EscapeWhen::Never => false,
+        }
+    }
 }
 
 /// How the wind's GPs (one per component, over `(px, py, pz)`) become each subsystem's bound.
@@ -272,6 +315,11 @@ impl Quad10DConfig {
         }
         self.wind.validate(r.duration)?;
         self.reference.validate()?;
+        if let Some(e) = &self.escape {
+            if !e.altitude.is_finite() {
+                return Err(Error::input("escape.altitude", format!("expected an altitude in m, got {}", e.altitude)));
+            }
+        }
         // The engine's own checks, at config time rather than at the first update.
         gp_model(&self.learning, &self.gp, 0, Vec::new())
             .check()
@@ -318,6 +366,9 @@ pub struct Step {
     /// Per subsystem: flown in best effort (`hjr::safety::best_effort`), its input the
     /// best-effort value's safety input.
     pub best_effort: [bool; 3],
+    /// Whether z's nominal input tracked the escape altitude (`[escape]`) instead of the
+    /// figure-eight.
+    pub escape: bool,
 }
 
 /// A subsystem's safe set from time `t` on (its initial solve, then each landing): its share
@@ -397,6 +448,10 @@ pub struct Summary {
     pub best_effort_steps: [usize; 3],
     pub best_effort_from: Option<f64>,
     pub best_effort_cause: Option<hjr::safety::best_effort::Cause>,
+    /// Control steps whose altitude tracked the escape altitude (`[escape]`), and when the
+    /// first of them began.
+    pub escape_steps: usize,
+    pub escape_from: Option<f64>,
     /// Subsystem updates whose bound had not moved at any node: the value in force was
     /// already their fixed point, so they landed without a solver step.
     pub unmoved_updates: usize,
@@ -426,6 +481,8 @@ pub struct Outcome {
     pub room: [(f64, f64); 3],
     pub wind_start: f64,
     pub wind_corner: [f64; 3],
+    /// The escape altitude, where `[escape]` can engage (for figures).
+    pub escape_altitude: Option<f64>,
 }
 
 /// A subsystem's update, solved and waiting for its modelled landing time.
@@ -691,6 +748,16 @@ pub fn run(config: &Quad10DConfig, progress: &mut dyn FnMut(f64, f64)) -> Result
     let full = safety.dynamics.build().map_err(within)?;
     let ranges: Vec<(f64, f64)> = safety.grid.lo.iter().zip(&safety.grid.hi).map(|(&l, &h)| (l, h)).collect();
     flyable(config, &full, shape, &ranges)?;
+    let escape = config.escape.as_ref().filter(|e| e.when != EscapeWhen::Never);
+    if let Some(e) = escape {
+        let (lo, hi) = room_extent(shape, 8, &ranges);
+        if !(e.altitude > lo && e.altitude < hi) {
+            return Err(Error::input(
+                "escape.altitude",
+                format!("expected an altitude inside the room, between {lo:.3} and {hi:.3} m, got {}", e.altitude),
+            ));
+        }
+    }
     let jobs = safety.jobs().map_err(within)?;
     let (run, learning, wind, reference) = (&config.run, &config.learning, &config.wind, &config.reference);
     let dt = run.control_period;
@@ -738,6 +805,22 @@ pub fn run(config: &Quad10DConfig, progress: &mut dyn FnMut(f64, f64)) -> Result
                     config.safety.display()
                 ),
             ));
+        }
+        if let (Some(e), 2) = (escape, axis) {
+            let mut rest = vec![0.0; sub.states.len()];
+            rest[0] = e.altitude;
+            let v = job.fine.grid.interpolate(&values, &rest);
+            if v > -config.filter.margin {
+                return Err(Error::input(
+                    "escape.altitude",
+                    format!(
+                        "expected an altitude where subsystem {}'s initial safe set holds the vehicle at rest with \
+                         filter.margin = {} to spare, but V = {v:.4} there at rest: pick one further from the floor \
+                         and the ceiling",
+                        sub.name, config.filter.margin
+                    ),
+                ));
+            }
         }
         let mut op = vec![0.0; sub.states.len()];
         op[0] = start[axis];
@@ -808,6 +891,7 @@ pub fn run(config: &Quad10DConfig, progress: &mut dyn FnMut(f64, f64)) -> Result
     let mut first_violation: Option<f64> = None;
     let mut round_seconds: Vec<f64> = Vec::new();
     let mut live_shares: Vec<LiveShare> = parts.iter().map(|p| LiveShare::of(&p.sub.name, &p.live, 0.0)).collect();
+    let (mut escape_steps, mut escape_from) = (0usize, None);
     for k in 0..periods {
         let t = k as f64 * dt;
         for part in parts.iter_mut() {
@@ -834,17 +918,34 @@ pub fn run(config: &Quad10DConfig, progress: &mut dyn FnMut(f64, f64)) -> Result
         let [p_ref, v_ref, a_ref] = reference.at(t);
         let mut step_u = [0.0; 3];
         let mut flown_best_effort = [false; 3];
+        // The escape, decided on the lateral subsystems' state at the start of the step.
+        let escaping = escape.is_some_and(|e| {
+            parts
+                .iter()
+                .filter(|p| p.axis < 2)
+                .any(|p| e.when.engages(p.contraction.contracted(), p.best_effort.cause().is_some()))
+        });
+        if escaping {
+            escape_steps += 1;
+            escape_from.get_or_insert(t);
+        }
         let (mut u_perf, mut value, mut level, mut overridden) = ([0.0; 3], [0.0; 3], [0.0; 3], [false; 3]);
         let (mut safe_lo, mut safe_hi) = ([f64::NAN; 3], [f64::NAN; 3]);
         for (i, part) in parts.iter_mut().enumerate() {
             let xs: Vec<f64> = part.sub.states.iter().map(|&s| x[s]).collect();
             let axis = part.axis;
             let mut target = vec![0.0; xs.len()];
-            target[0] = p_ref[axis];
-            if target.len() > 1 {
-                target[1] = v_ref[axis];
+            let mut feedforward = if part.accel != 0.0 { a_ref[axis] / part.accel } else { 0.0 };
+            match escape {
+                // At rest at the escape altitude: no reference velocity, nothing fed forward.
+                Some(e) if escaping && axis == 2 => (target[0], feedforward) = (e.altitude, 0.0),
+                _ => {
+                    target[0] = p_ref[axis];
+                    if target.len() > 1 {
+                        target[1] = v_ref[axis];
+                    }
+                }
             }
-            let feedforward = if part.accel != 0.0 { a_ref[axis] / part.accel } else { 0.0 };
             let error = DVector::from_iterator(xs.len(), xs.iter().zip(&target).map(|(a, b)| a - b));
             let u = part.hover + feedforward - (&part.regulator.gain * error)[0];
             let u = u.clamp(part.control.0, part.control.1);
@@ -1047,6 +1148,7 @@ pub fn run(config: &Quad10DConfig, progress: &mut dyn FnMut(f64, f64)) -> Result
             d_lo,
             d_hi,
             best_effort: flown_best_effort,
+            escape: escaping,
         });
         if k % 100 == 0 {
             progress(t, run.duration);
@@ -1098,6 +1200,8 @@ pub fn run(config: &Quad10DConfig, progress: &mut dyn FnMut(f64, f64)) -> Result
             .filter_map(|p| p.best_effort.first)
             .min_by(|a, b| a.0.total_cmp(&b.0))
             .map(|f| f.1),
+        escape_steps,
+        escape_from,
         unmoved_updates: rows.iter().filter(|r| !r.failed && r.steps == 0).count(),
         landed_per_subsystem: per(&|p| p.landed),
         clock: run.clock,
@@ -1116,6 +1220,7 @@ pub fn run(config: &Quad10DConfig, progress: &mut dyn FnMut(f64, f64)) -> Result
         room,
         wind_start: wind.start_time,
         wind_corner: wind.corner,
+        escape_altitude: escape.map(|e| e.altitude),
     })
 }
 

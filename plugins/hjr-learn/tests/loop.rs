@@ -493,3 +493,75 @@ fn a_fan_beyond_the_thrust_engages_best_effort_before_the_first_violation_and_lo
     assert_eq!((off.summary.best_effort_steps, off.summary.best_effort_from), (0, None));
     assert!(off.summary.first_violation_at.is_some_and(|t| t <= hit + 0.05), "{:?}", off.summary);
 }
+
+/// Issue 30 in the 10-D demo: a fan blowing into the corner's walls beats the lateral
+/// authority near the corner (2.8 m/s² per axis at its edge against g·tan 14° = 2.45), and
+/// the lateral subsystems cannot climb out of it: their bound is the worst case over pz.
+/// `[escape]` uses the freedom the decomposition leaves: while a lateral bound is broken, z
+/// flies to the escape altitude (above the fan), its own filter guarding it.
+#[test]
+fn a_fan_into_the_walls_is_escaped_by_flying_z_up_while_a_lateral_bound_is_broken() {
+    let walls = ["wind.direction=[-1.0, -1.0, 0.0]", "run.duration=20.0", "wind.start_time=10.0"];
+    let with = |when: &str| quad10d(&[&walls[..], &[&format!("escape.when=\"{when}\"")]].concat());
+    let lateral_outside =
+        |o: &hjr_learn::quad10d::Outcome| o.steps.iter().position(|st| st.outside[0] || st.outside[1]);
+
+    // Without the escape the vehicle is blown through the walls.
+    let never = with("never");
+    let s = &never.summary;
+    let Some(hit) = s.first_violation_at else { panic!("the fan must beat the walls without the escape: {s:?}") };
+    assert!(s.violations > 100, "{s:?}");
+    assert_eq!((s.escape_steps, s.escape_from), (0, None), "{s:?}");
+    assert!(never.steps.iter().all(|st| !st.escape));
+
+    // From the first measurement that leaves a lateral bound, z climbs, and nothing leaves
+    // the room.
+    let contracted = with("contracted");
+    let s = &contracted.summary;
+    assert_eq!(s.violations, 0, "{s:?}");
+    let first = lateral_outside(&contracted).expect("the wind must leave a lateral bound");
+    let escaping: Vec<usize> = (0..contracted.steps.len()).filter(|&k| contracted.steps[k].escape).collect();
+    assert_eq!(escaping.len(), s.escape_steps);
+    assert_eq!(escaping.first(), Some(&(first + 1)), "the escape engages at the step after the contraction");
+    assert_eq!(s.escape_from, Some(contracted.steps[first + 1].t));
+    let top = escaping.iter().map(|&k| contracted.steps[k].x[8]).fold(f64::NEG_INFINITY, f64::max);
+    assert!(top > 2.2 && top < 2.8, "z flew up to {top:.3} m while escaping (escape.altitude = 2.4)");
+    assert_eq!(contracted.escape_altitude, Some(2.4));
+
+    // Only while x or y flies best effort: later, but here still before the first violation.
+    let best_effort = with("best_effort");
+    let s = &best_effort.summary;
+    assert!(s.escape_steps > 0, "{s:?}");
+    for st in &best_effort.steps {
+        assert_eq!(st.escape, st.best_effort[0] || st.best_effort[1], "t = {:.2}", st.t);
+    }
+    assert!(s.first_violation_at.is_none_or(|t| t > hit), "{s:?} against {hit} s without the escape");
+    assert!(s.violations < never.summary.violations, "{s:?}");
+}
+
+/// A bad escape altitude is refused before any solve, naming the key.
+#[test]
+fn the_10d_demo_refuses_an_escape_altitude_it_cannot_hold() {
+    for (set, words) in [
+        ("escape.altitude=3.0", "inside the room"),
+        // Inside the room (ceiling 2.8 m) but within filter.margin of z's set at rest.
+        ("escape.altitude=2.75", "at rest"),
+        ("escape.altitude=nan", "expected an altitude"),
+    ] {
+        let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
+        let text = std::fs::read_to_string(root.join("examples/configs/learn_quad10d.toml")).unwrap();
+        let mut table = hjr::app::config::parse_table(&text).unwrap();
+        let safety = root.join("examples/configs/quad10d.toml").display().to_string();
+        table.insert("safety".into(), toml::Value::String(safety));
+        let run = |table| {
+            let config = hjr_learn::quad10d::Quad10DConfig::from_table(table, &[set.to_string()])?;
+            hjr_learn::quad10d::run(&config, &mut |_, _| {})
+        };
+        let e = match run(table) {
+            Err(e) => e,
+            Ok(out) => panic!("{set}: flew ({:?})", out.summary),
+        };
+        assert_eq!((e.exit_code(), e.key.as_str()), (2, "escape.altitude"), "{set}: {e}");
+        assert!(e.to_string().contains(words), "{set}: {e}");
+    }
+}
