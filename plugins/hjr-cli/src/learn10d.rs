@@ -441,22 +441,76 @@ fn learning(root: &DrawingArea<BitMapBackend, plotters::coord::Shift>, name: &st
         .draw_series(failures.iter().map(|u| Cross::new((u.t_end, strip), 6, failed.stroke_width(2))))?
         .label(format!("update failed ({}; reason beside it)", failures.len()))
         .legend(move |(x, y)| Cross::new((x + 7, y), 5, failed.stroke_width(2)));
-    chart.draw_series(failures.iter().map(|u| {
-        let why: String = u.why.chars().take(48).collect();
-        Text::new(
-            format!("  {}: {why}", u.subsystem),
-            (u.t_end, strip + 0.2 * span),
-            ("sans-serif", 11).into_font().color(&failed),
-        )
+    let labels = failure_labels(&failures, t1);
+    chart.draw_series(labels.iter().enumerate().map(|(k, (t, text))| {
+        // Neighbouring labels alternate between two rows so that they do not overprint.
+        let near = k > 0 && t - labels[k - 1].0 < 0.3 * t1;
+        let row = if near { (k % 2) as f64 } else { 0.0 };
+        Text::new(text.clone(), (*t, strip + (0.2 + 0.12 * row) * span), ("sans-serif", 11).into_font().color(&failed))
     }))?;
     wind_start(&mut chart, o, (lo, hi))?;
     legend(&mut chart)
+}
+
+/// One label per run of failures with the same reason, each within a tenth of the run of the
+/// first (the subsystems' updates of one request fail together): where it starts, and the
+/// subsystems with the reason (short for an empty set; `updates.csv` has it in full).
+fn failure_labels(failures: &[&UpdateRow], t1: f64) -> Vec<(f64, String)> {
+    let reason = |u: &UpdateRow| -> String {
+        if u.no_safe_set {
+            "no safe set under the learned bound".into()
+        } else {
+            u.why.chars().take(48).collect()
+        }
+    };
+    let mut sorted: Vec<&UpdateRow> = failures.to_vec();
+    sorted.sort_by(|a, b| a.t_end.total_cmp(&b.t_end));
+    let mut groups: Vec<(f64, Vec<String>, String)> = Vec::new();
+    for u in sorted {
+        let why = reason(u);
+        match groups.last_mut() {
+            Some((t, names, w)) if *w == why && u.t_end - *t < 0.1 * t1 => names.push(u.subsystem.clone()),
+            _ => groups.push((u.t_end, vec![u.subsystem.clone()], why)),
+        }
+    }
+    groups.into_iter().map(|(t, names, why)| (t, format!("  {}: {why}", names.join(", ")))).collect()
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
     use hjr_learn::quad10d::LiveShare;
+
+    #[test]
+    fn failures_of_one_request_share_a_label() {
+        let row = |subsystem: &str, t_end: f64, no_safe_set: bool| UpdateRow {
+            subsystem: subsystem.into(),
+            trigger: "schedule".into(),
+            t_start: t_end,
+            t_end,
+            seconds: 0.0,
+            bound_seconds: 0.0,
+            steps: 0,
+            safe_fraction: f64::NAN,
+            failed: true,
+            no_safe_set,
+            why: if no_safe_set { "no safe set under this bound: …".into() } else { "did not converge".into() },
+            data: Vec::new(),
+            pinned: 0,
+            released: false,
+        };
+        let rows = [row("y", 41.3, true), row("x", 42.5, true), row("z", 42.6, false), row("x", 55.0, true)];
+        let failures: Vec<&UpdateRow> = rows.iter().collect();
+        let labels = failure_labels(&failures, 60.0);
+        assert_eq!(
+            labels,
+            vec![
+                (41.3, "  y, x: no safe set under the learned bound".to_string()),
+                (42.6, "  z: did not converge".to_string()),
+                (55.0, "  x: no safe set under the learned bound".to_string()),
+            ]
+        );
+    }
 
     #[test]
     fn the_three_figures_are_drawn_with_failures_and_their_reasons() {
