@@ -86,6 +86,23 @@ fn local_time_steps_need_local_dissipation_and_a_converging_mode() {
 }
 
 #[test]
+fn forward_euler_with_a_high_order_stencil_is_refused_for_a_converging_solve() {
+    assert_error(&["scheme.time=\"rk1\""], "scheme.time", &["rk1", "weno5", "optimistic", "rk3", "first"]);
+    assert_error(&["scheme.time=\"rk1\"", "scheme.spatial=\"eno2\""], "scheme.time", &["eno2"]);
+}
+
+#[test]
+fn gauss_seidel_sweeps_need_local_time_steps() {
+    // Their steps are no time steps: a finite horizon would get a state of no horizon.
+    assert_error(&["scheme.time=\"gauss_seidel\""], "scheme.time", &["gauss_seidel", "solve.time_steps", "local"]);
+    assert_error(
+        &["scheme.time=\"gauss_seidel\"", "solve.time_steps=local"],
+        "solve.time_steps",
+        &["dissipation", "local"],
+    );
+}
+
+#[test]
 fn the_wrong_set_table_for_the_mode_is_named() {
     assert_error(&["solve.mode=avoid"], "constraint", &["target"]);
     let text = di().replace("[constraint]", "[other]");

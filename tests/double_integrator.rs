@@ -67,6 +67,25 @@ fn local_time_steps_reach_the_same_set_in_fewer_steps() {
 }
 
 #[test]
+fn gauss_seidel_sweeps_match_the_closed_form_in_fewer_kernel_evaluations() {
+    let local = ["scheme.dissipation=local", "solve.time_steps=local"];
+    let swept: Vec<&str> = local.iter().copied().chain(["scheme.time=\"gauss_seidel\""]).collect();
+    let (wrong, optimistic) = misclassified(&swept, 0.8);
+    // Measured: 29 of 40,401, none optimistic (TVD-RK3 with local steps: 7).
+    assert!(wrong <= 35 && optimistic == 0, "{wrong} of 40,401 misclassified, {optimistic} optimistic");
+    // One stage per step instead of three: measured 506 node-stages per node against 840.
+    let (_, rk3) = solve(&example("double_integrator.toml"), &local);
+    let (_, gs) = solve(&example("double_integrator.toml"), &swept);
+    assert!(rk3.converged && gs.converged);
+    assert!(
+        gs.node_updates * 3 < rk3.node_updates * 2,
+        "gauss_seidel {} node updates, rk3 {}",
+        gs.node_updates,
+        rk3.node_updates
+    );
+}
+
+#[test]
 fn the_solve_converges_and_reports_it() {
     let (_, outcome) = solve(&example("double_integrator.toml"), &["grid.shape=[61,61]"]);
     assert!(outcome.converged);
@@ -84,15 +103,12 @@ fn a_horizon_too_short_to_converge_is_reported_not_converged() {
 
 #[test]
 fn every_time_integrator_and_plain_extrapolation_match_the_closed_form() {
-    // Each of these was never run in a solve before: rk1 and rk2 (WENO5), and plain linear
-    // ghost extrapolation (the default extrapolates away from zero; this set stays off the
-    // faces, so it checks the path, not the faces). Measured: 7 each, none optimistic (rk2: 11
-    // since the monotone finish settles its march).
-    for (overrides, limit) in [
-        (&["scheme.time=rk1", "scheme.cfl=0.5"][..], 10),
-        (&["scheme.time=rk2"][..], 14),
-        (&["scheme.boundary=extrapolate"][..], 10),
-    ] {
+    // Each of these was never run in a solve before: rk2 (WENO5) and plain linear ghost
+    // extrapolation (the default extrapolates away from zero; this set stays off the faces, so
+    // it checks the path, not the faces). Measured: 7 each, none optimistic (rk2: 11 since the
+    // monotone finish settles its march). rk1 with WENO5 is refused for a converging solve
+    // (`tests/config_errors.rs`): here it was 7 too, but on quad2d it labels unsafe nodes safe.
+    for (overrides, limit) in [(&["scheme.time=rk2"][..], 14), (&["scheme.boundary=extrapolate"][..], 10)] {
         let (wrong, optimistic) = misclassified(overrides, 0.8);
         assert!(wrong <= limit && optimistic == 0, "{overrides:?}: {wrong} misclassified, {optimistic} optimistic");
     }

@@ -156,3 +156,27 @@ fn identical_subsystems_are_solved_once() {
     let solved = hjr::app::run::solve_config(&config, &mut Silent).unwrap();
     assert_eq!(solved[1].same_as, None);
 }
+
+#[test]
+fn gauss_seidel_sweeps_reach_the_lateral_set_in_fewer_node_updates() {
+    // The x subsystem of quad10d_small.toml at 17⁴ (the others at 7 nodes per axis), with
+    // TVD-RK3 and with Gauss–Seidel sweeps. Measured: 59 labels differ (25 safe only with the
+    // sweeps, 34 only with RK3), and 244 against 585 node updates per node; against the 33⁴
+    // solve on its shared nodes both have no node safe that it calls unsafe.
+    let shape = "grid.shape=[17, 17, 17, 17, 7, 7, 7, 7, 7, 7]".to_string();
+    let rk3 = solve_all("quad10d_small.toml", std::slice::from_ref(&shape), None);
+    let gs = solve_all("quad10d_small.toml", &[shape, "scheme.time=\"gauss_seidel\"".into()], None);
+    let (a, b) = (&rk3[0].outcome, &gs[0].outcome);
+    assert!(a.converged && b.converged);
+    let (va, vb) = (a.values.to_f64(), b.values.to_f64());
+    let differ = va.iter().zip(&vb).filter(|(x, y)| (**x <= 0.0) != (**y <= 0.0)).count();
+    let only_swept = va.iter().zip(&vb).filter(|(x, y)| **x > 0.0 && **y <= 0.0).count();
+    eprintln!("{differ} labels differ, {only_swept} safe only with the sweeps");
+    assert!(differ <= 70 && only_swept <= 30, "{differ} labels differ, {only_swept} safe only with the sweeps");
+    assert!(
+        b.node_updates * 2 < a.node_updates,
+        "gauss_seidel {} node updates, rk3 {}",
+        b.node_updates,
+        a.node_updates
+    );
+}

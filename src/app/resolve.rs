@@ -364,6 +364,32 @@ impl Config {
                 ),
             ));
         }
+        // Forward Euler in Jacobi order is not stable with the high-order stencils: its noise
+        // settles, and the finish freezes it, on the optimistic side (quad2d, converged: 7
+        // unsafe nodes labelled safe at CFL 0.75, 11 with local steps at CFL 0.5, 43 at 0.75).
+        if scheme.time == crate::numerics::time_integration::Integrator::Rk1
+            && scheme.spatial != crate::numerics::stencil::Spatial::First
+            && mode.converges()
+            && s.tolerance > 0.0
+        {
+            return Err(Error::input(
+                "scheme.time",
+                format!(
+                    "\"rk1\" (forward Euler) with scheme.spatial = \"{}\" settles on the optimistic side of its own \
+                     noise (the quad2d example labels unsafe states safe): use \"rk3\" or \"rk2\", \"gauss_seidel\" \
+                     with solve.time_steps = \"local\", or scheme.spatial = \"first\"",
+                    scheme.spatial.name()
+                ),
+            ));
+        }
+        if scheme.time == crate::numerics::time_integration::Integrator::GaussSeidel && s.time_steps != TimeSteps::Local
+        {
+            return Err(Error::input(
+                "scheme.time",
+                "\"gauss_seidel\" sweeps reach the same fixed point as a march, but their steps are no time steps: \
+                 it needs solve.time_steps = \"local\" (a march to the converged answer); use \"rk3\" for uniform steps",
+            ));
+        }
         if s.time_steps == TimeSteps::Local {
             // Pseudo-time reaches the fixed point, the tube for an unbounded horizon: a tube
             // asked for at a finite horizon would get another one (x' = x + u: the 2-s reach

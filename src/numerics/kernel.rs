@@ -186,6 +186,21 @@ fn default_kernel() -> crate::error::Result<KernelBuild> {
     }
 }
 
+/// What a row computes: the tiles, which are on (`None`: all), and the kernel build.
+#[derive(Clone, Copy)]
+struct Runs<'b> {
+    tiles: &'b Tiles,
+    on: Option<&'b [bool]>,
+    build: KernelBuild,
+}
+
+/// A buffer whose distinct rows parallel tasks write.
+struct SharedRows<T>(*mut T);
+// SAFETY: only used to hand distinct rows to distinct tasks.
+unsafe impl<T> Send for SharedRows<T> {}
+// SAFETY: as above.
+unsafe impl<T> Sync for SharedRows<T> {}
+
 /// Nodes `[a, b)` of row `row`: what one call of the row kernel computes.
 #[derive(Clone, Copy)]
 struct Span {
@@ -239,51 +254,15 @@ impl<D: Dynamics> Operator<'_, D> {
         let (row_len, per_row) = (tiles.row_len, tiles.per_row);
         let blocks = rayon::current_num_threads() * 16;
         let rows_per_block = tiles.rows.div_ceil(blocks).max(1);
-        let build = kernel_in_use();
+        let runs = Runs { tiles, on, build: kernel_in_use() };
         let block = |b: usize, block: &mut [T], mut change: Option<&mut [f64]>| {
-            // One scratch per worker thread, reused across blocks and stages. `try_lock`: a
-            // model that itself uses rayon can make this thread steal another block while it
-            // holds its slot; that block then works on a scratch of its own.
-            let slot = rayon::current_thread_index().unwrap_or(0) % pool.slots.len();
-            let mut own = None;
-            let mut guard = pool.slots[slot].try_lock().ok();
-            let scratch = match guard.as_mut() {
-                Some(g) => g.get_or_insert_with(|| self.scratch(row_len)),
-                None => own.insert(self.scratch(row_len)),
-            };
-            for (j, out_row) in block.chunks_exact_mut(row_len).enumerate() {
-                let row = b * rows_per_block + j;
-                let is_on = |s: usize| on.map_or(true, |on| on[row * per_row + s]);
-                let mut moved = change.as_deref_mut().map(|c| &mut c[j * per_row..(j + 1) * per_row]);
-                // Maximal runs of active segments, each computed as one range of nodes.
-                let mut s = 0;
-                while s < per_row {
-                    if !is_on(s) {
-                        if let Some(m) = moved.as_deref_mut() {
-                            m[s] = 0.0;
-                        }
-                        s += 1;
-                        continue;
-                    }
-                    let first = s;
-                    while s < per_row && is_on(s) {
-                        s += 1;
-                    }
-                    let span = Span { row, a: tiles.segment(first).0, b: tiles.segment(s - 1).1 };
-                    self.span(span, stage, scratch, out_row, build);
-                    if let Some(m) = moved.as_deref_mut() {
-                        let base = &stage.base[row * row_len..][..row_len];
-                        for t in first..s {
-                            let (a, b) = tiles.segment(t);
-                            // A NaN drops out of `max`; the next convergence check reports it.
-                            m[t] = out_row[a..b]
-                                .iter()
-                                .zip(&base[a..b])
-                                .fold(0.0, |m: f64, (o, v)| m.max((*o - *v).abs().to_f64_lossy()));
-                        }
-                    }
+            self.with_scratch(pool, row_len, |scratch| {
+                for (j, out_row) in block.chunks_exact_mut(row_len).enumerate() {
+                    let row = b * rows_per_block + j;
+                    let moved = change.as_deref_mut().map(|c| &mut c[j * per_row..(j + 1) * per_row]);
+                    self.row_runs(&runs, row, stage, scratch, out_row, moved);
                 }
-            }
+            })
         };
         let chunk = rows_per_block * row_len;
         match change {
@@ -293,6 +272,129 @@ impl<D: Dynamics> Operator<'_, D> {
                 .enumerate()
                 .for_each(|(b, (out, change))| block(b, out, Some(change))),
             None => out.par_chunks_mut(chunk).enumerate().for_each(|(b, out)| block(b, out, None)),
+        }
+    }
+
+    /// One stage over the rows `rows` (strictly increasing) in parallel: the active segments of
+    /// each (all with `on = None`) into `out`, each tile's `max |out − base|` into `change`.
+    /// A Gauss–Seidel step calls it once per wavefront of rows ([`crate::numerics::sweep`]).
+    pub fn stage_rows<T: Real>(
+        &self,
+        stage: &Stage<T>,
+        out: &mut [T],
+        pool: &ScratchPool<T>,
+        rows: &[usize],
+        active: Active,
+    ) {
+        let Active { tiles, on, change } = active;
+        let (row_len, per_row) = (tiles.row_len, tiles.per_row);
+        // Strictly increasing: distinct rows, which the writes below rely on.
+        assert!(rows.windows(2).all(|w| w[0] < w[1]) && rows.last().map_or(true, |r| (r + 1) * row_len <= out.len()));
+        let runs = Runs { tiles, on, build: kernel_in_use() };
+        let out = SharedRows(out.as_mut_ptr());
+        let change = change.map(|c| SharedRows(c.as_mut_ptr()));
+        let (out, change) = (&out, &change);
+        rows.par_chunks(8).for_each(|chunk| {
+            self.with_scratch(pool, row_len, |scratch| {
+                for &row in chunk {
+                    // SAFETY: the rows are distinct and inside `out` (asserted above), so no two
+                    // tasks touch the same row of `out` or the same tiles of `change`.
+                    let out_row = unsafe { std::slice::from_raw_parts_mut(out.0.add(row * row_len), row_len) };
+                    let moved = change
+                        .as_ref()
+                        .map(|c| unsafe { std::slice::from_raw_parts_mut(c.0.add(row * per_row), per_row) });
+                    self.row_runs(&runs, row, stage, scratch, out_row, moved);
+                }
+            })
+        });
+    }
+
+    /// Copies the active segments (all with `on = None`) of the rows `rows` (strictly
+    /// increasing) from `from` into `to`, in parallel: a Gauss–Seidel wavefront's new values.
+    pub fn copy_rows<T: Real>(from: &[T], to: &mut [T], rows: &[usize], tiles: &Tiles, on: Option<&[bool]>) {
+        let (row_len, per_row) = (tiles.row_len, tiles.per_row);
+        assert!(from.len() == to.len() && rows.windows(2).all(|w| w[0] < w[1]));
+        assert!(rows.last().map_or(true, |r| (r + 1) * row_len <= to.len()));
+        let to = SharedRows(to.as_mut_ptr());
+        let to = &to;
+        rows.par_chunks(64).for_each(|chunk| {
+            for &row in chunk {
+                // SAFETY: the rows are distinct and inside `to` (asserted above).
+                let out = unsafe { std::slice::from_raw_parts_mut(to.0.add(row * row_len), row_len) };
+                let src = &from[row * row_len..][..row_len];
+                match on {
+                    None => out.copy_from_slice(src),
+                    Some(on) => {
+                        for t in (0..per_row).filter(|&t| on[row * per_row + t]) {
+                            let (a, b) = tiles.segment(t);
+                            out[a..b].copy_from_slice(&src[a..b]);
+                        }
+                    }
+                }
+            }
+        });
+    }
+
+    /// Runs `f` with this worker thread's scratch, reused across blocks and stages. `try_lock`:
+    /// a model that itself uses rayon can make this thread steal another block while it holds
+    /// its slot; that block then works on a scratch of its own.
+    fn with_scratch<T: Real, R>(
+        &self,
+        pool: &ScratchPool<T>,
+        row_len: usize,
+        f: impl FnOnce(&mut Scratch<T>) -> R,
+    ) -> R {
+        let slot = rayon::current_thread_index().unwrap_or(0) % pool.slots.len();
+        let mut own = None;
+        let mut guard = pool.slots[slot].try_lock().ok();
+        let scratch = match guard.as_mut() {
+            Some(g) => g.get_or_insert_with(|| self.scratch(row_len)),
+            None => own.insert(self.scratch(row_len)),
+        };
+        f(scratch)
+    }
+
+    /// One row's active segments (`runs.on = None`: all) in maximal runs, each computed as one
+    /// range of nodes into `out_row`, and each tile's `max |out − base|` into `moved`.
+    #[inline(always)]
+    fn row_runs<T: Real>(
+        &self,
+        runs: &Runs,
+        row: usize,
+        stage: &Stage<T>,
+        scratch: &mut Scratch<T>,
+        out_row: &mut [T],
+        mut moved: Option<&mut [f64]>,
+    ) {
+        let Runs { tiles, on, build } = *runs;
+        let (row_len, per_row) = (tiles.row_len, tiles.per_row);
+        let is_on = |s: usize| on.map_or(true, |on| on[row * per_row + s]);
+        let mut s = 0;
+        while s < per_row {
+            if !is_on(s) {
+                if let Some(m) = moved.as_deref_mut() {
+                    m[s] = 0.0;
+                }
+                s += 1;
+                continue;
+            }
+            let first = s;
+            while s < per_row && is_on(s) {
+                s += 1;
+            }
+            let span = Span { row, a: tiles.segment(first).0, b: tiles.segment(s - 1).1 };
+            self.span(span, stage, scratch, out_row, build);
+            if let Some(m) = moved.as_deref_mut() {
+                let base = &stage.base[row * row_len..][..row_len];
+                for t in first..s {
+                    let (a, b) = tiles.segment(t);
+                    // A NaN drops out of `max`; the next convergence check reports it.
+                    m[t] = out_row[a..b]
+                        .iter()
+                        .zip(&base[a..b])
+                        .fold(0.0, |m: f64, (o, v)| m.max((*o - *v).abs().to_f64_lossy()));
+                }
+            }
         }
     }
 

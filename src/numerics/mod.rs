@@ -13,6 +13,7 @@ pub mod sampling;
 pub mod scalar;
 pub mod scheme;
 pub mod stencil;
+pub(crate) mod sweep;
 pub mod tiles;
 pub mod time_integration;
 

@@ -15,13 +15,20 @@ pub enum Integrator {
     /// substep (SSP coefficient 2), so a unit of time costs 2 stages per substep-length
     /// instead of TVD-RK3's 3: 1.5× fewer kernel evaluations at the same CFL number.
     Ssprk43,
+    /// Forward-Euler steps in Gauss–Seidel order: each step sweeps the rows in wavefronts
+    /// (rows whose leading indices sum alike), so a node reads the new values of its
+    /// neighbours on the sweep's earlier side, and the sweep's direction along each leading
+    /// axis turns over from step to step. Only for marches to a fixed point
+    /// (`solve.time_steps = "local"`): its steps are no time steps of the equation.
+    #[serde(rename = "gauss_seidel")]
+    GaussSeidel,
 }
 
 impl Integrator {
     /// Stage `s` computes `keep_s·V⁰ + (1 − keep_s)·(Vˢ + dt·L(Vˢ))`; these are the `keep_s`.
     pub fn keeps(self) -> &'static [f64] {
         match self {
-            Integrator::Rk1 => &[0.0],
+            Integrator::Rk1 | Integrator::GaussSeidel => &[0.0],
             Integrator::Rk2 => &[0.0, 0.5],
             Integrator::Rk3 => &[0.0, 0.75, 1.0 / 3.0],
             // u¹ = u⁰ + h/2·L(u⁰), u² = u¹ + h/2·L(u¹), u³ = ⅔u⁰ + ⅓(u² + h/2·L(u²)),
@@ -44,7 +51,7 @@ impl Integrator {
     /// the third at `t + dt/2`). Only a time-varying model reads them.
     pub fn stage_times(self) -> &'static [f64] {
         match self {
-            Integrator::Rk1 => &[0.0],
+            Integrator::Rk1 | Integrator::GaussSeidel => &[0.0],
             Integrator::Rk2 => &[0.0, 1.0],
             Integrator::Rk3 => &[0.0, 1.0, 0.5],
             Integrator::Ssprk43 => &[0.0, 0.5, 1.0, 0.5],
@@ -61,6 +68,7 @@ impl Integrator {
             Integrator::Rk2 => "rk2",
             Integrator::Rk3 => "rk3",
             Integrator::Ssprk43 => "ssprk43",
+            Integrator::GaussSeidel => "gauss_seidel",
         }
     }
 }

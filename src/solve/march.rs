@@ -14,6 +14,7 @@ use crate::numerics::scalar::Real;
 use crate::numerics::scalar::Values;
 use crate::numerics::scheme::DissipationKind;
 use crate::numerics::stencil::Spatial;
+use crate::numerics::sweep::Wavefronts;
 use crate::numerics::tiles::Tiles;
 use crate::numerics::time_integration::Integrator;
 use crate::solve::active::ActiveTiles;
@@ -137,6 +138,13 @@ pub(crate) fn solve<D: Dynamics, T: Real>(
             "\"local\" steps march pseudo-time to a fixed point, and a time-varying problem has none",
         ));
     }
+    if problem.scheme.time == Integrator::GaussSeidel && problem.stop.time_steps != TimeSteps::Local {
+        return Err(Error::input(
+            "scheme.time",
+            "\"gauss_seidel\" sweeps reach a march's fixed point, but their steps are no time steps: it needs \
+             solve.time_steps = \"local\"",
+        ));
+    }
     if problem.time_varying.is_some() && start.is_some() {
         return Err(Error::input(
             "--warm-start",
@@ -256,6 +264,7 @@ pub(crate) fn solve<D: Dynamics, T: Real>(
         tube: running_min.then(|| v.clone()),
         active: threshold.map(|t| ActiveTiles::new(&tiles, grid, t, changed)),
         tiles,
+        sweeps: (scheme.time == Integrator::GaussSeidel).then(|| Wavefronts::new(grid)),
         saved: Vec::new(),
         exit: problem.stop.exit_margin.filter(|_| problem.mode == Mode::Viability).map(|margin| {
             let levels = [T::zero(), T::from_f64(-margin)];
@@ -545,6 +554,8 @@ struct March<'a, D: Dynamics, T: Real> {
     tube: Option<Vec<T>>,
     tiles: Tiles,
     active: Option<ActiveTiles>,
+    /// Gauss–Seidel order (`scheme.time = "gauss_seidel"`).
+    sweeps: Option<Wavefronts>,
     /// `V` at each of the problem's save times reached so far, by index in `save_times`.
     saved: Vec<(usize, Vec<T>)>,
     /// The levels 0 and `−exit_margin` (`StopRule::exit_margin`), and per node the horizon `V`
@@ -728,7 +739,21 @@ impl<D: Dynamics, T: Real> March<'_, D, T> {
             let computed = on.map_or(grid.len(), |on| tiles.nodes_in(on));
             node_updates += (computed * keeps.len()) as u64;
             full_updates += (grid.len() * keeps.len()) as u64;
-            for (s, &keep) in keeps.iter().enumerate() {
+            if let Some(sweeps) = self.sweeps.as_mut() {
+                // Forward Euler in Gauss–Seidel order: each wavefront reads the values the
+                // wavefronts before it wrote in this step (the high-order march and the finish
+                // alike; the finish's steps are forward Euler anyway).
+                sweeps.arrange(steps);
+                let (floor, ceiling) = (self.limits.floor.as_deref(), self.limits.ceiling.as_deref());
+                let keep = T::from_f64(keeps[0]);
+                let time = problem.time_at(tau);
+                for rows in sweeps.fronts() {
+                    let stage = Stage { src: &v[..], base: &v[..], keep, dt: dt_t, time, ratios, floor, ceiling, cap };
+                    self.op.stage_rows(&stage, s1, pool, rows, Active { tiles, on, change: change.as_deref_mut() });
+                    Operator::<D>::copy_rows(s1, v, rows, tiles, on);
+                }
+            }
+            for (s, &keep) in keeps.iter().enumerate().filter(|_| self.sweeps.is_none()) {
                 let last_stage = s + 1 == keeps.len();
                 let (floor, ceiling) = match last_stage {
                     true => (self.limits.floor.as_deref(), self.limits.ceiling.as_deref()),
@@ -747,7 +772,9 @@ impl<D: Dynamics, T: Real> March<'_, D, T> {
                 }
             }
             stage_seconds += stage_clock.elapsed().as_secs_f64();
-            if keeps.len() % 2 == 0 {
+            if self.sweeps.is_some() {
+                // `v` holds the step's values already.
+            } else if keeps.len() % 2 == 0 {
                 std::mem::swap(v, s2);
             } else {
                 std::mem::swap(v, s1);
