@@ -916,3 +916,31 @@ tolerance = 1e-2
         }
     }
 }
+
+#[test]
+fn an_integrator_whose_finish_sits_on_the_optimistic_side_of_its_noise_is_flagged() {
+    // Every converging pairing but TVD-RK3 at CFL <= 0.75 left a few nodes labelled safe by
+    // its settled finish that more of the same march labels unsafe (docs/numerics.md, Tried
+    // and not shipped): the report says so, and so does `hjr solve`.
+    let text = common::example("quad2d.toml");
+    let caveat = |name: &str, overrides: &[&str]| {
+        let report = solve_in(&scratch(name), &text, overrides, None).unwrap();
+        let problem = &report["problems"][0];
+        assert!(problem["finish"].is_object(), "{name}: a WENO5 march converges through its finish");
+        problem["finish"]["caveat"].as_str().map(str::to_string)
+    };
+    assert_eq!(caveat("finish_rk3", &[]), None);
+    for (name, overrides, says) in [
+        ("finish_rk2", &["scheme.time=\"rk2\""][..], "scheme.time = \"rk2\""),
+        ("finish_ssprk43", &["scheme.time=\"ssprk43\""][..], "scheme.time = \"ssprk43\""),
+        ("finish_cfl", &["scheme.cfl=0.9"][..], "at scheme.cfl = 0.9"),
+        (
+            "finish_swept",
+            &["scheme.dissipation=\"local\"", "solve.time_steps=\"local\"", "scheme.time=\"gauss_seidel\""][..],
+            "\"gauss_seidel\"",
+        ),
+    ] {
+        let caveat = caveat(name, overrides).unwrap_or_else(|| panic!("{name}: no caveat"));
+        assert!(caveat.contains(says) && caveat.contains("use scheme.time = \"rk3\""), "{name}: {caveat}");
+    }
+}

@@ -272,6 +272,37 @@ pub fn share(part: u64, whole: u64) -> f64 {
     }
 }
 
+/// The largest CFL number at which TVD-RK3's settled finish was measured on the conservative
+/// side of its own noise.
+const VALIDATED_CFL: f64 = 0.75;
+
+/// Why a converging march's settled finish may label a few nodes next to the zero level safe
+/// too soon, for every integrator but TVD-RK3 at CFL ≤ [`VALIDATED_CFL`]. Measured on the x
+/// subsystem of `quad10d_small.toml` (17⁴) by the test of `tests/active_set.rs`: nodes the
+/// settled finish labels safe that 3 s more of the same high-order march label unsafe.
+fn finish_caveat(scheme: &crate::numerics::scheme::SchemeSettings) -> Option<String> {
+    use crate::numerics::time_integration::Integrator;
+    let measured = match scheme.time {
+        Integrator::Rk3 if scheme.cfl <= VALIDATED_CFL => return None,
+        // Forward Euler with a high-order stencil is refused for converging solves, and a
+        // first-order one needs no finish: no finish of rk1 gets here.
+        Integrator::Rk1 => return None,
+        Integrator::Rk3 => "4 with rk3 at scheme.cfl = 0.9",
+        Integrator::Rk2 => "28",
+        Integrator::GaussSeidel => "7",
+        Integrator::Ssprk43 => "1",
+    };
+    Some(format!(
+        "scheme.time = \"{}\" at scheme.cfl = {}: this pairing's settled finish was measured on the optimistic \
+         side of its own noise (on quad10d_small's x subsystem {measured} nodes labelled safe that 3 s more of the \
+         same march label unsafe; rk3 at scheme.cfl <= {VALIDATED_CFL}: none), so nodes next to the zero level may \
+         be labelled safe too soon; for a converging solve use scheme.time = \"rk3\" with scheme.cfl <= \
+         {VALIDATED_CFL}",
+        scheme.time.name(),
+        scheme.cfl
+    ))
+}
+
 fn is_zero(n: &usize) -> bool {
     *n == 0
 }
@@ -298,6 +329,10 @@ pub struct FinishRecord {
     /// Nodes that changed sides from the switch to the end.
     #[serde(default)]
     pub flips: usize,
+    /// Set where the configured integrator's settled finish was measured on the optimistic
+    /// side of its own noise (see [`finish_caveat`]): why, and what to use instead.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub caveat: Option<String>,
 }
 
 /// One level of a coarse-to-fine solve.
@@ -366,6 +401,7 @@ impl ProblemReport {
                 trigger: if f.on_noise { "noise" } else { "quiet" }.to_string(),
                 moved: f.moved,
                 flips: f.flips,
+                caveat: finish_caveat(&s),
             }),
             active_threshold: outcome.active_threshold,
             seconds: outcome.seconds,

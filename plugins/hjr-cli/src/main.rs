@@ -225,6 +225,9 @@ fn run(cli: Cli) -> hjr::Result<()> {
                         p.name, s.set
                     );
                 }
+                if let Some(caveat) = p.finish.as_ref().and_then(|f| f.caveat.as_ref()) {
+                    eprintln!("warning: {}: {caveat}", p.name);
+                }
                 if p.covers == "none" {
                     let why = match &p.finish {
                         Some(f) => format!(
