@@ -919,9 +919,10 @@ tolerance = 1e-2
 
 #[test]
 fn an_integrator_whose_finish_sits_on_the_optimistic_side_of_its_noise_is_flagged() {
-    // Every converging pairing but TVD-RK3 at CFL <= 0.75 left a few nodes labelled safe by
-    // its settled finish that more of the same march labels unsafe (docs/numerics.md, Tried
-    // and not shipped): the report says so, and so does `hjr solve`.
+    // Every converging pairing measured but WENO5 or ENO2 with TVD-RK3 at CFL 0.75 left a few
+    // nodes labelled safe by its settled finish that more of the same march labels unsafe
+    // (docs/modes.md): the report says so for those and for every pairing not measured, and
+    // so does `hjr solve`.
     let text = common::example("quad2d.toml");
     let caveat = |name: &str, overrides: &[&str]| {
         let report = solve_in(&scratch(name), &text, overrides, None).unwrap();
@@ -930,10 +931,14 @@ fn an_integrator_whose_finish_sits_on_the_optimistic_side_of_its_noise_is_flagge
         problem["finish"]["caveat"].as_str().map(str::to_string)
     };
     assert_eq!(caveat("finish_rk3", &[]), None);
+    assert_eq!(caveat("finish_eno2", &["scheme.spatial=\"eno2\""]), None);
     for (name, overrides, says) in [
         ("finish_rk2", &["scheme.time=\"rk2\""][..], "scheme.time = \"rk2\""),
         ("finish_ssprk43", &["scheme.time=\"ssprk43\""][..], "scheme.time = \"ssprk43\""),
         ("finish_cfl", &["scheme.cfl=0.9"][..], "at scheme.cfl = 0.9"),
+        // A smaller CFL number is no safer (measured: 2 nodes at 0.6), nor is another stencil.
+        ("finish_small_cfl", &["scheme.cfl=0.6"][..], "at scheme.cfl = 0.6"),
+        ("finish_weno3", &["scheme.spatial=\"weno3\""][..], "with scheme.spatial = \"weno3\""),
         (
             "finish_swept",
             &["scheme.dissipation=\"local\"", "solve.time_steps=\"local\"", "scheme.time=\"gauss_seidel\""][..],

@@ -272,35 +272,35 @@ pub fn share(part: u64, whole: u64) -> f64 {
     }
 }
 
-/// The largest CFL number at which TVD-RK3's settled finish was measured on the conservative
-/// side of its own noise.
+/// The one CFL number at which TVD-RK3's settled finish was measured on the conservative side
+/// of its own noise (at 0.6 it was not: see [`finish_caveat`]).
 const VALIDATED_CFL: f64 = 0.75;
 
 /// Why a converging march's settled finish may label a few nodes next to the zero level safe
-/// too soon, for every integrator but TVD-RK3 at CFL ≤ [`VALIDATED_CFL`]. Measured on the x
-/// subsystem of `quad10d_small.toml` (17⁴) by the test of `tests/active_set.rs`: nodes the
-/// settled finish labels safe that 3 s more of the same high-order march label unsafe.
+/// too soon: for every pairing but the measured ones, WENO5 or ENO2 with TVD-RK3 at CFL
+/// [`VALIDATED_CFL`]. Measured on the x subsystem of `quad10d_small.toml` (17⁴) by the test of
+/// `tests/active_set.rs`: nodes the settled finish labels safe that 3 s more of the same
+/// high-order march label unsafe. The counts do not fall with the CFL number (RK3 at 0.6: 2),
+/// so no pairing is assumed to pass that was not measured to.
 fn finish_caveat(scheme: &crate::numerics::scheme::SchemeSettings) -> Option<String> {
+    use crate::numerics::stencil::Spatial;
     use crate::numerics::time_integration::Integrator;
-    let measured = match scheme.time {
-        Integrator::Rk3 if scheme.cfl <= VALIDATED_CFL => return None,
-        // Forward Euler with a high-order stencil is refused for converging solves, and a
-        // first-order one needs no finish: no finish of rk1 gets here.
-        Integrator::Rk1 => return None,
-        Integrator::Rk3 => "4 with rk3 at scheme.cfl = 0.9",
-        Integrator::Rk2 => "28",
-        Integrator::GaussSeidel => "7",
-        Integrator::Ssprk43 => "1",
-    };
-    Some(format!(
-        "scheme.time = \"{}\" at scheme.cfl = {}: this pairing's settled finish was measured on the optimistic \
-         side of its own noise (on quad10d_small's x subsystem {measured} nodes labelled safe that 3 s more of the \
-         same march label unsafe; rk3 at scheme.cfl <= {VALIDATED_CFL}: none), so nodes next to the zero level may \
-         be labelled safe too soon; for a converging solve use scheme.time = \"rk3\" with scheme.cfl <= \
-         {VALIDATED_CFL}",
-        scheme.time.name(),
-        scheme.cfl
-    ))
+    let measured = scheme.time == Integrator::Rk3
+        && (scheme.cfl - VALIDATED_CFL).abs() < 1e-12
+        && matches!(scheme.spatial, Spatial::Weno5 | Spatial::Eno2);
+    (!measured).then(|| {
+        format!(
+            "scheme.time = \"{}\" at scheme.cfl = {} with scheme.spatial = \"{}\": a pairing whose settled finish \
+             was not measured on the conservative side of its own noise (on quad10d_small's x subsystem, nodes \
+             labelled safe that 3 s more of the same march label unsafe: rk2 28, gauss_seidel 7, eno3 4, rk3 at \
+             cfl 0.9 4, weno3 2, rk3 at cfl 0.6 2, ssprk43 1; weno5 or eno2 with rk3 at cfl {VALIDATED_CFL}: \
+             none), so nodes next to the zero level may be labelled safe too soon; for a converging solve use \
+             scheme.time = \"rk3\" with scheme.cfl = {VALIDATED_CFL} and scheme.spatial = \"weno5\"",
+            scheme.time.name(),
+            scheme.cfl,
+            scheme.spatial.name()
+        )
+    })
 }
 
 fn is_zero(n: &usize) -> bool {
